@@ -1,0 +1,35 @@
+"""delfly-gym: a Gymnasium environment in which controllers hold a DelFly II flapping-wing robot
+still in a wind tunnel, precisely enough to film its wake with PIV.
+
+``import delfly_gym`` registers ``DelFly-PositionHold-v0``.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+__version__ = "0.1.0"
+
+ENV_ID = "DelFly-PositionHold-v0"
+
+if ENV_ID not in registry:
+    register(
+        id=ENV_ID,
+        entry_point="delfly_gym.envs.position_hold:DelFlyPositionHoldEnv",
+        max_episode_steps=None,
+        disable_env_checker=False,
+    )
+
+# Keyword arguments that switch every disturbance off (for tests and ablations).
+DISTURBANCES_OFF = {
+    "turbulence_intensity": 0.0,
+    "wind_drift": 0.0,
+    "link_latency_scale": 0.0,
+    "link_loss_probability": 0.0,
+    "link_outage_rate_hz": 0.0,
+    "sensor_noise": 0.0,
+    "battery": False,
+    "rocking": 0.0,
+    "misalignment": 0.0,
+    "domain_randomization": 0.0,
+}
+
+__all__ = ["DISTURBANCES_OFF", "ENV_ID", "__version__"]

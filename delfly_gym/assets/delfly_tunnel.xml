@@ -1,0 +1,57 @@
+<!--
+  DelFly II in the Open Jet Facility. MuJoCo world: x upstream (x_w), y = -y_w, z up (-z_w); the
+  set-point is the origin. The vehicle's local axes are the body frame f (x to the nose, y starboard,
+  z opposite the fin), so its geometry is drawn with the fin towards -z. Mass and inertia are
+  overwritten from AirframeParams at load. Nothing collides: the safety box ends an episode.
+  The block between the vehicle markers is replicated for batched simulation.
+-->
+<mujoco model="delfly_tunnel">
+  <compiler angle="degree"/>
+  <option timestep="0.00208333333" integrator="Euler">
+    <flag contact="disable"/>
+  </option>
+  <visual>
+    <global offwidth="640" offheight="480"/>
+    <headlight ambient="0.45 0.45 0.45" diffuse="0.6 0.6 0.6"/>
+  </visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" rgb1="0.25 0.27 0.3" rgb2="0.32 0.34 0.37" width="256" height="256"/>
+    <material name="floor" texture="grid" texrepeat="8 8"/>
+    <material name="wing" rgba="0.85 0.85 0.8 0.55"/>
+    <material name="tail" rgba="0.2 0.2 0.22 0.9"/>
+    <material name="fuselage" rgba="0.1 0.1 0.1 1"/>
+    <material name="marker" rgba="1 0.1 0.1 1" emission="1"/>
+    <material name="nozzle" rgba="0.55 0.58 0.62 1"/>
+    <material name="piv" rgba="0.1 0.9 0.2 0.35" emission="0.6"/>
+  </asset>
+  <worldbody>
+    <light pos="0 -1 2.5" dir="0 0.3 -1"/>
+    <camera name="side" pos="0.05 -1.1 0.05" xyaxes="1 0 0 0 0.05 1" fovy="40"/>
+    <camera name="wide" pos="-2.2 -2.6 0.9" xyaxes="0.76 -0.65 0 0.2 0.23 0.95" fovy="45"/>
+    <geom name="floor" type="plane" pos="0 0 -1.4" size="4 4 0.1" material="floor"/>
+    <!-- nozzle exit of the open jet, 2.85 m x 2.85 m, 1.2 m upstream of the set-point -->
+    <geom name="nozzle_top" type="box" pos="1.2 0 1.45" size="0.05 1.5 0.05" material="nozzle"/>
+    <geom name="nozzle_bottom" type="box" pos="1.2 0 -1.4" size="0.05 1.5 0.05" material="nozzle"/>
+    <geom name="nozzle_left" type="box" pos="1.2 1.45 0.025" size="0.05 0.05 1.475" material="nozzle"/>
+    <geom name="nozzle_right" type="box" pos="1.2 -1.45 0.025" size="0.05 0.05 1.475" material="nozzle"/>
+    <!-- PIV laser sheet: 170 mm x 170 mm, 150 mm behind the tail, normal to the stream -->
+    <geom name="piv_plane" type="box" pos="-0.28 0 0" size="0.001 0.085 0.085" material="piv"/>
+    <!-- vehicle:begin -->
+    <body name="delfly" pos="0 0 0">
+      <freejoint name="delfly_root"/>
+      <inertial pos="0 0 0" mass="0.023" diaginertia="3e-5 1.3e-4 1.25e-4"/>
+      <geom name="fuselage" type="capsule" fromto="0.06 0 0 -0.17 0 0" size="0.003" material="fuselage" mass="0"/>
+      <geom name="wing_ul" type="box" pos="0.01 0.07 -0.012" euler="12 0 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
+      <geom name="wing_ll" type="box" pos="0.01 0.07 0.012" euler="-12 0 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
+      <geom name="wing_ur" type="box" pos="0.01 -0.07 -0.012" euler="-12 0 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
+      <geom name="wing_lr" type="box" pos="0.01 -0.07 0.012" euler="12 0 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
+      <geom name="htail" type="box" pos="-0.15 0 0" size="0.025 0.07 0.0005" material="tail" mass="0"/>
+      <geom name="fin" type="box" pos="-0.15 0 -0.035" size="0.025 0.0005 0.035" material="tail" mass="0"/>
+      <geom name="marker_nose" type="sphere" pos="0.06 0 0" size="0.004" material="marker" mass="0"/>
+      <geom name="marker_tail_l" type="sphere" pos="-0.16 0.06 0" size="0.004" material="marker" mass="0"/>
+      <geom name="marker_tail_r" type="sphere" pos="-0.16 -0.06 0" size="0.004" material="marker" mass="0"/>
+      <geom name="marker_fin" type="sphere" pos="-0.16 0 -0.065" size="0.004" material="marker" mass="0"/>
+    </body>
+    <!-- vehicle:end -->
+  </worldbody>
+</mujoco>

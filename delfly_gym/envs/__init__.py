@@ -1,0 +1,5 @@
+"""Gymnasium environments of delfly-gym."""
+
+from .position_hold import DelFlyPositionHoldEnv
+
+__all__ = ["DelFlyPositionHoldEnv"]

@@ -1,0 +1,93 @@
+"""1S LiPo battery as a Thevenin model with one RC pair.
+
+``SOC' = -i / Q``, ``v1' = -v1 / (R1 C1) + i / C1``, ``V = OCV(SOC) - v1 - R0 i``, with the current
+drawn by the avionics and the flapping drive, ``i = (P_avionics + k f^3) / V``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+# Open-circuit voltage of a LiPo cell against state of charge: 4.20 V full, 3.27 V empty [lit].
+OCV_SOC = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
+OCV_VOLT = np.array([3.27, 3.50, 3.60, 3.69, 3.73, 3.77, 3.80, 3.85, 3.92, 4.00, 4.08, 4.20])
+
+
+@dataclass(frozen=True)
+class BatteryParams:
+    """Cell and load parameters.
+
+    Attributes:
+        capacity_mah: rated capacity (mAh): the paper's 180 mAh Hyperion cell.
+        r0_ohm: series resistance, DESIGN [est] 0.15-0.3 ohm; 0.25 chosen.
+        r1_ohm, c1_f: polarisation RC pair (ohm, F); time constant 100 s, so the voltage keeps
+            sagging over the first minutes of a flight.
+        avionics_power_w: autopilot, receiver, WiFi and servos (W).
+        drive_power_w_per_hz3: flapping power coefficient (W / Hz^3): ~1.4 W at 13 Hz, a current of
+            ~0.38 A at trim (DESIGN [est] 0.3-0.45 A).
+        low_voltage_v, critical_voltage_v: the airframe file's thresholds (V); the episode ends
+            at the critical one.
+    """
+
+    capacity_mah: float = 180.0
+    r0_ohm: float = 0.25
+    r1_ohm: float = 0.2
+    c1_f: float = 500.0
+    avionics_power_w: float = 0.15
+    drive_power_w_per_hz3: float = 6.0e-4
+    low_voltage_v: float = 3.5
+    critical_voltage_v: float = 3.3
+
+    def __post_init__(self) -> None:
+        for name in ("capacity_mah", "r1_ohm", "c1_f"):
+            if not getattr(self, name) > 0.0:
+                raise ValueError(f"BatteryParams.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("r0_ohm", "avionics_power_w", "drive_power_w_per_hz3"):
+            if not getattr(self, name) >= 0.0:
+                raise ValueError(f"BatteryParams.{name} must be >= 0, got {getattr(self, name)}")
+
+
+@njit(cache=True)
+def open_circuit_voltage(soc: float) -> float:
+    """OCV (V) at state of charge ``soc`` in [0, 1] (clamped), piecewise linear."""
+    s = min(max(soc, 0.0), 1.0)
+    return np.interp(s, OCV_SOC, OCV_VOLT)
+
+
+@njit(cache=True)
+def battery_current(flap_hz: float, voltage_v: float, avionics_w: float, drive_w_per_hz3: float) -> float:
+    """Current (A) drawn at flap frequency ``flap_hz`` from a terminal voltage ``voltage_v``."""
+    v = voltage_v if voltage_v > 2.5 else 2.5
+    return (avionics_w + drive_w_per_hz3 * flap_hz * flap_hz * flap_hz) / v
+
+
+@njit(cache=True)
+def battery_step(
+    soc: float,
+    v1: float,
+    current_a: float,
+    dt: float,
+    capacity_mah: float,
+    r0: float,
+    r1: float,
+    c1: float,
+) -> tuple[float, float, float]:
+    """Advance the cell by ``dt`` at constant current; returns ``(soc, v1, terminal_voltage)``.
+
+    The RC pair is discretised exactly (zero-order hold on the current).
+    """
+    soc_new = soc - current_a * dt / (capacity_mah * 3.6)
+    if soc_new < 0.0:
+        soc_new = 0.0
+    decay = math.exp(-dt / (r1 * c1))
+    v1_new = v1 * decay + r1 * current_a * (1.0 - decay)
+    return soc_new, v1_new, open_circuit_voltage(soc_new) - v1_new - r0 * current_a
+
+
+def steady_voltage(soc: float, current_a: float, params: BatteryParams) -> float:
+    """Terminal voltage (V) with the RC pair at rest (the start of a flight)."""
+    return float(open_circuit_voltage(soc)) - params.r0_ohm * current_a

@@ -1,0 +1,61 @@
+"""Flapping drive: throttle and battery voltage to flap frequency, with the motor's lag.
+
+The static map is the log fit from the 2016 OJF flights, ``f = -1.41 + 0.0535 T[%] V_batt`` Hz,
+floored at zero. The brushless motor and the wing's inertia make the frequency follow the
+command with a first-order lag; the flap phase integrates the frequency.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from numba import njit
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """Flap-frequency map and motor lag.
+
+    Attributes:
+        offset_hz: intercept of the frequency map (Hz).
+        gain_hz_per_pct_v: slope per throttle-percent-volt (Hz / (% V)).
+        motor_lag_s: first-order time constant of the frequency response (s), DESIGN [est] 30-80 ms;
+            50 ms chosen (the middle of the range).
+        max_flap_hz: mechanical limit of the drive (Hz).
+    """
+
+    offset_hz: float = -1.41
+    gain_hz_per_pct_v: float = 0.0535
+    motor_lag_s: float = 0.05
+    max_flap_hz: float = 20.0
+
+    def __post_init__(self) -> None:
+        if not (self.gain_hz_per_pct_v > 0.0):
+            raise ValueError(f"gain_hz_per_pct_v must be > 0, got {self.gain_hz_per_pct_v}")
+        if not (0.0 < self.motor_lag_s <= 1.0):
+            raise ValueError(f"motor_lag_s must be in (0, 1] s, got {self.motor_lag_s}")
+        if not (self.max_flap_hz > 0.0):
+            raise ValueError(f"max_flap_hz must be > 0, got {self.max_flap_hz}")
+
+
+@njit(cache=True)
+def flap_frequency_command(
+    throttle_pct: float, voltage_v: float, offset_hz: float, gain: float, max_hz: float
+) -> float:
+    """Steady flap frequency (Hz) for a throttle (%) at a battery voltage (V)."""
+    f = offset_hz + gain * throttle_pct * voltage_v
+    if f < 0.0:
+        return 0.0
+    return f if f < max_hz else max_hz
+
+
+def throttle_for_frequency(flap_hz: float, voltage_v: float, params: DriveParams) -> float:
+    """Inverse of the static map: the throttle (%) that gives ``flap_hz`` at ``voltage_v``."""
+    return (flap_hz - params.offset_hz) / (params.gain_hz_per_pct_v * voltage_v)
+
+
+@njit(cache=True)
+def motor_step(flap_hz: float, target_hz: float, dt: float, lag_s: float) -> float:
+    """Exact discretisation of the first-order lag over ``dt``."""
+    return target_hz + (flap_hz - target_hz) * math.exp(-dt / lag_s)

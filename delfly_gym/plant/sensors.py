@@ -1,0 +1,256 @@
+"""What the autopilot measures: the IMU/AHRS on board and the motion-tracking samples that reach
+it over the ground station's 30 Hz WiFi link.
+
+AHRS: the attitude estimate is the true attitude plus slow errors, Ornstein-Uhlenbeck processes
+in roll, pitch and heading. The heading error is the larger and slower one: gyro integration
+drifts and the tracking system's heading corrects it only partly. Gyro rates are the true rates
+plus a slowly wandering bias and white noise (flapping vibration through the foam mount).
+
+Link: OptiTrack captures the marker centroid at 120 Hz with marker noise and a fixed camera
+latency. The ground station sends the newest capture at ~30 Hz (small send jitter); each packet
+suffers a random delay (minimum plus log-normal), is lost with a fixed probability, and all
+packets are lost during rare outages (a two-state process, exponential durations). The autopilot
+keeps the newest capture it has received, so the sample it uses is delayed by the camera latency,
+the capture quantisation, the network delay and the hold until the next packet.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+
+@dataclass(frozen=True)
+class AhrsParams:
+    """IMU/AHRS error model (rad, rad/s, s)."""
+
+    attitude_error_std_rad: float = math.radians(0.3)
+    attitude_error_time_s: float = 5.0
+    heading_error_std_rad: float = math.radians(3.0)
+    heading_error_time_s: float = 60.0
+    gyro_bias_std_rad_s: float = math.radians(0.3)
+    gyro_bias_time_s: float = 100.0
+    gyro_noise_std_rad_s: float = math.radians(2.0)
+
+    def __post_init__(self) -> None:
+        for k, v in self.__dict__.items():
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"AhrsParams.{k} must be finite and >= 0, got {v!r}")
+        for k in ("attitude_error_time_s", "heading_error_time_s", "gyro_bias_time_s"):
+            if getattr(self, k) <= 0.0:
+                raise ValueError(f"AhrsParams.{k} must be > 0")
+
+
+@dataclass(frozen=True)
+class LinkParams:
+    """Tracking capture and WiFi uplink (s, m, Hz)."""
+
+    capture_rate_hz: float = 120.0
+    camera_latency_s: float = 0.0056
+    marker_noise_std_m: float = 0.0006
+    uplink_rate_hz: float = 30.0
+    send_jitter_std_s: float = 0.001
+    delay_min_s: float = 0.004
+    delay_median_extra_s: float = 0.006
+    delay_log_sigma: float = 0.5
+    loss_probability: float = 0.008
+    outage_rate_hz: float = 1.0 / 120.0
+    outage_mean_duration_s: float = 1.0
+    velocity_filter_cutoff_hz: float = 10.0
+
+    def __post_init__(self) -> None:
+        for k, v in self.__dict__.items():
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"LinkParams.{k} must be finite and >= 0, got {v!r}")
+        if not 0.0 <= self.loss_probability < 1.0:
+            raise ValueError(f"loss_probability must be in [0, 1), got {self.loss_probability}")
+        for k in ("capture_rate_hz", "uplink_rate_hz", "velocity_filter_cutoff_hz"):
+            if getattr(self, k) <= 0.0:
+                raise ValueError(f"LinkParams.{k} must be > 0")
+
+    @property
+    def mean_delay_s(self) -> float:
+        """Mean network delay of a packet (s)."""
+        return self.delay_min_s + self.delay_median_extra_s * math.exp(0.5 * self.delay_log_sigma**2)
+
+    def to_array(self) -> np.ndarray:
+        return np.array(
+            [
+                self.capture_rate_hz,
+                self.camera_latency_s,
+                self.marker_noise_std_m,
+                self.uplink_rate_hz,
+                self.send_jitter_std_s,
+                self.delay_min_s,
+                self.delay_median_extra_s,
+                self.delay_log_sigma,
+                self.loss_probability,
+                self.outage_rate_hz,
+                self.outage_mean_duration_s,
+                self.velocity_filter_cutoff_hz,
+            ]
+        )
+
+
+(
+    L_CAPTURE_RATE,
+    L_CAMERA_LATENCY,
+    L_MARKER_NOISE,
+    L_UPLINK_RATE,
+    L_SEND_JITTER,
+    L_DELAY_MIN,
+    L_DELAY_MEDIAN,
+    L_DELAY_LOGSIG,
+    L_LOSS,
+    L_OUTAGE_RATE,
+    L_OUTAGE_MEAN,
+    L_VEL_CUTOFF,
+) = range(12)
+N_LINK_PARAMS = 12
+
+# Link state: next send time, outage end, the newest received sample and the one before,
+# the velocity estimate, packet counters, the capture ring's write index and count.
+(
+    K_NEXT_SEND,
+    K_OUTAGE_UNTIL,
+    K_T,
+    K_X,
+    K_Y,
+    K_Z,
+    K_PREV_T,
+    K_PREV_X,
+    K_PREV_Y,
+    K_PREV_Z,
+    K_VX,
+    K_VY,
+    K_VZ,
+    K_SENT,
+    K_RECEIVED,
+    K_RING_HEAD,
+    K_RING_COUNT,
+    K_NEXT_CAPTURE,
+) = range(18)
+N_LINK_STATE = 18
+RING_SIZE = 64  # captures kept (0.53 s at 120 Hz)
+PENDING_SIZE = 8  # packets in flight
+NOISE_PER_SEND = 8  # normals per packet: 3 marker, delay, jitter, and 3 uniforms (loss, outage, duration)
+
+
+@njit(cache=True)
+def record_capture(ring: np.ndarray, link: np.ndarray, t: float, x: float, y: float, z: float) -> None:
+    """Store one true capture (time, tunnel-frame position) in the ring buffer."""
+    h = int(link[K_RING_HEAD])
+    ring[h, 0] = t
+    ring[h, 1] = x
+    ring[h, 2] = y
+    ring[h, 3] = z
+    link[K_RING_HEAD] = (h + 1) % RING_SIZE
+    if link[K_RING_COUNT] < RING_SIZE:
+        link[K_RING_COUNT] += 1
+
+
+@njit(cache=True)
+def _newest_capture_before(ring: np.ndarray, link: np.ndarray, t: float) -> int:
+    n = int(link[K_RING_COUNT])
+    h = int(link[K_RING_HEAD])
+    for k in range(1, n + 1):
+        i = (h - k) % RING_SIZE
+        if ring[i, 0] <= t + 1e-12:
+            return i
+    return -1
+
+
+@njit(cache=True)
+def _deliver(link: np.ndarray, t_c: float, x: float, y: float, z: float, p: np.ndarray) -> None:
+    if t_c <= link[K_T]:
+        return  # out of order: the autopilot keeps the newest sample
+    if link[K_RECEIVED] > 0:
+        dt_c = t_c - link[K_T]
+        if dt_c > 1e-6:
+            vx = (x - link[K_X]) / dt_c
+            vy = (y - link[K_Y]) / dt_c
+            vz = (z - link[K_Z]) / dt_c
+            if link[K_RECEIVED] > 1:
+                a = 1.0 - math.exp(-2.0 * math.pi * p[L_VEL_CUTOFF] * dt_c)
+                link[K_VX] += a * (vx - link[K_VX])
+                link[K_VY] += a * (vy - link[K_VY])
+                link[K_VZ] += a * (vz - link[K_VZ])
+            else:
+                link[K_VX], link[K_VY], link[K_VZ] = vx, vy, vz
+    link[K_PREV_T], link[K_PREV_X], link[K_PREV_Y], link[K_PREV_Z] = link[K_T], link[K_X], link[K_Y], link[K_Z]
+    link[K_T], link[K_X], link[K_Y], link[K_Z] = t_c, x, y, z
+    link[K_RECEIVED] += 1
+
+
+@njit(cache=True)
+def link_update(
+    link: np.ndarray,
+    ring: np.ndarray,
+    pending: np.ndarray,
+    t_now: float,
+    p: np.ndarray,
+    noise: np.ndarray,
+    noise_scale: float,
+) -> None:
+    """Send every packet due by ``t_now`` and deliver every packet that has arrived.
+
+    ``noise`` holds :data:`NOISE_PER_SEND` random numbers per possible send (standard normals,
+    then three uniforms in [0, 1)); ``pending`` is a (PENDING_SIZE, 5) array of packets in flight
+    (arrival time, capture time, x, y, z), empty slots with arrival = inf.
+    """
+    period = 1.0 / p[L_UPLINK_RATE]
+    k = 0
+    max_sends = noise.shape[0]
+    while link[K_NEXT_SEND] <= t_now and k < max_sends:
+        t_send = link[K_NEXT_SEND]
+        nz = noise[k]
+        k += 1
+        jitter = p[L_SEND_JITTER] * nz[4]
+        jitter = min(max(jitter, -0.3 * period), 0.3 * period)
+        link[K_NEXT_SEND] = t_send + period + jitter
+        link[K_SENT] += 1
+        if t_send < link[K_OUTAGE_UNTIL]:
+            continue
+        if nz[6] < p[L_OUTAGE_RATE] * period:
+            link[K_OUTAGE_UNTIL] = t_send - p[L_OUTAGE_MEAN] * math.log(1.0 - nz[7])
+            continue
+        if nz[5] < p[L_LOSS]:
+            continue
+        i = _newest_capture_before(ring, link, t_send - p[L_CAMERA_LATENCY])
+        if i < 0:
+            continue
+        delay = p[L_DELAY_MIN] + p[L_DELAY_MEDIAN] * math.exp(p[L_DELAY_LOGSIG] * nz[3])
+        sigma = p[L_MARKER_NOISE] * noise_scale
+        # a free slot (or the oldest packet, which would be superseded anyway)
+        slot = 0
+        for j in range(PENDING_SIZE):
+            if pending[j, 0] == np.inf:
+                slot = j
+                break
+            if pending[j, 1] < pending[slot, 1]:
+                slot = j
+        pending[slot, 0] = t_send + delay
+        pending[slot, 1] = ring[i, 0]
+        pending[slot, 2] = ring[i, 1] + sigma * nz[0]
+        pending[slot, 3] = ring[i, 2] + sigma * nz[1]
+        pending[slot, 4] = ring[i, 3] + sigma * nz[2]
+    # deliver in order of arrival
+    while True:
+        best = -1
+        for j in range(PENDING_SIZE):
+            if pending[j, 0] <= t_now and (best < 0 or pending[j, 0] < pending[best, 0]):
+                best = j
+        if best < 0:
+            break
+        _deliver(link, pending[best, 1], pending[best, 2], pending[best, 3], pending[best, 4], p)
+        pending[best, 0] = np.inf
+
+
+@njit(cache=True)
+def ou_step(x: float, std: float, time_s: float, dt: float, n: float) -> float:
+    """Exact step of a stationary Ornstein-Uhlenbeck process with std ``std`` and time ``time_s``."""
+    a = math.exp(-dt / time_s)
+    return a * x + std * math.sqrt(1.0 - a * a) * n

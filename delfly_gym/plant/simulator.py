@@ -1,0 +1,579 @@
+"""The DelFly-in-the-tunnel plant: MuJoCo rigid bodies plus every component, for a batch of
+vehicles. Free of Gymnasium: the env builds observations, rewards and terminations from it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from dataclasses import dataclass, field
+from importlib import resources
+
+import mujoco
+import numpy as np
+
+from .actuators import AirframeParams, ServoParams
+from .aero import (
+    AERO_FIELDS,
+    ROLL_BIAS,
+    YAW_BIAS,
+    AeroParams,
+)
+from .attitude import N_GAINS, AttitudeGains, initial_attitude_state
+from .battery import BatteryParams, battery_current, open_circuit_voltage
+from .drive import DriveParams, throttle_for_frequency
+from .dynamics import (
+    C_HEADING,
+    C_MODE,
+    C_PITCH,
+    C_THROTTLE,
+    N_CMD,
+    N_PLANT,
+    N_SLOW_NOISE,
+    N_STATE,
+    N_SUB_NOISE,
+    N_SUMMARY,
+    S_AHRS_ERR,
+    S_ATT,
+    S_CURRENT,
+    S_DRIFT,
+    S_ELEV,
+    S_EST,
+    S_FLAP_HZ,
+    S_FLAP_PHASE,
+    S_GYRO,
+    S_GYRO_BIAS,
+    S_RUDDER,
+    S_SOC,
+    S_TIME,
+    S_TURB,
+    S_V1,
+    S_VOLT,
+    P,
+    advance,
+    slow_processes,
+    summarize,
+    uplink,
+)
+from .rotations import euler_to_quat
+from .sensors import (
+    K_NEXT_CAPTURE,
+    K_NEXT_SEND,
+    K_OUTAGE_UNTIL,
+    K_RECEIVED,
+    K_T,
+    K_X,
+    N_LINK_PARAMS,
+    N_LINK_STATE,
+    NOISE_PER_SEND,
+    PENDING_SIZE,
+    RING_SIZE,
+    AhrsParams,
+    LinkParams,
+)
+from .trim import Trim, solve_trim
+from .turbulence import N_TURB_COEF, discretise_dryden, stationary_turbulence_state
+
+MIN_WIND_SPEED_MPS = 0.4
+MAX_WIND_SPEED_MPS = 5.0
+MIN_SAMPLES_PER_FLAP = 16
+# The aero coefficients perturbed by domain randomisation (relative std 10 % at scale 1).
+_RANDOMISED_AERO = tuple(
+    i
+    for i, n in enumerate(AERO_FIELDS)
+    if n.startswith(("thrust_f2", "normal_", "axial", "side", "pitch_", "yaw_rudder", "yaw_fin", "roll_dihedral"))
+    and n not in ("normal_speed_exponent", "normal_aoa_saturation", "pitch_offset_nm")
+)
+
+
+_BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
+_BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
+_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
+
+
+def _check_range(name: str, value: float, lo: float, hi: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Everything that defines the simulated tunnel flight; every disturbance can be switched off
+    (0 / False) or scaled.
+
+    Attributes:
+        wind_speed_mps: tunnel speed V_W, [0.4, 5.0] m/s.
+        control_rate_hz: rate of the outer-loop commands (the tracking uplink runs at 30 Hz
+            regardless), [1, 120] Hz.
+        physics_substeps: physics substeps per control period; the physics rate
+            ``control_rate_hz * physics_substeps`` must give at least 16 samples per flap cycle
+            at the drive's maximum frequency. The on-board attitude loop runs at the physics rate.
+        turbulence_intensity: gust std as a fraction of V_W, [0, 0.2].
+        turbulence_length_scale_m: Dryden length scale, [0.01, 10] m.
+        wind_drift: std of the slow mean-speed drift as a fraction of V_W, [0, 0.2].
+        wind_drift_time_s: its correlation time, [0.1, 600] s.
+        link_latency_scale: multiplies the network delay of every packet, [0, 10] (0: none).
+        link_loss_probability: i.i.d. packet loss, [0, 0.9].
+        link_outage_rate_hz: rate of multi-second link outages, [0, 1] per s.
+        sensor_noise: scales marker noise, gyro noise and bias, AHRS errors, [0, 10].
+        battery: simulate the LiPo's sag; False holds ``fixed_voltage_v``.
+        initial_charge: state of charge at reset, [0.05, 1].
+        fixed_voltage_v: battery voltage when ``battery`` is False, [3.0, 4.2] V.
+        rocking: scales the flapping harmonic, [0, 5].
+        misalignment: scales the airframe imperfections, [0, 5].
+        domain_randomization: scale of per-episode airframe randomisation, [0, 3] (0: off).
+        aero, airframe, drive, servo, battery_params, ahrs, link: component parameters.
+        attitude_gains: the on-board loop's gains; None selects the paper's set for V_W.
+    """
+
+    wind_speed_mps: float = 1.2
+    control_rate_hz: float = 30.0
+    physics_substeps: int = 16
+    turbulence_intensity: float = 0.02
+    turbulence_length_scale_m: float = 0.3
+    wind_drift: float = 0.02
+    wind_drift_time_s: float = 10.0
+    link_latency_scale: float = 1.0
+    link_loss_probability: float = 0.008
+    link_outage_rate_hz: float = 1.0 / 120.0
+    sensor_noise: float = 1.0
+    battery: bool = True
+    initial_charge: float = 0.85
+    fixed_voltage_v: float = 3.7
+    rocking: float = 1.0
+    misalignment: float = 1.0
+    domain_randomization: float = 0.0
+    aero: AeroParams = field(default_factory=AeroParams.fitted)
+    airframe: AirframeParams = field(default_factory=AirframeParams)
+    drive: DriveParams = field(default_factory=DriveParams)
+    servo: ServoParams = field(default_factory=ServoParams)
+    battery_params: BatteryParams = field(default_factory=BatteryParams)
+    ahrs: AhrsParams = field(default_factory=AhrsParams)
+    link: LinkParams = field(default_factory=LinkParams)
+    attitude_gains: AttitudeGains | None = None
+
+    def __post_init__(self) -> None:
+        _check_range("wind_speed_mps", self.wind_speed_mps, MIN_WIND_SPEED_MPS, MAX_WIND_SPEED_MPS)
+        _check_range("control_rate_hz", self.control_rate_hz, 1.0, 120.0)
+        if not (isinstance(self.physics_substeps, (int, np.integer)) and 1 <= self.physics_substeps <= 1000):
+            raise ValueError(f"physics_substeps must be an integer in [1, 1000], got {self.physics_substeps!r}")
+        physics_hz = self.control_rate_hz * self.physics_substeps
+        needed = MIN_SAMPLES_PER_FLAP * self.drive.max_flap_hz
+        if physics_hz < needed:
+            raise ValueError(
+                f"physics_substeps must make control_rate_hz * physics_substeps >= {needed:g} Hz "
+                f"({MIN_SAMPLES_PER_FLAP} samples per flap cycle at {self.drive.max_flap_hz:g} Hz), "
+                f"got {physics_hz:g} Hz"
+            )
+        _check_range("turbulence_intensity", self.turbulence_intensity, 0.0, 0.2)
+        _check_range("turbulence_length_scale_m", self.turbulence_length_scale_m, 0.01, 10.0)
+        _check_range("wind_drift", self.wind_drift, 0.0, 0.2)
+        _check_range("wind_drift_time_s", self.wind_drift_time_s, 0.1, 600.0)
+        _check_range("link_latency_scale", self.link_latency_scale, 0.0, 10.0)
+        _check_range("link_loss_probability", self.link_loss_probability, 0.0, 0.9)
+        _check_range("link_outage_rate_hz", self.link_outage_rate_hz, 0.0, 1.0)
+        _check_range("sensor_noise", self.sensor_noise, 0.0, 10.0)
+        if not isinstance(self.battery, (bool, np.bool_)):
+            raise ValueError(f"battery must be True or False, got {self.battery!r}")
+        _check_range("initial_charge", self.initial_charge, 0.05, 1.0)
+        _check_range("fixed_voltage_v", self.fixed_voltage_v, 3.0, 4.2)
+        _check_range("rocking", self.rocking, 0.0, 5.0)
+        _check_range("misalignment", self.misalignment, 0.0, 5.0)
+        _check_range("domain_randomization", self.domain_randomization, 0.0, 3.0)
+
+    @property
+    def physics_dt_s(self) -> float:
+        return 1.0 / (self.control_rate_hz * self.physics_substeps)
+
+    @property
+    def control_dt_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    def gains(self) -> AttitudeGains:
+        return self.attitude_gains or AttitudeGains.for_wind_speed(self.wind_speed_mps)
+
+
+def build_mjcf(num_vehicles: int) -> str:
+    """The tunnel MJCF with ``num_vehicles`` copies of the vehicle (names suffixed ``_i`` beyond
+    the first)."""
+    text = resources.files("delfly_gym").joinpath("assets/delfly_tunnel.xml").read_text()
+    m = re.search(r"<!-- vehicle:begin -->(.*)<!-- vehicle:end -->", text, re.S)
+    if m is None:  # pragma: no cover - the shipped asset has the markers
+        raise RuntimeError("vehicle markers missing from the MJCF asset")
+    block = m.group(1)
+    copies = [block] + [re.sub(r'name="([^"]+)"', rf'name="\1_{i}"', block) for i in range(1, num_vehicles)]
+    return text[: m.start(1)] + "".join(copies) + text[m.end(1) :]
+
+
+@dataclass
+class VehicleInit:
+    """The initial condition of one vehicle at reset (tunnel frame, SI)."""
+
+    position_m: np.ndarray
+    velocity_mps: np.ndarray
+    attitude_rad: np.ndarray  # roll, pitch, yaw
+    trim: Trim
+
+
+class TunnelSimulator:
+    """A batch of ``num_vehicles`` DelFlies in one MuJoCo model, each in its own tunnel.
+
+    All randomness comes from the generator passed to :meth:`reset_vehicle` and :meth:`step`.
+    """
+
+    def __init__(self, config: PlantConfig, num_vehicles: int = 1) -> None:
+        if not (isinstance(num_vehicles, (int, np.integer)) and num_vehicles >= 1):
+            raise ValueError(f"num_vehicles must be an integer >= 1, got {num_vehicles!r}")
+        self.config = config
+        self.num_vehicles = int(num_vehicles)
+        self.model = mujoco.MjModel.from_xml_string(build_mjcf(self.num_vehicles))
+        self.model.opt.timestep = config.physics_dt_s
+        self.data = mujoco.MjData(self.model)
+        self.body_ids = np.arange(1, self.num_vehicles + 1)
+        b = self.num_vehicles
+        qpos = self.data.qpos.reshape(b, 7)
+        qvel = self.data.qvel.reshape(b, 6)
+        xfrc = self.data.xfrc_applied[1 : b + 1]
+        self._views = (qpos, qvel, xfrc)
+
+        self.state = np.zeros((b, N_STATE))
+        self.cmd = np.zeros((b, N_CMD))
+        self.base_plant = self._plant_vector(config.airframe)
+        self.base_aero = self._aero_vector(config.airframe)
+        self.plant = np.tile(self.base_plant, (b, 1))
+        self.aero = np.tile(self.base_aero, (b, 1))
+        self.gains = np.tile(config.gains().to_array(), (b, 1))
+        assert self.gains.shape[1] == N_GAINS
+        v_w = config.wind_speed_mps
+        self._dryden = discretise_dryden(
+            config.turbulence_intensity * v_w, config.turbulence_length_scale_m, v_w, config.physics_dt_s
+        )
+        self.turb = np.tile(self._dryden.coefficients, (b, 1))
+        assert self.turb.shape[1] == N_TURB_COEF
+        lp = dataclasses.replace(
+            config.link,
+            delay_min_s=config.link.delay_min_s * config.link_latency_scale,
+            delay_median_extra_s=config.link.delay_median_extra_s * config.link_latency_scale,
+            loss_probability=config.link_loss_probability,
+            outage_rate_hz=config.link_outage_rate_hz,
+            send_jitter_std_s=config.link.send_jitter_std_s * min(config.link_latency_scale, 1.0),
+        )
+        self.link_params = lp
+        self.link_p = np.tile(lp.to_array(), (b, 1))
+        assert self.link_p.shape[1] == N_LINK_PARAMS
+        self.ring = np.zeros((b, RING_SIZE, 4))
+        self.link = np.zeros((b, N_LINK_STATE))
+        self.pending = np.full((b, PENDING_SIZE, 5), np.inf)
+        self.max_sends = int(math.ceil(lp.uplink_rate_hz / config.control_rate_hz * 1.3)) + 2
+        self._n_sub_noise = b * config.physics_substeps * N_SUB_NOISE
+        self._n_normals = self._n_sub_noise + b * (N_SLOW_NOISE + self.max_sends * 5)
+        self._link_noise = np.empty((b, self.max_sends, NOISE_PER_SEND))
+        self.mass_kg = np.full(b, config.airframe.mass_kg)
+        self._summary = np.zeros((b, N_SUMMARY))
+        # MuJoCo resets the whole MjData when an integration produces bad values; its warning
+        # counters (a live view) are how such a blow-up is noticed.
+        self._blown = np.zeros(b, dtype=bool)
+        self._warnings = self.data.warning.number
+        self.trims: list[Trim] = [self.nominal_trim()] * b
+        self._apply_inertia()
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_views"]
+        del state["_warnings"]
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        b = self.num_vehicles
+        self._views = (
+            self.data.qpos.reshape(b, 7),
+            self.data.qvel.reshape(b, 6),
+            self.data.xfrc_applied[1 : b + 1],
+        )
+        self._warnings = self.data.warning.number
+
+    # -- parameters -------------------------------------------------------------------------------
+    def _aero_vector(self, airframe: AirframeParams) -> np.ndarray:
+        ap = self.config.aero.to_array()
+        s = self.config.misalignment
+        ap[ROLL_BIAS] = airframe.roll_moment_bias_nm * s
+        ap[YAW_BIAS] = airframe.yaw_moment_bias_nm * s
+        return ap
+
+    def _plant_vector(self, airframe: AirframeParams) -> np.ndarray:
+        c = self.config
+        n = c.sensor_noise
+        pp = np.zeros(N_PLANT)
+        values = {
+            "wind_speed_mps": c.wind_speed_mps,
+            "drift_std": c.wind_drift,
+            "drift_time_s": c.wind_drift_time_s,
+            "drive_offset_hz": c.drive.offset_hz,
+            "drive_gain_hz_per_pct_v": c.drive.gain_hz_per_pct_v,
+            "drive_max_hz": c.drive.max_flap_hz,
+            "motor_lag_s": c.drive.motor_lag_s,
+            "servo_lag_s": c.servo.lag_s,
+            "servo_rate_limit_rad_s": c.servo.rate_limit_rad_s,
+            "servo_limit_rad": c.servo.limit_rad,
+            "elevator_trim_rad": airframe.elevator_trim_rad * c.misalignment,
+            "rudder_trim_rad": airframe.rudder_trim_rad * c.misalignment,
+            "battery_capacity_mah": c.battery_params.capacity_mah,
+            "battery_r0_ohm": c.battery_params.r0_ohm,
+            "battery_r1_ohm": c.battery_params.r1_ohm,
+            "battery_c1_f": c.battery_params.c1_f,
+            "avionics_power_w": c.battery_params.avionics_power_w,
+            "drive_power_w_per_hz3": c.battery_params.drive_power_w_per_hz3,
+            "battery_enabled": 1.0 if c.battery else 0.0,
+            "fixed_voltage_v": c.fixed_voltage_v,
+            "rocking": c.rocking,
+            "ahrs_attitude_std_rad": c.ahrs.attitude_error_std_rad * n,
+            "ahrs_attitude_time_s": c.ahrs.attitude_error_time_s,
+            "ahrs_heading_std_rad": c.ahrs.heading_error_std_rad * n,
+            "ahrs_heading_time_s": c.ahrs.heading_error_time_s,
+            "gyro_bias_std_rad_s": c.ahrs.gyro_bias_std_rad_s * n,
+            "gyro_bias_time_s": c.ahrs.gyro_bias_time_s,
+            "gyro_noise_std_rad_s": c.ahrs.gyro_noise_std_rad_s * n,
+            "capture_period_s": 1.0 / c.link.capture_rate_hz,
+            "marker_noise_scale": n,
+        }
+        for k, v in values.items():
+            pp[P[k]] = v
+        return pp
+
+    def _apply_inertia(self) -> None:
+        inertia = np.array(self.config.airframe.inertia_kgm2)
+        for b, body in enumerate(self.body_ids):
+            self.model.body_mass[body] = self.mass_kg[b]
+            self.model.body_inertia[body] = inertia * (self.mass_kg[b] / self.config.airframe.mass_kg)
+
+    def nominal_trim(self, voltage_v: float | None = None) -> Trim:
+        """Trim of the nominal airframe at the configured tunnel speed and a battery voltage
+        (default: the loaded voltage at the initial charge)."""
+        c = self.config
+        if voltage_v is None:
+            voltage_v = self.initial_voltage(13.0)
+        return solve_trim(c.wind_speed_mps, self.base_aero, c.airframe.mass_kg, voltage_v, c.drive)
+
+    def initial_voltage(self, flap_hz: float) -> float:
+        """Loaded battery voltage at reset for a flap frequency (RC pair at rest)."""
+        c = self.config
+        if not c.battery:
+            return c.fixed_voltage_v
+        bp = c.battery_params
+        ocv = float(open_circuit_voltage(c.initial_charge))
+        v = ocv
+        for _ in range(5):
+            v = ocv - bp.r0_ohm * battery_current(flap_hz, v, bp.avionics_power_w, bp.drive_power_w_per_hz3)
+        return v
+
+    # -- reset ------------------------------------------------------------------------------------
+    def _randomise(self, b: int, rng: np.random.Generator) -> None:
+        s = self.config.domain_randomization
+        self.plant[b] = self.base_plant
+        self.aero[b] = self.base_aero
+        self.mass_kg[b] = self.config.airframe.mass_kg
+        if s <= 0.0:
+            return
+        n_aero = len(_RANDOMISED_AERO)
+        z = rng.standard_normal(n_aero + 8)
+        idx = list(_RANDOMISED_AERO)
+        self.aero[b, idx] *= np.clip(1.0 + 0.1 * s * z[:n_aero], 0.5, 1.5)
+        self.aero[b, ROLL_BIAS] += 3e-5 * s * z[n_aero]
+        self.aero[b, YAW_BIAS] += 2e-5 * s * z[n_aero + 1]
+        self.mass_kg[b] *= float(np.clip(1.0 + 0.05 * s * z[n_aero + 2], 0.8, 1.2))
+        self.plant[b, P["drive_gain_hz_per_pct_v"]] *= float(np.clip(1.0 + 0.03 * s * z[n_aero + 3], 0.85, 1.15))
+        self.plant[b, P["elevator_trim_rad"]] += math.radians(1.5) * s * z[n_aero + 4]
+        self.plant[b, P["rudder_trim_rad"]] += math.radians(1.5) * s * z[n_aero + 5]
+        self.plant[b, P["servo_lag_s"]] *= float(np.clip(1.0 + 0.2 * s * z[n_aero + 6], 0.5, 1.5))
+        self.plant[b, P["motor_lag_s"]] *= float(np.clip(1.0 + 0.2 * s * z[n_aero + 7], 0.5, 1.5))
+
+    def reset_vehicle(
+        self,
+        b: int,
+        rng: np.random.Generator,
+        position_offset_m: float = 0.05,
+        velocity_std_mps: float = 0.02,
+        pitch_std_rad: float = math.radians(1.0),
+        yaw_std_rad: float = math.radians(2.0),
+        exact_trim: bool = False,
+    ) -> VehicleInit:
+        """Put vehicle ``b`` near the set-point in trim, with seeded random offsets.
+
+        With ``exact_trim`` the vehicle starts exactly at the trim (no offsets), for tests.
+        """
+        c = self.config
+        self._blown[b] = False
+        self._randomise(b, rng)
+        self._apply_inertia()
+        volt = self.initial_voltage(self.trims[b].flap_hz if self.trims else 13.0)
+        if c.domain_randomization > 0.0:
+            drive = dataclasses.replace(c.drive, gain_hz_per_pct_v=self.plant[b, P["drive_gain_hz_per_pct_v"]])
+            trim = solve_trim(c.wind_speed_mps, self.aero[b], self.mass_kg[b], volt, drive)
+        else:
+            trim = self._trim_cache(volt)
+        self.trims[b] = trim
+
+        if exact_trim:
+            pos = np.zeros(3)
+            vel = np.zeros(3)
+            att = np.array([0.0, trim.pitch_rad, 0.0])
+        else:
+            pos = rng.uniform(-position_offset_m, position_offset_m, 3)
+            vel = velocity_std_mps * rng.standard_normal(3)
+            att = np.array(
+                [0.0, trim.pitch_rad + pitch_std_rad * rng.standard_normal(), yaw_std_rad * rng.standard_normal()]
+            )
+        qpos, qvel, xfrc = self._views
+        qpos[b, 0:3] = pos * np.array([1.0, -1.0, -1.0])
+        q_w = euler_to_quat(*att)
+        # MuJoCo orientation = half turn about x times the tunnel-frame orientation
+        qpos[b, 3:7] = (-q_w[1], q_w[0], -q_w[3], q_w[2])
+        qvel[b, 0:3] = vel * np.array([1.0, -1.0, -1.0])
+        qvel[b, 3:6] = 0.0
+        xfrc[b] = 0.0
+
+        s = self.state[b]
+        s[:] = 0.0
+        s[S_FLAP_HZ] = trim.flap_hz
+        s[S_FLAP_PHASE] = rng.uniform(0.0, 2.0 * math.pi)
+        s[S_ELEV] = trim.elevator_rad
+        s[S_SOC] = c.initial_charge
+        bp = c.battery_params
+        s[S_VOLT] = volt
+        s[S_CURRENT] = battery_current(trim.flap_hz, volt, bp.avionics_power_w, bp.drive_power_w_per_hz3)
+        s[S_V1] = 0.0
+        s[S_TURB : S_TURB + 5] = stationary_turbulence_state(
+            self._dryden, c.turbulence_intensity * c.wind_speed_mps, rng
+        )
+        pp = self.plant[b]
+        s[S_DRIFT] = pp[P["drift_std"]] * rng.standard_normal()
+        s[S_AHRS_ERR : S_AHRS_ERR + 2] = pp[P["ahrs_attitude_std_rad"]] * rng.standard_normal(2)
+        s[S_AHRS_ERR + 2] = pp[P["ahrs_heading_std_rad"]] * rng.standard_normal()
+        s[S_GYRO_BIAS : S_GYRO_BIAS + 3] = pp[P["gyro_bias_std_rad_s"]] * rng.standard_normal(3)
+        s[S_EST : S_EST + 3] = att + s[S_AHRS_ERR : S_AHRS_ERR + 3]
+        s[S_GYRO : S_GYRO + 3] = s[S_GYRO_BIAS : S_GYRO_BIAS + 3]
+        gains = AttitudeGains(*self.gains[b, :7], *self.gains[b, 7:])
+        elev_trim_cmd = (trim.elevator_rad - pp[P["elevator_trim_rad"]]) / c.servo.limit_rad
+        s[S_ATT : S_ATT + 8] = initial_attitude_state(att[1], att[2], elev_trim_cmd, gains)
+        s[S_ELEV] = trim.elevator_rad
+
+        self.cmd[b] = 0.0
+        self.cmd[b, C_PITCH] = trim.pitch_rad
+        self.cmd[b, C_THROTTLE] = trim.throttle_pct
+
+        link = self.link[b]
+        link[:] = 0.0
+        link[K_NEXT_SEND] = rng.uniform(0.0, 1.0 / self.link_params.uplink_rate_hz)
+        link[K_OUTAGE_UNTIL] = -1.0
+        link[K_NEXT_CAPTURE] = 0.0
+        link[K_T] = -self.link_params.camera_latency_s - 1.0 / self.link_params.capture_rate_hz
+        link[K_X : K_X + 3] = pos
+        link[K_RECEIVED] = 1.0
+        self.ring[b] = 0.0
+        self.pending[b] = np.inf
+        return VehicleInit(position_m=pos, velocity_mps=vel, attitude_rad=att, trim=trim)
+
+    def _trim_cache(self, voltage_v: float) -> Trim:
+        key = round(voltage_v, 9)
+        cache = self.__dict__.setdefault("_trim_by_voltage", {})
+        if key not in cache:
+            cache[key] = self.nominal_trim(voltage_v)
+        return cache[key]
+
+    # -- stepping ---------------------------------------------------------------------------------
+    def step(self, rng: np.random.Generator, compiled: bool = True) -> None:
+        """Advance every vehicle by one control period with the commands in :attr:`cmd`."""
+        c = self.config
+        b = self.num_vehicles
+        normals = rng.standard_normal(self._n_normals)
+        self._link_noise[:, :, :5] = normals[self._n_sub_noise + b * N_SLOW_NOISE :].reshape(b, self.max_sends, 5)
+        self._link_noise[:, :, 5:] = rng.random((b, self.max_sends, 3))
+        sub = normals[: self._n_sub_noise].reshape(b, c.physics_substeps, N_SUB_NOISE)
+        slow = normals[self._n_sub_noise : self._n_sub_noise + b * N_SLOW_NOISE].reshape(b, N_SLOW_NOISE)
+        link_noise = self._link_noise
+        slow_processes(self.state, self.plant, slow, c.control_dt_s)
+        bad_before = self._bad_count()
+        advance(
+            self.model,
+            self.data,
+            self._views,
+            self.state,
+            self.cmd,
+            self.plant,
+            self.aero,
+            self.gains,
+            self.turb,
+            sub,
+            self.ring,
+            self.link,
+            c.physics_dt_s,
+            compiled,
+        )
+        if self._bad_count() != bad_before:
+            self._blown[:] = True
+        uplink(self.state, self.ring, self.link, self.pending, self.link_p, link_noise, self.plant)
+
+    def _bad_count(self) -> int:
+        w = self._warnings
+        return int(w[_BADQPOS]) + int(w[_BADQVEL]) + int(w[_BADQACC])
+
+    # -- true state (tunnel frame) ---------------------------------------------------------------
+    def summary(self) -> np.ndarray:
+        """(B, 13) true state after the last step or reset: tunnel-frame position (m), velocity
+        (m/s), roll/pitch/yaw (rad), body rates (rad/s), finiteness flag; see
+        :data:`~delfly_gym.plant.dynamics.Q_X` and the following indices."""
+        summarize(self._views[0], self._views[1], self.state, self._summary)
+        self._summary[self._blown, 12] = 0.0
+        return self._summary
+
+    def position_m(self) -> np.ndarray:
+        """(B, 3) true positions in the tunnel frame (m)."""
+        return self.summary()[:, 0:3].copy()
+
+    def velocity_mps(self) -> np.ndarray:
+        """(B, 3) true velocities in the tunnel frame (m/s)."""
+        return self.summary()[:, 3:6].copy()
+
+    def attitude_rad(self) -> np.ndarray:
+        """(B, 3) true roll, pitch, yaw (rad)."""
+        return self.summary()[:, 6:9].copy()
+
+    def body_rates_rad_s(self) -> np.ndarray:
+        """(B, 3) true body rates p, q, r (rad/s)."""
+        return self.summary()[:, 9:12].copy()
+
+    def finite(self) -> np.ndarray:
+        """(B,) whether every simulated quantity of each vehicle is finite."""
+        return self.summary()[:, 12] == 1.0
+
+    def set_commands(
+        self,
+        b: int,
+        pitch_rad: float,
+        heading_rad: float,
+        throttle_pct: float,
+        elevator: float = 0.0,
+        rudder: float = 0.0,
+        actuator_mode: bool = False,
+    ) -> None:
+        """Commands of vehicle ``b`` for the next control period."""
+        c = self.cmd[b]
+        c[C_PITCH] = pitch_rad
+        c[C_HEADING] = heading_rad
+        c[C_THROTTLE] = throttle_pct
+        c[3] = elevator
+        c[4] = rudder
+        c[C_MODE] = 1.0 if actuator_mode else 0.0
+
+    def throttle_for(self, b: int, flap_hz: float) -> float:
+        """Throttle (%) that gives ``flap_hz`` at vehicle ``b``'s present battery voltage."""
+        volt = self.state[b, S_VOLT] if self.config.battery else self.config.fixed_voltage_v
+        drive = dataclasses.replace(self.config.drive, gain_hz_per_pct_v=self.plant[b, P["drive_gain_hz_per_pct_v"]])
+        return throttle_for_frequency(flap_hz, volt, drive)
+
+    def sim_time_s(self, b: int = 0) -> float:
+        return float(self.state[b, S_TIME])
+
+    def rudder_rad(self, b: int = 0) -> float:
+        return float(self.state[b, S_RUDDER])

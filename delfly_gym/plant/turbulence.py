@@ -1,0 +1,101 @@
+"""Dryden turbulence (MIL-F-8785C / MIL-HDBK-1797 forms) for the tunnel's open jet, discretised
+exactly so that each gust component has variance ``sigma^2`` at any time step.
+
+Frozen turbulence convected past the hovering vehicle at the tunnel speed ``V``:
+
+* longitudinal ``H_u(s) = sigma sqrt(2 L / (pi V)) / (1 + (L/V) s)``;
+* lateral and vertical ``H(s) = sigma sqrt(L / (pi V)) (1 + sqrt(3) (L/V) s) / (1 + (L/V) s)^2``.
+
+The first-order filter is an Ornstein-Uhlenbeck process, ``x' = a x + sigma sqrt(1 - a^2) n`` with
+``a = exp(-dt V / L)``. The second-order filter is put in state space, discretised by the matrix
+exponential with Van Loan's method for the noise covariance, and its output row scaled so that the
+stationary output variance is exactly ``sigma^2``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numba import njit
+
+# Layout of the discretised filter coefficients (shared by the lateral and vertical axes).
+(TU_A, TU_S, T_PHI00, T_PHI01, T_PHI10, T_PHI11, T_L00, T_L10, T_L11, T_C0, T_C1) = range(11)
+N_TURB_COEF = 11
+N_TURB_STATE = 5  # u, (v1, v2), (w1, w2)
+
+
+@dataclass(frozen=True)
+class DrydenDiscretisation:
+    """Exact discrete-time Dryden filters for one tunnel speed, length scale and time step."""
+
+    coefficients: np.ndarray  # (N_TURB_COEF,)
+    stationary_cov_2nd: np.ndarray  # (2, 2) stationary state covariance of the 2nd-order filter
+
+
+def _second_order_filter(tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Continuous (A, B, C) of (1 + sqrt(3) tau s) / (1 + tau s)^2, unit gain."""
+    a = np.array([[0.0, 1.0], [-1.0 / tau**2, -2.0 / tau]])
+    b = np.array([[0.0], [1.0 / tau**2]])
+    c = np.array([1.0, math.sqrt(3.0) * tau])
+    return a, b, c
+
+
+def discretise_dryden(
+    sigma_mps: float, length_scale_m: float, wind_speed_mps: float, dt: float
+) -> DrydenDiscretisation:
+    """Discretise the Dryden filters for gust std ``sigma_mps`` at time step ``dt``."""
+    if length_scale_m <= 0.0 or wind_speed_mps <= 0.0 or dt <= 0.0:
+        raise ValueError("length scale, wind speed and dt must be > 0")
+    tau = length_scale_m / wind_speed_mps
+    coef = np.zeros(N_TURB_COEF)
+    a_u = math.exp(-dt / tau)
+    coef[TU_A] = a_u
+    coef[TU_S] = sigma_mps * math.sqrt(1.0 - a_u * a_u)
+    a, b, c = _second_order_filter(tau)
+    n = 2
+    # Van Loan: expm([[-A, B B^T], [0, A^T]] dt) gives Phi and the discrete noise covariance.
+    m = np.zeros((2 * n, 2 * n))
+    m[:n, :n] = -a
+    m[:n, n:] = b @ b.T
+    m[n:, n:] = a.T
+    e = scipy.linalg.expm(m * dt)
+    phi = e[n:, n:].T
+    qd = phi @ e[:n, n:]
+    qd = 0.5 * (qd + qd.T)
+    p_stat = scipy.linalg.solve_discrete_lyapunov(phi, qd)
+    chol = np.linalg.cholesky(qd + 1e-300 * np.eye(n))
+    out_var = float(c @ p_stat @ c)
+    c_scaled = c * (sigma_mps / math.sqrt(out_var)) if out_var > 0.0 else c * 0.0
+    coef[T_PHI00], coef[T_PHI01], coef[T_PHI10], coef[T_PHI11] = phi.ravel()
+    coef[T_L00], coef[T_L10], coef[T_L11] = chol[0, 0], chol[1, 0], chol[1, 1]
+    coef[T_C0], coef[T_C1] = c_scaled
+    return DrydenDiscretisation(coefficients=coef, stationary_cov_2nd=p_stat)
+
+
+def stationary_turbulence_state(disc: DrydenDiscretisation, sigma_mps: float, rng: np.random.Generator) -> np.ndarray:
+    """A draw of the filter states from their stationary distribution (no start-up transient)."""
+    x = np.empty(N_TURB_STATE)
+    x[0] = sigma_mps * rng.standard_normal()
+    chol = np.linalg.cholesky(disc.stationary_cov_2nd + 1e-300 * np.eye(2))
+    x[1:3] = chol @ rng.standard_normal(2)
+    x[3:5] = chol @ rng.standard_normal(2)
+    return x
+
+
+@njit(cache=True)
+def turbulence_step(x: np.ndarray, coef: np.ndarray, noise: np.ndarray, scale: float) -> tuple[float, float, float]:
+    """Advance the five filter states in place with five standard normals; returns the gust
+    velocities (u along the wind, v, w) in m/s, times ``scale``."""
+    x[0] = coef[TU_A] * x[0] + coef[TU_S] * noise[0]
+    for k in range(2):
+        i = 1 + 2 * k
+        x1, x2 = x[i], x[i + 1]
+        n1, n2 = noise[1 + 2 * k], noise[2 + 2 * k]
+        x[i] = coef[T_PHI00] * x1 + coef[T_PHI01] * x2 + coef[T_L00] * n1
+        x[i + 1] = coef[T_PHI10] * x1 + coef[T_PHI11] * x2 + coef[T_L10] * n1 + coef[T_L11] * n2
+    v = coef[T_C0] * x[1] + coef[T_C1] * x[2]
+    w = coef[T_C0] * x[3] + coef[T_C1] * x[4]
+    return scale * x[0], scale * v, scale * w

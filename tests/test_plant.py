@@ -1,0 +1,78 @@
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from delfly_gym import DISTURBANCES_OFF, ENV_ID
+from delfly_gym.plant.battery import BatteryParams, battery_step, open_circuit_voltage
+from delfly_gym.plant.dynamics import S_FLAP_HZ, S_SOC, S_VOLT
+from delfly_gym.plant.simulator import PlantConfig, TunnelSimulator
+
+
+@pytest.mark.parametrize("wind_speed_mps", [0.8, 1.2, 2.0, 2.4])
+def test_open_loop_trim_hold_with_disturbances_off(wind_speed_mps):
+    env = gym.make(ENV_ID, wind_speed_mps=wind_speed_mps, **DISTURBANCES_OFF).unwrapped
+    env.reset(seed=0, options={"exact_trim": True})
+    action = env.trim_action()
+    for _ in range(150):  # 5 s
+        _, _, terminated, truncated, info = env.step(action)
+        assert not terminated
+    assert np.linalg.norm(info["velocity_mps"]) < 0.003  # below a few mm/s
+    assert np.linalg.norm(info["position_error_m"]) < 0.01
+
+
+def test_battery_sags_over_a_three_minute_flight_and_the_flap_frequency_with_it():
+    off = {k: v for k, v in DISTURBANCES_OFF.items() if k != "battery"}
+    sim = TunnelSimulator(PlantConfig(wind_speed_mps=1.2, **off))
+    rng = np.random.default_rng(0)
+    sim.reset_vehicle(0, rng, exact_trim=True)  # then a constant throttle, as an open loop
+    volts, freqs = [], []
+    for k in range(180 * 30):
+        sim.step(rng)
+        if k % 30 == 29:
+            volts.append(sim.state[0, S_VOLT])
+            freqs.append(sim.state[0, S_FLAP_HZ])
+    assert volts[-1] < volts[0] - 0.08
+    assert freqs[-1] < freqs[0] - 0.3
+    assert np.all(np.diff(volts) < 0.0)  # monotone sag
+    assert np.all(np.diff(freqs) < 1e-9)
+
+
+def test_battery_model_hand_computed():
+    p = BatteryParams()
+    dt, i = 1.0, 0.4
+    soc, v1, v = battery_step(0.8, 0.0, i, dt, p.capacity_mah, p.r0_ohm, p.r1_ohm, p.c1_f)
+    assert soc == pytest.approx(0.8 - i * dt / (180 * 3.6))
+    assert v1 == pytest.approx(p.r1_ohm * i * (1 - math.exp(-dt / (p.r1_ohm * p.c1_f))))
+    assert v == pytest.approx(open_circuit_voltage(soc) - v1 - p.r0_ohm * i)
+    assert open_circuit_voltage(1.0) == pytest.approx(4.20)
+    assert open_circuit_voltage(0.0) == pytest.approx(3.27)
+
+
+def test_compiled_and_python_stepping_agree_bit_for_bit():
+    sims = [TunnelSimulator(PlantConfig(wind_speed_mps=1.2)) for _ in range(2)]
+    for sim, compiled in zip(sims, (True, False), strict=True):
+        rng = np.random.default_rng(5)
+        sim.reset_vehicle(0, rng)
+        for _ in range(20):
+            sim.step(rng, compiled=compiled)
+    np.testing.assert_array_equal(sims[0].data.qpos, sims[1].data.qpos)
+    np.testing.assert_array_equal(sims[0].state, sims[1].state)
+
+
+def test_physics_rate_must_resolve_the_flapping():
+    with pytest.raises(ValueError, match="physics_substeps"):
+        PlantConfig(control_rate_hz=30.0, physics_substeps=4)
+    PlantConfig(control_rate_hz=30.0, physics_substeps=11)  # 330 Hz >= 16 x 20 Hz
+
+
+def test_disturbance_switches_are_effective():
+    sim = TunnelSimulator(PlantConfig(**DISTURBANCES_OFF))
+    rng = np.random.default_rng(0)
+    sim.reset_vehicle(0, rng, exact_trim=True)
+    f0, soc0 = sim.state[0, S_FLAP_HZ], sim.state[0, S_SOC]
+    for _ in range(30):
+        sim.step(rng)
+    assert sim.state[0, S_FLAP_HZ] == pytest.approx(f0, abs=1e-12)
+    assert sim.state[0, S_SOC] == soc0  # battery off
