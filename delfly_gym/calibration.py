@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from .paper import PAPER
-from .plant.aero import AeroParams
+from .plant.aero import FITTED_PARAMS_PATH, AeroParams
 from .plant.drive import DriveParams
 from .plant.fit import CALIBRATION_VOLTAGE_V, derivative_tolerance
 from .plant.simulator import PlantConfig, TunnelSimulator
@@ -168,6 +168,9 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps([asdict(r) for r in rows], indent=2))
     else:
         print(format_table(rows))
+        fit = json.loads(FITTED_PARAMS_PATH.read_text())
+        print("fit residuals of the shipped coefficients (scaled to tolerance; python -m delfly_gym.plant.fit):")
+        print("  " + " ".join(f"{r:+.2f}" for r in fit["residuals"]))
     return 0 if all(r.passed for r in rows) else 1
 
 
