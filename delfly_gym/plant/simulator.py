@@ -23,9 +23,11 @@ from .attitude import N_GAINS, AttitudeGains, initial_attitude_state
 from .battery import BatteryParams, battery_current, open_circuit_voltage
 from .drive import DriveParams, throttle_for_frequency
 from .dynamics import (
+    C_ELEV,
     C_HEADING,
     C_MODE,
     C_PITCH,
+    C_RUDDER,
     C_THROTTLE,
     N_CMD,
     N_PLANT,
@@ -562,8 +564,8 @@ class TunnelSimulator:
         c[C_PITCH] = pitch_rad
         c[C_HEADING] = heading_rad
         c[C_THROTTLE] = throttle_pct
-        c[3] = elevator
-        c[4] = rudder
+        c[C_ELEV] = elevator
+        c[C_RUDDER] = rudder
         c[C_MODE] = 1.0 if actuator_mode else 0.0
 
     def throttle_for(self, b: int, flap_hz: float) -> float:
