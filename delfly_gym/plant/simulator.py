@@ -271,6 +271,7 @@ class TunnelSimulator:
         self._n_normals = self._n_sub_noise + b * (N_SLOW_NOISE + self.max_sends * 5)
         self._link_noise = np.empty((b, self.max_sends, NOISE_PER_SEND))
         self.mass_kg = np.full(b, config.airframe.mass_kg)
+        self._trim_by_voltage: dict[float, Trim] = {}
         self._summary = np.zeros((b, N_SUMMARY))
         # MuJoCo resets the whole MjData when an integration produces bad values; its warning
         # counters (a live view) are how such a blow-up is noticed.
@@ -458,7 +459,6 @@ class TunnelSimulator:
         gains = AttitudeGains(*self.gains[b, :7], *self.gains[b, 7:])
         elev_trim_cmd = (trim.elevator_rad - pp[P["elevator_trim_rad"]]) / c.servo.limit_rad
         s[S_ATT : S_ATT + 8] = initial_attitude_state(att[1], att[2], elev_trim_cmd, gains)
-        s[S_ELEV] = trim.elevator_rad
 
         self.cmd[b] = 0.0
         self.cmd[b, C_PITCH] = trim.pitch_rad
@@ -478,10 +478,9 @@ class TunnelSimulator:
 
     def _trim_cache(self, voltage_v: float) -> Trim:
         key = round(voltage_v, 9)
-        cache = self.__dict__.setdefault("_trim_by_voltage", {})
-        if key not in cache:
-            cache[key] = self.nominal_trim(voltage_v)
-        return cache[key]
+        if key not in self._trim_by_voltage:
+            self._trim_by_voltage[key] = self.nominal_trim(voltage_v)
+        return self._trim_by_voltage[key]
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, rng: np.random.Generator, compiled: bool = True) -> None:
