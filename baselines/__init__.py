@@ -1,9 +1,29 @@
 """Classical controllers for ``DelFly-PositionHold-v0``, starting with the source paper's.
 
-``paper_tables`` holds the paper's gains and its clamped-airframe force model; the cascade
-controller that flies them is built on top.
+* :class:`CascadeController`: the paper's cascade (guidance, speed-thrust with semi-adaptation,
+  the vehicle's own attitude loop) with the paper's gains;
+* ``paper_tables``: the paper's gains and its clamped-airframe force model as data.
 """
 
+from .cascade import (
+    CascadeController,
+    SwitchRule,
+    guidance_forward,
+    guidance_lateral,
+    guidance_vertical,
+    speed_thrust_inverse,
+)
 from .paper_tables import CascadeGains, ClampedModel, clamped_model, paper_gains
 
-__all__ = ["CascadeGains", "ClampedModel", "clamped_model", "paper_gains"]
+__all__ = [
+    "CascadeController",
+    "CascadeGains",
+    "ClampedModel",
+    "SwitchRule",
+    "clamped_model",
+    "guidance_forward",
+    "guidance_lateral",
+    "guidance_vertical",
+    "paper_gains",
+    "speed_thrust_inverse",
+]

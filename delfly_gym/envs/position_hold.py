@@ -287,6 +287,16 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         return self.command_to_action(elevator_deg=0.0, rudder_deg=0.0, throttle_pct=throttle)
 
+    def move_set_point(self, position_m: np.ndarray) -> np.ndarray:
+        """Move the set-point (tunnel frame, m) in the middle of an episode, as in the paper's
+        step-response test; returns the observation relative to the new set-point."""
+        sp = np.asarray(position_m, dtype=np.float64)
+        if sp.shape != (3,) or not np.all(np.isfinite(sp)):
+            raise ValueError(f"position_m must be three finite numbers, got {position_m!r}")
+        self.set_point_m = sp.copy()
+        self._last_obs = self._observation()
+        return self._last_obs.copy()
+
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

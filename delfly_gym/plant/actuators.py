@@ -52,15 +52,18 @@ class AirframeParams:
         mass_kg: 23 g (paper).
         inertia_kgm2: principal inertia about x_f, y_f, z_f; DESIGN [est] Ixx 2-4e-5,
             Iyy 1.0-1.6e-4, Izz 1.0-1.5e-4; the middle of each range is chosen.
-        roll_moment_bias_nm, yaw_moment_bias_nm: a slightly twisted tail (the paper's mean roll of
-            1.5-4.5 deg and yaw of -3 deg); [est], calibrated with the baseline.
+        roll_moment_bias_nm, yaw_moment_bias_nm: a slightly twisted tail and wing asymmetry
+            [est]. Calibrated with the baseline: the roll bias reproduces the paper's mean roll
+            (4.5 / 2.3 / 1.5 / 1.7 deg at 0.8 / 1.2 / 2.0 / 2.4 m/s) against the dihedral
+            stiffness that grows with speed; the yaw bias, which the heading loop's integrator
+            works against, sets part of the lateral error.
         elevator_trim_rad, rudder_trim_rad: servo neutral offsets (rad).
     """
 
     mass_kg: float = 0.023
     inertia_kgm2: tuple[float, float, float] = (3.0e-5, 1.3e-4, 1.25e-4)
-    roll_moment_bias_nm: float = 4.0e-5
-    yaw_moment_bias_nm: float = -2.0e-5
+    roll_moment_bias_nm: float = 3.2e-4
+    yaw_moment_bias_nm: float = -1.6e-4
     elevator_trim_rad: float = math.radians(1.0)
     rudder_trim_rad: float = math.radians(-1.0)
 

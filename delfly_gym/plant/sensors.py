@@ -30,7 +30,7 @@ class AhrsParams:
     attitude_error_std_rad: float = math.radians(0.3)
     attitude_error_time_s: float = 5.0
     heading_error_std_rad: float = math.radians(3.0)
-    heading_error_time_s: float = 60.0
+    heading_error_time_s: float = 450.0
     gyro_bias_std_rad_s: float = math.radians(0.3)
     gyro_bias_time_s: float = 100.0
     gyro_noise_std_rad_s: float = math.radians(2.0)
@@ -50,7 +50,7 @@ class LinkParams:
 
     capture_rate_hz: float = 120.0
     camera_latency_s: float = 0.0056
-    marker_noise_std_m: float = 0.0006
+    marker_noise_std_m: float = 0.0003
     uplink_rate_hz: float = 30.0
     send_jitter_std_s: float = 0.001
     delay_min_s: float = 0.004

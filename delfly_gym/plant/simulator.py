@@ -74,7 +74,7 @@ from .sensors import (
     LinkParams,
 )
 from .trim import Trim, solve_trim
-from .turbulence import N_TURB_COEF, discretise_dryden, stationary_turbulence_state
+from .turbulence import N_TURB_COEF, discretise_dryden, stationary_turbulence_state, tunnel_turbulence_intensity
 
 MIN_WIND_SPEED_MPS = 0.4
 MAX_WIND_SPEED_MPS = 5.0
@@ -110,9 +110,12 @@ class PlantConfig:
         physics_substeps: physics substeps per control period; the physics rate
             ``control_rate_hz * physics_substeps`` must give at least 16 samples per flap cycle
             at the drive's maximum frequency. The on-board attitude loop runs at the physics rate.
-        turbulence_intensity: gust std as a fraction of V_W, [0, 0.2].
-        turbulence_length_scale_m: Dryden length scale, [0.01, 10] m.
-        wind_drift: std of the slow mean-speed drift as a fraction of V_W, [0, 0.2].
+        turbulence_intensity: gust std as a fraction of V_W, [0, 0.2]; None (default) takes
+            the value calibrated for V_W
+            (:func:`~delfly_gym.plant.turbulence.tunnel_turbulence_intensity`).
+        turbulence_length_scale_m: Dryden length scale, [0.01, 10] m (calibrated: 0.5 m).
+        wind_drift: std of the slow mean-speed drift as a fraction of V_W, [0, 0.2]
+            (calibrated: 0.02).
         wind_drift_time_s: its correlation time, [0.1, 600] s.
         link_latency_scale: multiplies the network delay of every packet, [0, 10] (0: none).
         link_loss_probability: i.i.d. packet loss, [0, 0.9].
@@ -131,8 +134,8 @@ class PlantConfig:
     wind_speed_mps: float = 1.2
     control_rate_hz: float = 30.0
     physics_substeps: int = 16
-    turbulence_intensity: float = 0.02
-    turbulence_length_scale_m: float = 0.3
+    turbulence_intensity: float | None = None
+    turbulence_length_scale_m: float = 0.5
     wind_drift: float = 0.02
     wind_drift_time_s: float = 10.0
     link_latency_scale: float = 1.0
@@ -167,6 +170,8 @@ class PlantConfig:
                 f"({MIN_SAMPLES_PER_FLAP} samples per flap cycle at {self.drive.max_flap_hz:g} Hz), "
                 f"got {physics_hz:g} Hz"
             )
+        if self.turbulence_intensity is None:
+            object.__setattr__(self, "turbulence_intensity", tunnel_turbulence_intensity(self.wind_speed_mps))
         _check_range("turbulence_intensity", self.turbulence_intensity, 0.0, 0.2)
         _check_range("turbulence_length_scale_m", self.turbulence_length_scale_m, 0.01, 10.0)
         _check_range("wind_drift", self.wind_drift, 0.0, 0.2)
@@ -382,8 +387,8 @@ class TunnelSimulator:
         z = rng.standard_normal(n_aero + 8)
         idx = list(_RANDOMISED_AERO)
         self.aero[b, idx] *= np.clip(1.0 + 0.1 * s * z[:n_aero], 0.5, 1.5)
-        self.aero[b, ROLL_BIAS] += 3e-5 * s * z[n_aero]
-        self.aero[b, YAW_BIAS] += 2e-5 * s * z[n_aero + 1]
+        self.aero[b, ROLL_BIAS] += 1e-4 * s * z[n_aero]
+        self.aero[b, YAW_BIAS] += 5e-5 * s * z[n_aero + 1]
         self.mass_kg[b] *= float(np.clip(1.0 + 0.05 * s * z[n_aero + 2], 0.8, 1.2))
         self.plant[b, P["drive_gain_hz_per_pct_v"]] *= float(np.clip(1.0 + 0.03 * s * z[n_aero + 3], 0.85, 1.15))
         self.plant[b, P["elevator_trim_rad"]] += math.radians(1.5) * s * z[n_aero + 4]

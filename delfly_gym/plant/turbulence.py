@@ -10,6 +10,13 @@ The first-order filter is an Ornstein-Uhlenbeck process, ``x' = a x + sigma sqrt
 ``a = exp(-dt V / L)``. The second-order filter is put in state space, discretised by the matrix
 exponential with Van Loan's method for the noise covariance, and its output row scaled so that the
 stationary output variance is exactly ``sigma^2``.
+
+The paper does not give the tunnel's turbulence. :data:`TUNNEL_TURBULENCE_INTENSITY` holds the
+values calibrated (with the 0.5 m length scale and the 2 % mean-speed drift) so that the paper's
+controller reproduces its measured flight precision (README, "Calibration"): 1.8 / 1.0 / 2.5 /
+2.2 % at 0.8 / 1.2 / 2.0 / 2.4 m/s, linear in between and constant outside. The intensity is a
+fitted parameter, not a measurement of the tunnel: it stands for everything unsteady that the
+vehicle meets at its station and that scales with airspeed.
 """
 
 from __future__ import annotations
@@ -25,6 +32,17 @@ from numba import njit
 (TU_A, TU_S, T_PHI00, T_PHI01, T_PHI10, T_PHI11, T_L00, T_L10, T_L11, T_C0, T_C1) = range(11)
 N_TURB_COEF = 11
 N_TURB_STATE = 5  # u, (v1, v2), (w1, w2)
+
+
+# (tunnel speed m/s, turbulence intensity) calibrated against the paper's steady-state table
+TUNNEL_TURBULENCE_INTENSITY = ((0.8, 0.018), (1.2, 0.008), (2.0, 0.025), (2.4, 0.018))
+
+
+def tunnel_turbulence_intensity(wind_speed_mps: float) -> float:
+    """The calibrated turbulence intensity at a tunnel speed (linear between the calibrated
+    speeds, constant outside)."""
+    v, ti = zip(*TUNNEL_TURBULENCE_INTENSITY, strict=True)
+    return float(np.interp(wind_speed_mps, v, ti))
 
 
 @dataclass(frozen=True)

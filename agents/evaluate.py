@@ -1,0 +1,209 @@
+"""Fly controllers in ``DelFly-PositionHold-v0`` and set their figures beside the paper's.
+
+    python -m agents.evaluate                       # the paper's cascade at 0.8/1.2/2.0/2.4 m/s
+    python -m agents.evaluate -c baseline -c runs/ppo/model.zip --episodes 10
+    python -m agents.evaluate --speeds 1.2 --episodes 3 --no-extra
+
+Prints the steady-state table (rms x/y/z, PIV-ready share, mean attitude, with the paper's
+values beside them; for the baseline also whether each row meets the calibration targets),
+writes ``evaluation.json`` / ``evaluation.csv`` and the figures (steady-state traces per
+controller and speed, baseline-vs-policy bars, step response and throttle creep at 1.2 m/s)
+into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from baselines import CascadeController
+from delfly_gym import ENV_ID
+from delfly_gym.evaluation import (
+    DEFAULT_DURATION_S,
+    DEFAULT_SETTLE_S,
+    EVALUATION_SEED,
+    PAPER_SPEEDS_MPS,
+    ControllerFactory,
+    Evaluation,
+    FlightRecord,
+    evaluate,
+    fly_episode,
+    format_table,
+    save_results,
+)
+
+from .policy import load_policy
+
+BASELINE_NAMES = ("baseline", "paper", "cascade")
+STEP_SCHEDULE = ((40.0, (0.2, 0.0, 0.0)), (60.0, (0.2, 0.2, 0.0)), (80.0, (0.2, 0.2, -0.2)), (100.0, (0.0, 0.0, 0.0)))
+STEP_FLIGHT_S = 120.0
+CREEP_FLIGHT_S = 180.0
+
+
+def controller_factory(spec: str) -> tuple[str, ControllerFactory]:
+    """A (name, factory) for ``baseline`` or the path of a saved SB3 model / run directory."""
+    if spec.lower() in BASELINE_NAMES:
+        return "paper cascade", CascadeController
+    path = Path(spec)
+    load_policy(path)  # fail early, with a readable message, before any flying
+    return path.stem if path.suffix else path.name, functools.partial(load_policy, path)
+
+
+def step_metrics(record: FlightRecord, t_step_s: float, axis: int, amplitude_m: float, start_m: float) -> dict:
+    """Rise time (10 to 90 % of the step) and overshoot (%) of one set-point step."""
+    t = record.time_s
+    pos = record.error_m[:, axis] + record.set_point_m[:, axis]
+    after = t >= t_step_s
+    frac = (pos[after] - start_m) / amplitude_m
+    ta = t[after] - t_step_s
+    i10 = np.flatnonzero(frac >= 0.1)
+    i90 = np.flatnonzero(frac >= 0.9)
+    rise = float(ta[i90[0]] - ta[i10[0]]) if len(i10) and len(i90) else float("nan")
+    window = ta < 20.0
+    overshoot = float(max(0.0, frac[window].max() - 1.0) * 100.0) if window.any() else float("nan")
+    return {"rise_time_s": rise, "overshoot_pct": overshoot}
+
+
+def step_response(factory: ControllerFactory, seed: int, env_kwargs: dict[str, Any]) -> tuple[FlightRecord, list]:
+    """The paper's step-response test at 1.2 m/s: steps of 0.2 m in x, y and z (up), then back."""
+    env = gym.make(ENV_ID, wind_speed_mps=1.2, episode_duration_s=STEP_FLIGHT_S, **env_kwargs)
+    rec = fly_episode(env, factory(env), seed, settle_s=0.0, set_point_schedule=STEP_SCHEDULE)
+    env.close()
+    steps = [("x", 0, 0.2), ("y", 1, 0.2), ("z (up)", 2, -0.2)]  # the first three entries of the schedule
+    return rec, [
+        (name, step_metrics(rec, STEP_SCHEDULE[k][0], axis, amplitude, 0.0))
+        for k, (name, axis, amplitude) in enumerate(steps)
+    ]
+
+
+def throttle_creep(factory: ControllerFactory, seed: int, env_kwargs: dict[str, Any]) -> FlightRecord:
+    """A 3-minute hold at 1.2 m/s with the battery sagging."""
+    env = gym.make(ENV_ID, wind_speed_mps=1.2, episode_duration_s=CREEP_FLIGHT_S, **env_kwargs)
+    rec = fly_episode(env, factory(env), seed, settle_s=DEFAULT_SETTLE_S)
+    env.close()
+    return rec
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="python -m agents.evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "-c",
+        "--controller",
+        action="append",
+        help="'baseline' (the paper's cascade) or a saved SB3 model / run directory; repeat to compare "
+        "(default: baseline)",
+    )
+    p.add_argument("--speeds", type=float, nargs="+", default=list(PAPER_SPEEDS_MPS), help="tunnel speeds, m/s")
+    p.add_argument("--episodes", type=int, default=10, help="seeded episodes per speed (default 10)")
+    p.add_argument("--seed", type=int, default=EVALUATION_SEED, help=f"first episode seed (default {EVALUATION_SEED})")
+    p.add_argument("--settle", type=float, default=DEFAULT_SETTLE_S, help="unscored lead-in per episode, s")
+    p.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, help="scored time per episode, s")
+    p.add_argument(
+        "--randomize", type=float, default=0.0, help="domain-randomisation scale of the airframes (default 0: off)"
+    )
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes")
+    p.add_argument("--out", default="results/evaluation", help="output directory (JSON, CSV, PNG)")
+    p.add_argument("--no-plots", action="store_true", help="write no figures")
+    p.add_argument("--no-extra", action="store_true", help="skip the step-response and throttle-creep flights")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    if args.episodes < 1:
+        print("error: --episodes must be >= 1", file=sys.stderr)
+        return 2
+    specs = args.controller or ["baseline"]
+    try:
+        controllers = [controller_factory(s) for s in specs]
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    env_kwargs = {"domain_randomization": args.randomize} if args.randomize else {}
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    evaluations: list[Evaluation] = []
+    for name, factory in controllers:
+        evaluations.append(
+            evaluate(
+                factory,
+                wind_speeds_mps=args.speeds,
+                episodes=args.episodes,
+                seed=args.seed,
+                settle_s=args.settle,
+                duration_s=args.duration,
+                env_kwargs=env_kwargs,
+                name=name,
+                workers=max(1, args.workers),
+                progress=not args.no_progress,
+            )
+        )
+    only_baseline = all(n == "paper cascade" for n, _ in controllers)
+    print()
+    print(
+        f"Steady state, {args.episodes} episodes x {args.duration:.0f} s per speed after {args.settle:.0f} s "
+        f"settling, seeds {args.seed}..{args.seed + args.episodes - 1}"
+        + (f", domain randomisation {args.randomize:g}" if args.randomize else "")
+    )
+    print(format_table(evaluations, check_calibration=only_baseline and not args.randomize))
+    jpath, cpath = save_results(evaluations, out)
+    print(f"\nwrote {jpath} and {cpath}")
+
+    if not args.no_plots:
+        from delfly_gym.plots import comparison_figure, steady_state_figure
+
+        figs = []
+        for ev in evaluations:
+            for s in ev.speeds:
+                if s.records:
+                    slug = ev.name.replace(" ", "_")
+                    figs.append(
+                        steady_state_figure(s.records[0], out / f"steady_state_{slug}_{s.wind_speed_mps:.1f}.png")
+                    )
+        figs.append(comparison_figure(evaluations, out / "comparison.png"))
+        print("figures: " + ", ".join(str(f) for f in figs))
+    if not args.no_extra:
+        from delfly_gym.plots import step_response_figure, throttle_creep_figure, throttle_trend
+
+        for name, factory in controllers:
+            slug = name.replace(" ", "_")
+            rec, metrics = step_response(factory, args.seed, env_kwargs)
+            line = "; ".join(
+                f"{axis}: rise {m['rise_time_s']:.1f} s, overshoot {m['overshoot_pct']:.0f} %" for axis, m in metrics
+            )
+            print(f"\n{name}, 0.2 m set-point steps at 1.2 m/s: {line} (paper: rise 3-6 s, slight overshoot)")
+            creep = throttle_creep(factory, args.seed, env_kwargs)
+            slope, drop = throttle_trend(creep, DEFAULT_SETTLE_S)
+            print(
+                f"{name}, 3-minute hold at 1.2 m/s: throttle {slope:+.2f} %/min while the battery sags "
+                f"{drop:.2f} V (paper: throttle creeps up)"
+            )
+            if not args.no_plots:
+                print(
+                    "figures: "
+                    + ", ".join(
+                        str(f)
+                        for f in (
+                            step_response_figure(rec, out / f"step_response_{slug}.png"),
+                            throttle_creep_figure(creep, out / f"throttle_creep_{slug}.png"),
+                        )
+                    )
+                )
+    print(f"\nevaluation took {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

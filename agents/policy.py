@@ -1,0 +1,121 @@
+"""Learned controllers behind the same interface as the baseline: ``reset()`` and SB3's
+``predict(observation, state, episode_start, deterministic)``."""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ALGORITHMS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
+
+
+class PolicyLoadError(ValueError):
+    """A model file that is missing, not an SB3 archive, or not loadable."""
+
+
+class SB3Policy:
+    """A trained Stable-Baselines3 model flying the plain env.
+
+    Args:
+        model: the SB3 algorithm instance.
+        obs_rms: optional ``VecNormalize`` observation statistics (``mean``, ``var``) with
+            ``clip_obs`` and ``epsilon``; observations are normalised the same way as in training.
+        name: a label for reports.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        obs_mean: np.ndarray | None = None,
+        obs_var: np.ndarray | None = None,
+        clip_obs: float = 10.0,
+        epsilon: float = 1e-8,
+        name: str = "policy",
+    ) -> None:
+        self.model = model
+        self.obs_mean = None if obs_mean is None else np.asarray(obs_mean, dtype=np.float64)
+        self.obs_var = None if obs_var is None else np.asarray(obs_var, dtype=np.float64)
+        self.clip_obs = float(clip_obs)
+        self.epsilon = float(epsilon)
+        self.name = name
+
+    def reset(self) -> None:
+        """Nothing to forget: a feed-forward policy."""
+
+    def normalize(self, observation: np.ndarray) -> np.ndarray:
+        obs = np.asarray(observation, dtype=np.float64)
+        if self.obs_mean is None:
+            return obs.astype(np.float32)
+        z = (obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon)
+        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """SB3's ``predict`` on the (normalised) observation."""
+        return self.model.predict(
+            self.normalize(observation), state=state, episode_start=episode_start, deterministic=deterministic
+        )
+
+
+def _algorithm_class(name: str) -> Any:
+    import stable_baselines3
+
+    return getattr(stable_baselines3, name)
+
+
+def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None) -> SB3Policy:
+    """Load a saved SB3 model (``.zip``) as a controller for ``env``.
+
+    ``path`` is the model archive or a directory holding ``model.zip`` (and optionally
+    ``vecnormalize.pkl``). The algorithm is read from ``algorithm`` or tried in the order of
+    :data:`ALGORITHMS`.
+
+    Raises:
+        PolicyLoadError: the file is missing, not a zip archive, or no algorithm loads it; the
+            message says which and why.
+    """
+    p = Path(path)
+    if p.is_dir():
+        p = p / "model.zip"
+    if not p.exists():
+        raise PolicyLoadError(f"no model file at {str(p)!r}")
+    if not zipfile.is_zipfile(p):
+        raise PolicyLoadError(f"{str(p)!r} is not a Stable-Baselines3 model archive (not a zip file; corrupt?)")
+    names = (algorithm,) if algorithm else ALGORITHMS
+    errors = []
+    model = None
+    for name in names:
+        try:
+            model = _algorithm_class(name).load(p, device="cpu")
+            break
+        except Exception as exc:
+            errors.append(f"{name}: {type(exc).__name__}: {exc}")
+    if model is None:
+        raise PolicyLoadError(f"could not load {str(p)!r} as an SB3 model ({'; '.join(errors)})")
+    obs_mean = obs_var = None
+    clip_obs, eps = 10.0, 1e-8
+    stats = p.parent / "vecnormalize.pkl"
+    if stats.exists():
+        import pickle
+
+        try:
+            with stats.open("rb") as f:
+                vn = pickle.load(f)
+            obs_mean, obs_var = vn.obs_rms.mean, vn.obs_rms.var
+            clip_obs, eps = vn.clip_obs, vn.epsilon
+        except Exception as exc:
+            raise PolicyLoadError(f"could not read the normalisation statistics {str(stats)!r}: {exc}") from exc
+    if env is not None and model.observation_space.shape != env.observation_space.shape:
+        raise PolicyLoadError(
+            f"{str(p)!r} expects observations of shape {model.observation_space.shape}, "
+            f"the env gives {env.observation_space.shape}"
+        )
+    return SB3Policy(model, obs_mean, obs_var, clip_obs, eps, name=p.stem)

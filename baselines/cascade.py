@@ -1,0 +1,483 @@
+"""The source paper's cascade position controller, flying ``DelFly-PositionHold-v0`` from its
+observations alone.
+
+Loop by loop (Karasek et al., section "Control"; the July 2016 OJF firmware's conventions):
+
+1. **Guidance** (decentralised, tunnel frame, set-point ``p_sp``, errors ``d = p_sp - p``):
+
+   * fore/aft, PD: ``a_fwd = k_px dx + k_dx dx'``  (m/s^2 along x_w, upstream);
+   * vertical, PD: ``a_up = k_pz dH + k_dz dH'`` with the height ``H = -z_w``;
+   * lateral, PID through heading (no roll authority): a pseudo lateral acceleration
+     ``a_lat = k_py dy + k_dy dy' + k_iy int(dy) dt`` becomes the heading offset
+     ``Psi - Psi_sp = (pi/4) a_lat / (10 V_W)`` rad, clamped to +-45 deg. The vehicle then drifts
+     sideways at ``V_W sin(Psi)``, so the lateral loop's time constant is ``40 / (pi k_py)``.
+
+2. **Speed-thrust** (the clamped airframe's linear model inverted, ``m`` in g, accelerations in
+   m/s^2, ``A`` in mN/deg and mN/%):
+   ``[Theta, T] = [Theta0*, T0*] + m A(V_W)^-1 u``.
+
+   * *Semi-adaptation* first: no feed-forward, ``u = gamma (p_0 - p)`` in the forward and
+     vertical axes, ``p_0`` the position where the adaptation started (the first tracking
+     sample of the flight). The vehicle settles where this proportional term makes up for the difference
+     between the clamped airframe's equilibrium ``[Theta0, T0]`` and the flying one's; that
+     offset, frozen at the switch, is the adapted equilibrium ``[Theta0*, T0*]``.
+   * *Correction* after the switch: ``u = a_sp + k_p (a_ref - a) + k_i (v_ref - v) + u_frozen``
+     (the paper's ``k_pF, k_iF`` on the forward axis, ``k_pV, k_iV`` on the vertical one)
+     with ``a_ref(k) = a_sp(k-1)`` and ``v_ref(k) = v_ref(k-1) + dt a_sp(k-1)`` started from the
+     measured velocity, so ``k_i`` integrates the acceleration error (and removes any steady
+     position error: the throttle creeps up as the battery sags). Velocities are airspeeds along
+     and normal to the wind, i.e. the tracked ground velocity plus the (constant) tunnel speed,
+     whose differences are used.
+   * The pitch command is saturated to 0..75 deg, the throttle to 0..100 %.
+
+3. **Attitude**: the vehicle's own loop (part of the plant) with the paper's low- or high-speed
+   gains; this controller only sends pitch, heading and throttle set-points.
+
+**Phase switch.** The paper's operator ended the adaptation "when the drift was gone". Here
+(:class:`SwitchRule`): after at least ``min_adaptation_s``, as soon as the 1 s low-pass filtered
+fore/aft and vertical velocities have stayed below ``still_speed_mps`` for ``still_time_s``, or
+at ``max_adaptation_s`` at the latest. The frozen term uses the same low-pass filtered position
+error, so one noisy tracking sample does not set the equilibrium.
+
+**What it sees.** Exactly the env's observation: the latest tracking sample that reached the
+autopilot (and its age), the velocity estimate the firmware derives from those samples (10 Hz
+low-pass), the AHRS attitude, and the battery voltage. It differentiates the velocity estimate
+itself between successive samples (capture times from the sample age) and low-pass filters the
+result at ``accel_filter_hz`` to get the measured acceleration of the P term. While the link is
+silent for longer than ``stale_after_s`` (a WiFi outage) the guidance holds a zero acceleration
+set-point and the integrators stop, so stale data neither winds them up nor steers the vehicle.
+
+**Batches.** :meth:`CascadeController.predict` takes one observation ``(18,)`` or a batch
+``(n, 18)`` (one controller state per row, reset per row by ``episode_start``), like an SB3
+policy, so the same evaluation code flies it and learned policies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from .paper_tables import CascadeGains, ClampedModel, clamped_model, paper_gains
+
+PAPER_MASS_G = 23.0
+PITCH_LIMITS_DEG = (0.0, 75.0)
+THROTTLE_LIMITS_PCT = (0.0, 100.0)
+HEADING_LIMIT_RAD = math.pi / 4.0
+LATERAL_HEADING_SCALE = math.pi / 4.0 / 10.0  # (pi/4) a_lat / (10 V_W)
+
+# observation indices (see DelFlyPositionHoldEnv's docstring)
+OBS_ERROR = slice(0, 3)
+OBS_AGE = 3
+OBS_VELOCITY = slice(4, 7)
+OBS_SIZE = 18
+
+
+@dataclass(frozen=True)
+class SwitchRule:
+    """When the semi-adaptation hands over to the correction phase (s, m/s)."""
+
+    min_adaptation_s: float = 6.0
+    max_adaptation_s: float = 25.0
+    still_speed_mps: float = 0.03
+    still_time_s: float = 2.0
+    filter_time_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("min_adaptation_s", "max_adaptation_s", "still_speed_mps", "still_time_s", "filter_time_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"SwitchRule.{name} must be finite and >= 0, got {v!r}")
+        if self.max_adaptation_s < self.min_adaptation_s:
+            raise ValueError(
+                f"SwitchRule.max_adaptation_s must be >= min_adaptation_s ({self.min_adaptation_s}), "
+                f"got {self.max_adaptation_s}"
+            )
+        if self.filter_time_s <= 0.0:
+            raise ValueError("SwitchRule.filter_time_s must be > 0")
+
+
+# -- the loops as pure functions (scalars or arrays) ----------------------------------------------
+def guidance_forward(dx_m: Any, dx_rate_mps: Any, gains: CascadeGains) -> Any:
+    """Fore/aft PD: commanded acceleration along x_w (m/s^2) from ``dx = x_sp - x`` and its rate."""
+    return gains.k_px * dx_m + gains.k_dx * dx_rate_mps
+
+
+def guidance_vertical(dh_m: Any, dh_rate_mps: Any, gains: CascadeGains) -> Any:
+    """Vertical PD: commanded upward acceleration (m/s^2) from ``dH = H_sp - H`` and its rate."""
+    return gains.k_pz * dh_m + gains.k_dz * dh_rate_mps
+
+
+def guidance_lateral(
+    dy_m: Any, dy_rate_mps: Any, dy_integral_ms: Any, wind_speed_mps: float, gains: CascadeGains
+) -> Any:
+    """Lateral PID: heading offset from the set-point heading (rad, clamped to +-45 deg) from
+    ``dy = y_sp - y``, its rate and its time integral."""
+    a_lat = gains.k_py * dy_m + gains.k_dy * dy_rate_mps + gains.k_iy * dy_integral_ms
+    return np.clip(LATERAL_HEADING_SCALE * a_lat / wind_speed_mps, -HEADING_LIMIT_RAD, HEADING_LIMIT_RAD)
+
+
+def speed_thrust_inverse(
+    model: ClampedModel, accel_forward_mps2: Any, accel_up_mps2: Any, mass_g: float = PAPER_MASS_G
+) -> tuple[Any, Any]:
+    """``m A^-1 [a_fwd, a_up]``: the pitch (deg) and throttle (%) increments that the clamped
+    airframe's model says produce these accelerations."""
+    inv = np.linalg.inv(model.a_matrix)
+    f_fwd = mass_g * np.asarray(accel_forward_mps2, dtype=np.float64)
+    f_up = mass_g * np.asarray(accel_up_mps2, dtype=np.float64)
+    return inv[0, 0] * f_fwd + inv[0, 1] * f_up, inv[1, 0] * f_fwd + inv[1, 1] * f_up
+
+
+# -- the whole controller for a batch, compiled ----------------------------------------------------
+# controller state per row
+(
+    X_TIME,
+    X_CORRECTING,
+    X_SWITCH_TIME,
+    X_STILL_TIME,
+    X_FILT_V,  # 2: forward, up
+    _X5,
+    X_FILT_E,  # 2
+    _X7,
+    X_FROZEN,  # 2
+    _X9,
+    X_V_ERROR,  # 2: v_ref - v
+    _X11,
+    X_A_SP_PREV,  # 2
+    _X13,
+    X_ACCEL,  # 2: measured, low-pass
+    _X15,
+    X_LAST_V,  # 2: velocity at the last new sample
+    _X17,
+    X_LAST_CAPTURE,
+    X_PREV_V,  # 2: velocity at the previous control step
+    _X20,
+    X_LAT_INT,
+    X_CMD,  # 3: pitch deg, heading deg, throttle %
+) = range(23)
+X_P0 = 25  # 2: forward and height position where the adaptation started (m)
+N_CTRL_STATE = 27
+# controller parameters
+CTRL_PARAMS = (
+    "k_px",
+    "k_dx",
+    "k_py",
+    "k_iy",
+    "k_dy",
+    "k_pz",
+    "k_dz",
+    "k_pv",
+    "k_iv",
+    "k_pf",
+    "k_if",
+    "gamma",
+    "wind_speed_mps",
+    "dt_s",
+    "pitch0_deg",
+    "throttle0_pct",
+    "ainv_00",
+    "ainv_01",
+    "ainv_10",
+    "ainv_11",
+    "heading_set_point_rad",
+    "accel_filter_hz",
+    "stale_after_s",
+    "v_error_limit_fwd",
+    "v_error_limit_up",
+    "lateral_limit",
+    "min_adaptation_s",
+    "max_adaptation_s",
+    "still_speed_mps",
+    "still_time_s",
+    "filter_time_s",
+)
+_CP = {name: i for i, name in enumerate(CTRL_PARAMS)}
+
+
+def initial_controller_state(n: int) -> np.ndarray:
+    """(n, N_CTRL_STATE) controller state at the start of a flight."""
+    x = np.zeros((n, N_CTRL_STATE))
+    x[:, X_SWITCH_TIME] = np.nan
+    x[:, X_LAST_CAPTURE] = np.nan
+    return x
+
+
+@njit(cache=True)
+def cascade_step(obs: np.ndarray, x: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
+    """One control period for every row: observations (n, 18), controller state (n, 27),
+    parameters (see :data:`CTRL_PARAMS`); writes commands (n, 3): pitch deg, heading deg,
+    throttle %."""
+    dt = p[13]
+    k_filt = 1.0 - math.exp(-dt / p[30])
+    for r in range(obs.shape[0]):
+        xr = x[r]
+        t = xr[X_TIME]
+        age = obs[r, 3]
+        fresh = age <= p[22]
+        dx, dy, dh = -obs[r, 0], -obs[r, 1], obs[r, 2]  # set-point minus position; H = -z
+        v_f, v_y, v_u = obs[r, 4], obs[r, 5], -obs[r, 6]  # forward, lateral, upward velocity
+
+        # measured acceleration: differentiate the velocity estimate between samples
+        capture = t - age
+        last = xr[X_LAST_CAPTURE]
+        if math.isnan(last):
+            xr[X_LAST_CAPTURE] = capture
+            xr[X_LAST_V], xr[X_LAST_V + 1] = v_f, v_u
+            xr[X_P0], xr[X_P0 + 1] = dx, dh  # the first sample: where the adaptation starts
+        elif capture > last + 1e-6:
+            gap = capture - last
+            alpha = 1.0 - math.exp(-2.0 * math.pi * p[21] * gap)
+            xr[X_ACCEL] += alpha * ((v_f - xr[X_LAST_V]) / gap - xr[X_ACCEL])
+            xr[X_ACCEL + 1] += alpha * ((v_u - xr[X_LAST_V + 1]) / gap - xr[X_ACCEL + 1])
+            xr[X_LAST_CAPTURE] = capture
+            xr[X_LAST_V], xr[X_LAST_V + 1] = v_f, v_u
+
+        # guidance (a zero set-point while the link is silent)
+        a_f = p[0] * dx - p[1] * v_f if fresh else 0.0
+        a_u = p[5] * dh - p[6] * v_u if fresh else 0.0
+        if fresh:
+            xr[X_LAT_INT] = min(max(xr[X_LAT_INT] + dy * dt, -p[25]), p[25])
+        a_lat = p[2] * dy - p[4] * v_y + p[3] * xr[X_LAT_INT]
+        d_psi = min(max(LATERAL_HEADING_SCALE * a_lat / p[12], -HEADING_LIMIT_RAD), HEADING_LIMIT_RAD)
+        heading = p[20] + d_psi
+
+        correcting = xr[X_CORRECTING] > 0.5
+        # correction phase: v_ref(k) = v_ref(k-1) + dt a_sp(k-1), kept as the error v_ref - v
+        if correcting:
+            for j, v in ((0, v_f), (1, v_u)):
+                e = xr[X_V_ERROR + j] + dt * xr[X_A_SP_PREV + j] - (v - xr[X_PREV_V + j])
+                lim = p[23 + j]
+                xr[X_V_ERROR + j] = min(max(e, -lim), lim)
+
+        # semi-adaptation bookkeeping and the phase switch
+        xr[X_FILT_V] += k_filt * (v_f - xr[X_FILT_V])
+        xr[X_FILT_V + 1] += k_filt * (v_u - xr[X_FILT_V + 1])
+        e_f = dx - xr[X_P0]  # error from the position where the adaptation started
+        e_u = dh - xr[X_P0 + 1]
+        xr[X_FILT_E] += k_filt * (e_f - xr[X_FILT_E])
+        xr[X_FILT_E + 1] += k_filt * (e_u - xr[X_FILT_E + 1])
+        switched = False
+        if not correcting:
+            still = abs(xr[X_FILT_V]) < p[28] and abs(xr[X_FILT_V + 1]) < p[28]
+            xr[X_STILL_TIME] = xr[X_STILL_TIME] + dt if still else 0.0
+            if (t >= p[26] and xr[X_STILL_TIME] >= p[29]) or t >= p[27]:
+                switched = True
+                correcting = True
+                xr[X_CORRECTING] = 1.0
+                xr[X_SWITCH_TIME] = t
+                xr[X_FROZEN] = p[11] * xr[X_FILT_E]
+                xr[X_FROZEN + 1] = p[11] * xr[X_FILT_E + 1]
+                xr[X_V_ERROR] = 0.0  # v_ref starts at the measured velocity
+                xr[X_V_ERROR + 1] = 0.0
+                xr[X_ACCEL] = 0.0
+                xr[X_ACCEL + 1] = 0.0
+
+        # speed-thrust: the input u of m A^-1 u
+        if correcting:
+            ar_f = 0.0 if switched else xr[X_A_SP_PREV]
+            ar_u = 0.0 if switched else xr[X_A_SP_PREV + 1]
+            # the paper's k_pF, k_iF act on the forward axis, k_pV, k_iV on the vertical one
+            u_f = a_f + p[9] * (ar_f - xr[X_ACCEL]) + p[10] * xr[X_V_ERROR] + xr[X_FROZEN]
+            u_u = a_u + p[7] * (ar_u - xr[X_ACCEL + 1]) + p[8] * xr[X_V_ERROR + 1] + xr[X_FROZEN + 1]
+            xr[X_A_SP_PREV], xr[X_A_SP_PREV + 1] = a_f, a_u
+        else:
+            u_f = p[11] * e_f
+            u_u = p[11] * e_u
+        xr[X_PREV_V], xr[X_PREV_V + 1] = v_f, v_u
+
+        pitch = p[14] + p[16] * u_f + p[17] * u_u
+        throttle = p[15] + p[18] * u_f + p[19] * u_u
+        pitch = min(max(pitch, PITCH_LIMITS_DEG[0]), PITCH_LIMITS_DEG[1])
+        throttle = min(max(throttle, THROTTLE_LIMITS_PCT[0]), THROTTLE_LIMITS_PCT[1])
+        out[r, 0] = pitch
+        out[r, 1] = math.degrees(heading)
+        out[r, 2] = throttle
+        xr[X_CMD], xr[X_CMD + 1], xr[X_CMD + 2] = pitch, out[r, 1], throttle
+        xr[X_TIME] = t + dt
+
+
+def _affine_action_map(base: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Scale and offset with ``action = scale * command + offset`` per axis, read off the env's
+    own ``command_to_action`` (checked to be affine)."""
+    lo = base.command_to_action(pitch_deg=30.0, heading_deg=-10.0, throttle_pct=40.0).astype(np.float64)
+    hi = base.command_to_action(pitch_deg=60.0, heading_deg=10.0, throttle_pct=60.0).astype(np.float64)
+    mid = base.command_to_action(pitch_deg=45.0, heading_deg=0.0, throttle_pct=50.0).astype(np.float64)
+    c_lo, c_hi = np.array([30.0, -10.0, 40.0]), np.array([60.0, 10.0, 60.0])
+    scale = (hi - lo) / (c_hi - c_lo)
+    offset = lo - scale * c_lo
+    if not np.allclose(scale * np.array([45.0, 0.0, 50.0]) + offset, mid, atol=1e-5):
+        raise ValueError("env.command_to_action is not affine; CascadeController cannot use it")
+    return scale, offset
+
+
+class CascadeController:
+    """The paper's cascade controller for ``DelFly-PositionHold-v0`` (attitude action mode).
+
+    Args:
+        env: the env it will fly, wrapped or not (or its ``unwrapped``); the tunnel speed, the
+            control period and the command-to-action conversion are read from it.
+        gains: guidance and speed-thrust gains; default the paper's column for the tunnel speed
+            (:func:`~baselines.paper_tables.paper_gains`).
+        model: the feed-forward force model; default the paper's clamped airframe interpolated
+            at the tunnel speed (:func:`~baselines.paper_tables.clamped_model`).
+        switch: the adaptation-to-correction rule.
+        heading_set_point_rad: heading held at zero lateral error (0: nose into the wind).
+        accel_filter_hz: low-pass cut-off of the differentiated velocity (the measured
+            acceleration of the P term).
+        stale_after_s: sample age beyond which the link counts as silent.
+        integrator_limit_mps2: anti-windup: bound of the speed-thrust integral terms
+            ``k_i (v_ref - v)`` (m/s^2 per axis).
+        lateral_integrator_limit_deg: anti-windup: bound of the lateral integral term's share of
+            the heading offset (deg).
+
+    Raises:
+        ValueError: an env not in attitude action mode, or an argument out of its range.
+    """
+
+    def __init__(
+        self,
+        env: Any,
+        gains: CascadeGains | None = None,
+        model: ClampedModel | None = None,
+        switch: SwitchRule | None = None,
+        heading_set_point_rad: float = 0.0,
+        accel_filter_hz: float = 2.0,
+        stale_after_s: float = 0.25,
+        integrator_limit_mps2: float = 3.0,
+        lateral_integrator_limit_deg: float = 30.0,
+    ) -> None:
+        base = getattr(env, "unwrapped", env)
+        for attr in ("config", "command_to_action", "action_mode"):
+            if not hasattr(base, attr):
+                raise ValueError(f"env must be a DelFlyPositionHoldEnv (wrapped or not); it lacks {attr!r}")
+        if base.action_mode != "attitude":
+            raise ValueError(f"env must use action_mode='attitude', got {base.action_mode!r}")
+        if not (math.isfinite(heading_set_point_rad) and abs(heading_set_point_rad) <= HEADING_LIMIT_RAD):
+            raise ValueError(f"heading_set_point_rad must be in [-pi/4, pi/4], got {heading_set_point_rad!r}")
+        for name, value, lo, hi in (
+            ("accel_filter_hz", accel_filter_hz, 0.01, 100.0),
+            ("stale_after_s", stale_after_s, 0.01, 10.0),
+            ("integrator_limit_mps2", integrator_limit_mps2, 0.0, 20.0),
+            ("lateral_integrator_limit_deg", lateral_integrator_limit_deg, 0.0, 45.0),
+        ):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+        self.wind_speed_mps = float(base.config.wind_speed_mps)
+        self.dt_s = float(base.config.control_dt_s)
+        self.gains = gains if gains is not None else paper_gains(self.wind_speed_mps)
+        self.model = model if model is not None else clamped_model(self.wind_speed_mps)
+        self.switch = switch if switch is not None else SwitchRule()
+        self.heading_set_point_rad = float(heading_set_point_rad)
+        self.accel_filter_hz = float(accel_filter_hz)
+        self.stale_after_s = float(stale_after_s)
+        self.integrator_limit_mps2 = float(integrator_limit_mps2)
+        self.lateral_integrator_limit_deg = float(lateral_integrator_limit_deg)
+        self._action_scale, self._action_offset = _affine_action_map(base)
+        self.params = self._parameter_vector()
+        self.state = initial_controller_state(1)
+        self._out = np.zeros((1, 3))
+
+    def _parameter_vector(self) -> np.ndarray:
+        g, m, sw = self.gains, self.model, self.switch
+        a_inv = PAPER_MASS_G * np.linalg.inv(m.a_matrix)
+        k_i = np.array([g.k_if, g.k_iv])  # forward, vertical
+        v_lim = np.where(k_i > 0.0, self.integrator_limit_mps2 / np.maximum(k_i, 1e-12), np.inf)
+        # the heading share k_iy int(dy) (pi/40) / V_W bounded: the bound on int(dy) in m s
+        lat = math.radians(self.lateral_integrator_limit_deg) * self.wind_speed_mps / LATERAL_HEADING_SCALE
+        values = {
+            **{k: getattr(g, k) for k in ("k_px", "k_dx", "k_py", "k_iy", "k_dy", "k_pz", "k_dz")},
+            **{k: getattr(g, k) for k in ("k_pv", "k_iv", "k_pf", "k_if", "gamma")},
+            "wind_speed_mps": self.wind_speed_mps,
+            "dt_s": self.dt_s,
+            "pitch0_deg": m.pitch0_deg,
+            "throttle0_pct": m.throttle0_pct,
+            "ainv_00": a_inv[0, 0],
+            "ainv_01": a_inv[0, 1],
+            "ainv_10": a_inv[1, 0],
+            "ainv_11": a_inv[1, 1],
+            "heading_set_point_rad": self.heading_set_point_rad,
+            "accel_filter_hz": self.accel_filter_hz,
+            "stale_after_s": self.stale_after_s,
+            "v_error_limit_fwd": v_lim[0],
+            "v_error_limit_up": v_lim[1],
+            "lateral_limit": lat / g.k_iy if g.k_iy > 0.0 else np.inf,
+            "min_adaptation_s": sw.min_adaptation_s,
+            "max_adaptation_s": sw.max_adaptation_s,
+            "still_speed_mps": sw.still_speed_mps,
+            "still_time_s": sw.still_time_s,
+            "filter_time_s": sw.filter_time_s,
+        }
+        return np.array([float(values[k]) for k in CTRL_PARAMS])
+
+    # -- state -------------------------------------------------------------------------------------
+    def reset(self, index: int | np.ndarray | None = None) -> None:
+        """Forget the flight so far (all rows, or the given rows): back to semi-adaptation."""
+        fresh = initial_controller_state(1)[0]
+        if index is None:
+            self.state[:] = fresh
+        else:
+            self.state[index] = fresh
+
+    @property
+    def correcting(self) -> np.ndarray:
+        """(n,) whether each row has left the semi-adaptation phase."""
+        return self.state[:, X_CORRECTING] > 0.5
+
+    @property
+    def switch_time_s(self) -> np.ndarray:
+        """(n,) flight time at which each row switched to the correction phase (NaN: not yet)."""
+        return self.state[:, X_SWITCH_TIME].copy()
+
+    @property
+    def last_command(self) -> np.ndarray:
+        """(n, 3) the last commands: pitch (deg), heading (deg), throttle (%)."""
+        return self.state[:, X_CMD : X_CMD + 3].copy()
+
+    @property
+    def lateral_integral(self) -> np.ndarray:
+        """(n,) the lateral integrator ``int(dy) dt`` (m s)."""
+        return self.state[:, X_LAT_INT].copy()
+
+    # -- SB3-style interface ---------------------------------------------------------------------
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """The action for an observation (18,) or a batch (n, 18); SB3's signature.
+
+        ``episode_start`` (bool per row) resets those rows first; the controller keeps its own
+        state, so ``state`` is passed through unchanged (``None`` like a feed-forward SB3 policy).
+        ``deterministic`` is accepted for compatibility: the controller has no randomness.
+        """
+        commands = self.step(observation, episode_start)
+        actions = (commands * self._action_scale + self._action_offset).astype(np.float32)
+        np.clip(actions, -1.0, 1.0, out=actions)
+        return (actions[0] if np.ndim(observation) == 1 else actions), state
+
+    def step(self, observation: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
+        """Advance by one control period: (n, 3) commands (pitch deg, heading deg, throttle %)
+        for observations (18,) or (n, 18)."""
+        obs = np.asarray(observation, dtype=np.float64)
+        obs2 = obs.reshape(1, -1) if obs.ndim == 1 else obs
+        if obs2.ndim != 2 or obs2.shape[1] != OBS_SIZE:
+            raise ValueError(f"observation must have shape (18,) or (n, 18), got {obs.shape}")
+        if not np.all(np.isfinite(obs2)):
+            raise ValueError("observation must be finite")
+        n = obs2.shape[0]
+        if n != self.state.shape[0]:
+            self.state = initial_controller_state(n)
+            self._out = np.zeros((n, 3))
+        if episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if starts.shape[0] != n:
+                raise ValueError(f"episode_start must have {n} entries, got {starts.shape[0]}")
+            if starts.any():
+                self.reset(np.flatnonzero(starts))
+        cascade_step(np.ascontiguousarray(obs2), self.state, self.params, self._out)
+        return self._out.copy()

@@ -1,0 +1,187 @@
+"""Figures of flights and evaluations (PNG, matplotlib's Agg backend; no display needed).
+
+* :func:`steady_state_figure`: the paper's steady-state figure, error from the set-point per
+  axis over time with the PIV-ready stretches drawn thick red;
+* :func:`step_response_figure`: set-point steps in x, y, z with position, attitude, throttle
+  and pitch commands;
+* :func:`throttle_creep_figure`: throttle command and battery voltage over a long flight;
+* :func:`comparison_figure`: PIV-ready share and rms per axis of several controllers, per speed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .evaluation import Evaluation, FlightRecord, paper_row
+from .metrics import PIV_THRESHOLD_M
+
+AXES = ("x_w", "y_w", "z_w")
+
+
+def _save(fig: plt.Figure, path: str | Path) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    return p
+
+
+def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
+    """(start, stop) index pairs of the runs of True."""
+    f = np.concatenate([[False], np.asarray(flags, dtype=bool), [False]])
+    d = np.diff(f.astype(int))
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
+
+
+def steady_state_figure(record: FlightRecord, path: str | Path, title: str | None = None) -> Path:
+    """Error from the set-point (mm) per axis over the scored part of a flight; PIV-ready
+    stretches (the instants from which the next 2 s stay below 25 mm rms in every axis, and
+    those 2 s) drawn thick red."""
+    m = record.measured()
+    t = record.time_s[m]
+    e = record.error_m[m] * 1e3
+    ready = record.piv_ready()[m]
+    window = int(round(2.0 / record.dt_s))
+    covered = np.zeros(len(t), dtype=bool)
+    for i in np.flatnonzero(ready):
+        covered[i : i + window] = True
+    fig, axes = plt.subplots(3, 1, figsize=(10, 6.5), sharex=True)
+    share = ready.mean() if len(ready) else 0.0
+    fig.suptitle(title or f"V_W = {record.wind_speed_mps:.1f} m/s: PIV-ready {100 * share:.0f} % of the time")
+    for k, ax in enumerate(axes):
+        ax.plot(t, e[:, k], color="0.35", lw=0.8)
+        for a, b in _runs(covered):
+            ax.plot(t[a:b], e[a:b, k], color="red", lw=2.2)
+        lim = max(60.0, float(np.nanmax(np.abs(e[:, k]))) * 1.1) if len(e) else 60.0
+        ax.set_ylim(-lim, lim)
+        ax.axhline(0.0, color="0.7", lw=0.6)
+        for s in (-1, 1):
+            ax.axhline(s * PIV_THRESHOLD_M * 1e3, color="0.6", lw=0.6, ls=":")
+        ax.set_ylabel(f"error {AXES[k]} [mm]")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].plot([], [], color="red", lw=2.2, label="PIV-ready (next 2 s rms < 25 mm in x, y, z)")
+    axes[0].legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def step_response_figure(record: FlightRecord, path: str | Path) -> Path:
+    """Position against the stepped set-point, attitude, throttle and pitch commands."""
+    t = record.time_s
+    pos = (record.error_m + record.set_point_m) * 1e3
+    sp = record.set_point_m * 1e3
+    fig, axes = plt.subplots(6, 1, figsize=(10, 11.5), sharex=True)
+    fig.suptitle(f"Set-point steps at V_W = {record.wind_speed_mps:.1f} m/s")
+    for k in range(3):
+        ax = axes[k]
+        ax.plot(t, pos[:, k], lw=1.0, label="position")
+        ax.plot(t, sp[:, k], color="k", lw=1.0, ls="--", label="set-point")
+        ax.set_ylabel(f"{AXES[k]} [mm]")
+    axes[0].legend(loc="upper right", fontsize=8)
+    att = record.attitude_deg
+    axes[3].plot(t, att[:, 1], lw=0.6, color="tab:orange", label="pitch")
+    axes[3].plot(t, record.command[:, 0], color="k", lw=0.9, label="pitch command")
+    axes[3].set_ylabel("pitch [deg]")
+    axes[3].legend(loc="upper right", fontsize=8)
+    axes[4].plot(t, att[:, 0], lw=0.8, label="roll")
+    axes[4].plot(t, att[:, 2], lw=0.8, label="yaw")
+    axes[4].plot(t, record.command[:, 1], color="k", lw=0.8, ls="--", label="heading command")
+    axes[4].set_ylabel("roll, yaw [deg]")
+    axes[4].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[5].plot(t, record.throttle_pct, lw=0.8, color="tab:red")
+    axes[5].set_ylabel("throttle cmd [%]")
+    axes[5].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def moving_average(x: np.ndarray, n: int) -> np.ndarray:
+    """Centred moving average over ``n`` samples (shorter at the ends)."""
+    x = np.asarray(x, dtype=np.float64)
+    if n <= 1 or len(x) == 0:
+        return x.copy()
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    half = n // 2
+    i = np.arange(len(x))
+    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, len(x))
+    return (c[hi] - c[lo]) / (hi - lo)
+
+
+def throttle_trend(record: FlightRecord, start_s: float) -> tuple[float, float]:
+    """Least-squares slope of the throttle command (%/min) and the battery voltage drop (V)
+    from ``start_s`` to the end of the flight."""
+    keep = record.time_s >= start_s
+    t, thr = record.time_s[keep], record.throttle_pct[keep]
+    if len(t) < 2:
+        return float("nan"), float("nan")
+    slope = float(np.polyfit(t / 60.0, thr, 1)[0])
+    v = record.battery_voltage_v[keep]
+    return slope, float(v[0] - v[-1])
+
+
+def throttle_creep_figure(record: FlightRecord, path: str | Path, start_s: float = 30.0) -> Path:
+    """Throttle command (raw and 5 s moving average) and battery voltage over the flight."""
+    t = record.time_s
+    slope, drop = throttle_trend(record, start_s)
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    ax.plot(t, record.throttle_pct, color="tab:red", lw=0.5, alpha=0.35, label="throttle command")
+    n = int(round(5.0 / record.dt_s))
+    ax.plot(t, moving_average(record.throttle_pct, n), color="tab:red", lw=1.8, label="5 s moving average")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("throttle [%]", color="tab:red")
+    ax.grid(alpha=0.3)
+    ax2 = ax.twinx()
+    ax2.plot(t, record.battery_voltage_v, color="tab:blue", lw=1.2, label="battery voltage")
+    ax2.set_ylabel("battery voltage [V]", color="tab:blue")
+    ax.set_title(
+        f"Throttle creep at V_W = {record.wind_speed_mps:.1f} m/s: {slope:+.2f} %/min after {start_s:.0f} s, "
+        f"battery -{drop:.2f} V"
+    )
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="lower right", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def comparison_figure(evaluations: Sequence[Evaluation], path: str | Path) -> Path:
+    """Bars per tunnel speed: PIV-ready share and rms per axis of each controller, with the
+    paper's values as black markers."""
+    speeds = sorted({s.wind_speed_mps for ev in evaluations for s in ev.speeds})
+    fig, axes = plt.subplots(1, 4, figsize=(15, 4.2))
+    width = 0.8 / max(len(evaluations), 1)
+    x = np.arange(len(speeds))
+    panels = [("PIV-ready [%]", None), ("rms x [mm]", 0), ("rms y [mm]", 1), ("rms z [mm]", 2)]
+    for ax, (label, axis) in zip(axes, panels, strict=True):
+        for j, ev in enumerate(evaluations):
+            by_speed = {s["wind_speed_mps"]: s for s in ev.summaries()}
+            vals = []
+            for v in speeds:
+                s = by_speed.get(v)
+                if s is None:
+                    vals.append(np.nan)
+                else:
+                    vals.append(100 * s["piv_ready_share"] if axis is None else s["rms_mm"][axis])
+            ax.bar(x - 0.4 + width * (j + 0.5), vals, width, label=ev.name)
+        paper = []
+        for v in speeds:
+            p = paper_row(v)
+            paper.append(np.nan if p is None else (100 * p["piv_ready_share"] if axis is None else p["rms_mm"][axis]))
+        ax.plot(x, paper, "k_", markersize=22, mew=2.5, label="paper (real flight)")
+        ax.set_xticks(x, [f"{v:.1f}" for v in speeds])
+        ax.set_xlabel("V_W [m/s]")
+        ax.set_title(label)
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)

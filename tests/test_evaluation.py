@@ -1,0 +1,207 @@
+"""One evaluation path for the baseline and learned policies; reports and figures."""
+
+import json
+import math
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents import PolicyLoadError, load_policy
+from agents.evaluate import main as evaluate_main
+from agents.evaluate import step_metrics
+from baselines import CascadeController
+from delfly_gym import ENV_ID
+from delfly_gym.evaluation import (
+    FlightRecord,
+    calibration_checks,
+    evaluate,
+    fly_episode,
+    format_table,
+    paper_row,
+    save_results,
+)
+from delfly_gym.metrics import score_flight
+from delfly_gym.plots import (
+    comparison_figure,
+    moving_average,
+    steady_state_figure,
+    step_response_figure,
+    throttle_creep_figure,
+    throttle_trend,
+)
+
+DT = 1.0 / 30.0
+
+
+def test_evaluation_metrics_equal_the_metrics_module_on_the_same_trajectory():
+    ev = evaluate(
+        CascadeController, wind_speeds_mps=[1.2], episodes=1, seed=5, settle_s=3.0, duration_s=7.0, progress=False
+    )
+    # fly the same seeded episode by hand and score it with the metrics module
+    env = gym.make(ENV_ID, wind_speed_mps=1.2, episode_duration_s=10.0)
+    c = CascadeController(env)
+    obs, _ = env.reset(seed=5)
+    errors, throttle = [], []
+    done = False
+    while not done:
+        a, _ = c.predict(obs)
+        obs, _, term, trunc, info = env.step(a)
+        errors.append(info["position_error_m"])
+        throttle.append(info["throttle_pct"])
+        done = term or trunc
+    n = int(round(3.0 / DT))
+    expected = score_flight(np.array(errors[n:]), np.array(throttle[n:]), DT)
+    assert ev.speeds[0].scores[0] == expected
+    rec = ev.speeds[0].records[0]
+    np.testing.assert_array_equal(rec.error_m, np.array(errors))
+    np.testing.assert_allclose(rec.throttle_pct, throttle, atol=1e-9)
+
+
+def test_parallel_and_serial_evaluations_agree():
+    kw = dict(wind_speeds_mps=[0.8, 2.0], episodes=2, settle_s=2.0, duration_s=3.0, progress=False)
+    serial = evaluate(CascadeController, workers=1, **kw)
+    parallel = evaluate(CascadeController, workers=2, **kw)
+    assert serial.summaries() == parallel.summaries()
+
+
+def test_sb3_model_and_baseline_go_through_the_same_function(tmp_path):
+    from stable_baselines3 import PPO
+
+    env = gym.make(ENV_ID)
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, n_epochs=1, seed=0, device="cpu")
+    model.learn(64)
+    model.save(tmp_path / "model.zip")
+    policy = load_policy(tmp_path / "model.zip", env)
+    obs, _ = env.reset(seed=0)
+    a, _ = policy.predict(obs)
+    assert env.action_space.contains(a)
+
+    import functools
+
+    kw = dict(wind_speeds_mps=[1.2], episodes=1, settle_s=1.0, duration_s=2.0, progress=False)
+    ev_policy = evaluate(functools.partial(load_policy, tmp_path / "model.zip"), name="ppo", **kw)
+    ev_base = evaluate(CascadeController, name="baseline", **kw)
+    assert ev_policy.summaries()[0].keys() == ev_base.summaries()[0].keys()
+    table = format_table([ev_base, ev_policy])
+    assert "ppo" in table and "baseline" in table
+
+
+def test_load_policy_errors_are_readable(tmp_path):
+    with pytest.raises(PolicyLoadError, match="no model file"):
+        load_policy(tmp_path / "missing.zip")
+    bad = tmp_path / "corrupt.zip"
+    bad.write_bytes(b"\x00garbage" * 10)
+    with pytest.raises(PolicyLoadError, match="not a Stable-Baselines3 model archive"):
+        load_policy(bad)
+    import zipfile
+
+    other = tmp_path / "other.zip"
+    with zipfile.ZipFile(other, "w") as z:
+        z.writestr("readme.txt", "not a model")
+    with pytest.raises(PolicyLoadError, match="could not load"):
+        load_policy(other)
+
+
+def test_calibration_checks_and_paper_rows():
+    p = paper_row(1.2)
+    assert p["rms_mm"] == [15, 25, 11] and p["piv_ready_share"] == 0.65
+    assert paper_row(1.0) is None
+    good = {
+        "wind_speed_mps": 1.2,
+        "rms_mm": [15 * 1.3, 25, 11 + 4.9],
+        "piv_ready_share": 0.52,
+        "attitude_mean_deg": [2.0, 51.9, -3.0],
+        "crashes": 0,
+    }
+    assert all(calibration_checks(good).values())
+    assert not calibration_checks({**good, "rms_mm": [15 * 1.4, 25, 11]})["rms"]
+    assert not calibration_checks({**good, "piv_ready_share": 0.49})["piv_ready"]
+    assert not calibration_checks({**good, "attitude_mean_deg": [0, 53.0, 0]})["pitch"]
+    high = {**good, "wind_speed_mps": 2.0, "rms_mm": [75, 45, 44]}
+    assert calibration_checks({**high, "piv_ready_share": 0.14})["piv_ready"]
+    assert not calibration_checks({**high, "piv_ready_share": 0.16})["piv_ready"]
+
+
+def test_results_files(tmp_path):
+    ev = evaluate(CascadeController, wind_speeds_mps=[2.4], episodes=2, settle_s=1.0, duration_s=3.0, progress=False)
+    jpath, cpath = save_results([ev], tmp_path)
+    data = json.loads(jpath.read_text())
+    assert data[0]["summary"][0]["wind_speed_mps"] == 2.4
+    assert len(data[0]["episodes"]["2.4"]) == 2
+    assert data[0]["paper"]["2.4"]["rms_mm"] == [65, 43, 42]
+    rows = cpath.read_text().strip().splitlines()
+    assert len(rows) == 2 and rows[1].startswith("controller,2.4,2,")
+
+
+def _synthetic_record(n=600):
+    t = np.arange(1, n + 1) * DT
+    err = np.zeros((n, 3))
+    err[: n // 2, 0] = 0.05 * np.sin(t[: n // 2])  # not ready in the first half
+    sp = np.zeros((n, 3))
+    sp[n // 2 :, 0] = 0.2
+    err[n // 2 :, 0] = -0.2 * np.exp(-(t[n // 2 :] - t[n // 2]) / 1.5)
+    cmd = np.column_stack([np.full(n, 50.0), np.zeros(n), 70 + 0.01 * t])
+    return FlightRecord(1.2, 0, DT, 30, t, err, sp, np.zeros((n, 3)), cmd, 3.9 - 0.001 * t, np.full(n, 13.0), False)
+
+
+def test_figures_are_written(tmp_path):
+    rec = _synthetic_record()
+    for f in (
+        steady_state_figure(rec, tmp_path / "ss.png"),
+        step_response_figure(rec, tmp_path / "step.png"),
+        throttle_creep_figure(rec, tmp_path / "creep.png", start_s=0.0),
+    ):
+        assert f.stat().st_size > 10_000
+    ev = evaluate(CascadeController, wind_speeds_mps=[1.2], episodes=1, settle_s=1.0, duration_s=2.0, progress=False)
+    assert comparison_figure([ev], tmp_path / "bars.png").stat().st_size > 10_000
+
+
+def test_throttle_trend_and_step_metrics_by_hand():
+    rec = _synthetic_record()
+    slope, drop = throttle_trend(rec, 0.0)
+    assert slope == pytest.approx(0.6)  # 0.01 %/s
+    assert drop == pytest.approx(0.001 * (rec.time_s[-1] - rec.time_s[0]))
+    m = step_metrics(rec, rec.time_s[300], axis=0, amplitude_m=0.2, start_m=0.0)
+    # position 0.2 (1 - exp(-t / 1.5)): 10 % -> 90 % takes 1.5 ln 9
+    assert m["rise_time_s"] == pytest.approx(1.5 * math.log(9.0), abs=2 * DT)
+    assert m["overshoot_pct"] == pytest.approx(0.0)
+    np.testing.assert_allclose(moving_average(np.arange(5.0), 3), [0.5, 1, 2, 3, 3.5])
+
+
+def test_fly_episode_applies_the_set_point_schedule():
+    env = gym.make(ENV_ID, wind_speed_mps=1.2, episode_duration_s=3.0)
+    rec = fly_episode(env, CascadeController(env), seed=0, settle_s=0.0, set_point_schedule=[(1.0, (0.1, 0, 0))])
+    before = rec.time_s <= 1.0
+    assert np.all(rec.set_point_m[before] == 0.0)
+    assert np.all(rec.set_point_m[~before] == [0.1, 0, 0])
+
+
+def _short_run(out_dir, speed, *extra):
+    """Arguments of a one-episode, few-second evaluation run."""
+    args = ["--speeds", speed, "--episodes", "1", "--settle", "1", "--duration", "2", "--workers", "1"]
+    return [*args, "--no-progress", "--out", str(out_dir), *extra]
+
+
+def test_command_line_writes_the_table_and_files(tmp_path, capsys):
+    rc = evaluate_main(_short_run(tmp_path, "1.2", "--no-extra"))
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "| paper cascade | 1.2 |" in out and "15 / 25 / 11" in out
+    assert (tmp_path / "evaluation.json").exists() and (tmp_path / "comparison.png").exists()
+    assert evaluate_main(["-c", str(tmp_path / "nope.zip"), "--no-progress"]) == 2
+    assert "no model file" in capsys.readouterr().err
+
+
+def test_command_line_step_response_and_throttle_creep(tmp_path, capsys):
+    rc = evaluate_main(_short_run(tmp_path, "2.0"))
+    assert rc == 0
+    out = capsys.readouterr().out
+    # the paper's controller at 1.2 m/s: 3-6 s rise times, throttle creeping up as the battery sags
+    rise = [float(x) for x in re.findall(r"rise ([0-9.]+) s", out)]
+    assert len(rise) == 3 and all(1.5 < r < 7.0 for r in rise), out
+    slope = float(re.search(r"throttle ([+-][0-9.]+) %/min", out).group(1))
+    assert slope > 0.2, out
+    for name in ("step_response_paper_cascade.png", "throttle_creep_paper_cascade.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
