@@ -14,6 +14,7 @@ if ENV_ID not in registry:
     register(
         id=ENV_ID,
         entry_point="delfly_gym.envs.position_hold:DelFlyPositionHoldEnv",
+        vector_entry_point="delfly_gym.envs.vector_position_hold:DelFlyPositionHoldVectorEnv",
         max_episode_steps=None,
         disable_env_checker=False,
     )

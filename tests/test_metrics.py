@@ -56,9 +56,9 @@ def test_short_trajectory_has_no_full_window():
 
 
 def test_the_env_reward_uses_the_same_causal_criterion():
-    from delfly_gym.envs.position_hold import _rms_below
+    from delfly_gym.envs.kernels import rms_below
 
     rng = np.random.default_rng(0)
     for scale in (0.01, 0.02, 0.025, 0.03):
         e = scale * rng.standard_normal((60, 3))
-        assert _rms_below(e, 0.025) == causal_piv_ready(e)
+        assert rms_below(e, 0.025) == causal_piv_ready(e)

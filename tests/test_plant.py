@@ -76,3 +76,11 @@ def test_disturbance_switches_are_effective():
         sim.step(rng)
     assert sim.state[0, S_FLAP_HZ] == pytest.approx(f0, abs=1e-12)
     assert sim.state[0, S_SOC] == soc0  # battery off
+
+
+def test_open_circuit_voltage_equals_numpy_interp_bit_for_bit():
+    from delfly_gym.plant.battery import OCV_SOC, OCV_VOLT, open_circuit_voltage
+
+    socs = np.concatenate([np.linspace(-0.1, 1.1, 20001), OCV_SOC, np.random.default_rng(0).uniform(0, 1, 10000)])
+    ours = np.array([open_circuit_voltage(s) for s in socs])
+    np.testing.assert_array_equal(ours, np.interp(np.clip(socs, 0.0, 1.0), OCV_SOC, OCV_VOLT))

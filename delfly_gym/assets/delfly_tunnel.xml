@@ -8,7 +8,9 @@
 <mujoco model="delfly_tunnel">
   <compiler angle="degree"/>
   <option timestep="0.00208333333" integrator="Euler">
-    <flag contact="disable"/>
+    <!-- free bodies only, driven by applied wrenches: skip every pipeline stage that has nothing to do -->
+    <flag contact="disable" constraint="disable" actuation="disable" warmstart="disable" filterparent="disable"
+          midphase="disable" spring="disable" damper="disable" sensor="disable" eulerdamp="disable"/>
   </option>
   <visual>
     <global offwidth="640" offheight="480"/>

@@ -8,12 +8,23 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from numba import njit
 
 from ..metrics import PIV_THRESHOLD_M, PIV_WINDOW_S
-from ..plant.dynamics import Q_FINITE, Q_ROLL, Q_VX, Q_X, S_EST, S_FLAP_HZ, S_GYRO, S_TIME, S_VOLT
-from ..plant.sensors import K_T, K_VX, K_X
+from ..plant.dynamics import Q_ROLL, Q_VX, Q_X, S_FLAP_HZ, S_TIME, S_VOLT
 from ..plant.simulator import PlantConfig, TunnelSimulator
+from .kernels import (
+    F_BATTERY_EMPTY,
+    F_CRASHED,
+    F_NUMERICAL,
+    F_OUT_OF_BOUNDS,
+    OBS_HIGH,
+    OBS_LOW,
+    T_ALIVE,
+    T_PIV,
+    T_POSITION,
+    T_THROTTLE,
+    TaskBatch,
+)
 
 PITCH_CENTER_DEG = 45.0
 PITCH_HALF_RANGE_DEG = 45.0
@@ -21,8 +32,6 @@ HEADING_HALF_RANGE_DEG = 45.0
 THROTTLE_CENTER_PCT = 50.0
 THROTTLE_HALF_RANGE_PCT = 50.0
 DEFAULT_REWARD_WEIGHTS = {"piv": 1.0, "alive": 0.5, "position": 1.0, "throttle": 0.1}
-POSITION_SCALE_M = 0.1
-THROTTLE_STEP_SCALE = 0.1
 OBS_NAMES = (
     "tracked_error_x_m",
     "tracked_error_y_m",
@@ -43,51 +52,27 @@ OBS_NAMES = (
     "previous_action_2",
     "tunnel_speed_mps",
 )
-_OBS_LOW = np.array(
-    [-5, -5, -5, 0, -20, -20, -20, -math.pi, -math.pi, -math.pi, -50, -50, -50, 0, -1, -1, -1, 0], dtype=np.float32
-)
-_OBS_HIGH = np.array([5, 5, 5, 30, 20, 20, 20, math.pi, math.pi, math.pi, 50, 50, 50, 5, 1, 1, 1, 6], dtype=np.float32)
+_ROW0 = np.zeros(1, dtype=np.int64)
 
 
-@njit(cache=True)
-def _build_observation(
-    link: np.ndarray,
-    state: np.ndarray,
-    set_point: np.ndarray,
-    prev_action: np.ndarray,
-    voltage_v: float,
-    wind_speed_mps: float,
-    out: np.ndarray,
-) -> None:
-    """The autopilot's view (see the class docstring's table), clipped to the space's bounds."""
-    for i in range(3):
-        out[i] = link[K_X + i] - set_point[i]
-        out[4 + i] = link[K_VX + i]
-        a = state[S_EST + i]
-        out[7 + i] = (a + math.pi) % (2.0 * math.pi) - math.pi
-        out[10 + i] = state[S_GYRO + i]
-        out[14 + i] = prev_action[i]
-    out[3] = state[S_TIME] - link[K_T]
-    out[13] = voltage_v
-    out[17] = wind_speed_mps
-    for i in range(18):
-        v = out[i]
-        if not math.isfinite(v):
-            v = 0.0
-        out[i] = min(max(v, _OBS_LOW[i]), _OBS_HIGH[i])
-
-
-@njit(cache=True)
-def _rms_below(errors: np.ndarray, threshold: float) -> bool:
-    """Same as :func:`~delfly_gym.metrics.causal_piv_ready`, compiled for the step loop."""
-    n = errors.shape[0]
-    for axis in range(3):
-        acc = 0.0
-        for i in range(n):
-            acc += errors[i, axis] * errors[i, axis]
-        if not math.sqrt(acc / n) < threshold:
-            return False
-    return True
+def make_task_batch(
+    n: int, config: PlantConfig, box_m: np.ndarray, weights: dict[str, float], episode_duration_s: float
+) -> TaskBatch:
+    """The task arrays for ``n`` episodes of this env's configuration."""
+    window = max(1, int(round(PIV_WINDOW_S * config.control_rate_hz)))
+    w = np.array([weights["piv"], weights["alive"], weights["position"], weights["throttle"]])
+    scalars = np.array(
+        [
+            PIV_THRESHOLD_M,
+            config.battery_params.critical_voltage_v,
+            1.0 if config.battery else 0.0,
+            config.fixed_voltage_v,
+            config.wind_speed_mps,
+            config.control_dt_s,
+            episode_duration_s,
+        ]
+    )
+    return TaskBatch(n, window, box_m, w, scalars)
 
 
 class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -214,7 +199,6 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         self.episode_duration_s = float(episode_duration_s)
         self.initial_offset_m = float(initial_offset_m)
         self.safety_box_m = box
-        self._box = tuple(float(v) for v in box)
         self.reward_weights = weights
         self.render_mode = render_mode
         self.render_width = int(render_width)
@@ -222,18 +206,23 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": self.config.control_rate_hz}
 
         self.sim = TunnelSimulator(self.config, num_vehicles=1)
-        self._critical_v = self.config.battery_params.critical_voltage_v
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
-        self.observation_space = spaces.Box(_OBS_LOW, _OBS_HIGH, dtype=np.float32)
-        self.set_point_m = np.zeros(3)
-        self._window = max(1, int(round(PIV_WINDOW_S * self.config.control_rate_hz)))
-        self._errors = np.zeros((self._window, 3))
-        self._n_steps = 0
-        self._prev_action = np.zeros(3, dtype=np.float32)
-        self._last_obs = np.zeros(18, dtype=np.float32)
-        self._throttle_pct = 0.0
+        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self.task = make_task_batch(1, self.config, box, weights, self.episode_duration_s)
         self._renderer = None
         self._viewer = None
+
+    @property
+    def set_point_m(self) -> np.ndarray:
+        """The set-point (tunnel frame, m); assigning it takes effect from the next step."""
+        return self.task.set_point[0]
+
+    @set_point_m.setter
+    def set_point_m(self, value: np.ndarray) -> None:
+        sp = np.asarray(value, dtype=np.float64)
+        if sp.shape != (3,) or not np.all(np.isfinite(sp)):
+            raise ValueError(f"set_point_m must be three finite numbers, got {value!r}")
+        self.task.set_point[0] = sp
 
     # -- unit conversions ------------------------------------------------------------------------
     def command_to_action(self, **command: float) -> np.ndarray:
@@ -255,7 +244,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
             a0 = command["elevator_deg"] / lim
             a1 = command["rudder_deg"] / lim
         a2 = (command["throttle_pct"] - THROTTLE_CENTER_PCT) / THROTTLE_HALF_RANGE_PCT
-        return np.clip(np.array([a0, a1, a2], dtype=np.float32), -1.0, 1.0)
+        return np.array([min(max(a, -1.0), 1.0) for a in (a0, a1, a2)], dtype=np.float32)
 
     def action_to_command(self, action: np.ndarray) -> dict[str, float]:
         """The physical command (deg, %) an action stands for; the inverse of
@@ -293,9 +282,9 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         sp = np.asarray(position_m, dtype=np.float64)
         if sp.shape != (3,) or not np.all(np.isfinite(sp)):
             raise ValueError(f"position_m must be three finite numbers, got {position_m!r}")
-        self.set_point_m = sp.copy()
-        self._last_obs = self._observation()
-        return self._last_obs.copy()
+        self.set_point_m = sp
+        self.task.observe(self.sim.state, self.sim.link, _ROW0)
+        return self.task.obs[0].copy()
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(
@@ -307,35 +296,36 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
             sp = np.asarray(options["set_point_m"], dtype=np.float64)
             if sp.shape != (3,) or not np.all(np.isfinite(sp)):
                 raise ValueError("options['set_point_m'] must be three finite numbers")
-            self.set_point_m = sp.copy()
+            self.set_point_m = sp
         self.sim.reset_vehicle(
             0,
             self.np_random,
             position_offset_m=self.initial_offset_m,
             exact_trim=bool(options.get("exact_trim", False)),
         )
-        self._errors[:] = 0.0
-        self._n_steps = 0
-        self._prev_action = self.trim_action()
-        self._throttle_pct = self.action_to_command(self._prev_action)["throttle_pct"]
-        obs = self._observation()
-        self._last_obs = obs
-        info = self._info(
-            self.sim.summary()[0], terms={"piv": 0.0, "alive": 0.0, "position": 0.0, "throttle": 0.0}, flags={}
-        )
+        prev = self.trim_action()
+        self.task.begin_episode(0, prev, THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * float(prev[2]))
+        self.task.observe(self.sim.state, self.sim.link, _ROW0)
+        obs = self.task.obs[0].copy()
+        info = self._info()
         if self.render_mode == "human":
             self.render()
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (3,):
-            raise ValueError(f"action must have 3 elements, got shape {np.shape(action)}")
-        a0, a1, a2 = a.tolist()
+        if type(action) is np.ndarray and action.shape == (3,):
+            a = action
+        else:
+            a = np.asarray(action, dtype=np.float64).reshape(-1)
+            if a.shape != (3,):
+                raise ValueError(f"action must have 3 elements, got shape {np.shape(action)}")
+        a0, a1, a2 = (float(v) for v in a.tolist())
         if not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)):
             raise ValueError(f"action must be finite, got {a}")
         a0, a1, a2 = min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0), min(max(a2, -1.0), 1.0)
-        a = (a0, a1, a2)
+        task = self.task
+        act = task.actions[0]
+        act[0], act[1], act[2] = a0, a1, a2
         throttle = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * a2
         if self.action_mode == "attitude":
             self.sim.set_commands(
@@ -347,80 +337,40 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         else:
             self.sim.set_commands(0, 0.0, 0.0, throttle, elevator=a0, rudder=a1, actuator_mode=True)
         self.sim.step(self.np_random)
-        self._n_steps += 1
-        self._throttle_pct = throttle
-
-        q = self.sim.summary()[0]
-        finite = q[Q_FINITE] == 1.0
-        flags = {"out_of_bounds": False, "crashed": False, "battery_empty": False, "numerical_error": not finite}
-        if finite:
-            x, y, z, vx, vy, vz, roll, pitch = q[Q_X : Q_X + 8].tolist()
-            sp, box = self.set_point_m, self._box
-            ex, ey, ez = x - sp[0], y - sp[1], z - sp[2]
-            flags["out_of_bounds"] = abs(ex) > box[0] or abs(ey) > box[1] or abs(ez) > box[2]
-            flags["crashed"] = (
-                abs(roll) > math.pi / 2
-                or not (-math.pi / 6 < pitch < 2 * math.pi / 3)
-                or max(abs(vx), abs(vy), abs(vz)) > 20.0
-            )
-            flags["battery_empty"] = self.config.battery and self.sim.state[0, S_VOLT] < self._critical_v
-        else:
-            ex = ey = ez = 0.0
-        row = self._errors[(self._n_steps - 1) % self._window]
-        row[0], row[1], row[2] = ex, ey, ez
-        terminated = flags["out_of_bounds"] or flags["crashed"] or flags["battery_empty"] or flags["numerical_error"]
-
-        w = self.reward_weights
-        piv = finite and self._n_steps >= self._window and _rms_below(self._errors, PIV_THRESHOLD_M)
-        d_thr = a2 - float(self._prev_action[2])
-        e2 = ex * ex + ey * ey + ez * ez
-        terms = {
-            "piv": w["piv"] * float(piv),
-            "alive": w["alive"],
-            "position": -w["position"] * min(e2 / POSITION_SCALE_M**2, 1.0),
-            "throttle": -w["throttle"] * min((d_thr / THROTTLE_STEP_SCALE) ** 2, 1.0),
-        }
-        reward = terms["piv"] + terms["alive"] + terms["position"] + terms["throttle"]
-        self._prev_action = np.array(a, dtype=np.float32)
-        obs = self._observation() if finite else self._last_obs
-        self._last_obs = obs
-        truncated = (not terminated) and self._n_steps * self.config.control_dt_s >= self.episode_duration_s - 1e-9
-        info = self._info(q, terms=terms, flags=flags, piv_ready=piv)
+        task.throttle_pct[0] = throttle
+        task.step(self.sim.summary(), self.sim.state, self.sim.link)
+        info = self._info()
         if self.render_mode == "human":
             self.render()
-        return obs, float(reward), terminated, truncated, info
+        return task.obs[0].copy(), task.reward[0].item(), task.terminated[0].item(), task.truncated[0].item(), info
 
-    # -- observation and info --------------------------------------------------------------------
-    def _observation(self) -> np.ndarray:
-        s = self.sim.state[0]
-        volt = s[S_VOLT] if self.config.battery else self.config.fixed_voltage_v
-        out = np.empty(18, dtype=np.float32)
-        _build_observation(
-            self.sim.link[0], s, self.set_point_m, self._prev_action, volt, self.config.wind_speed_mps, out
-        )
-        return out
-
-    def _info(
-        self, q: np.ndarray, terms: dict[str, float], flags: dict[str, bool], piv_ready: bool = False
-    ) -> dict[str, Any]:
-        s = self.sim.state[0]
-        info: dict[str, Any] = {
-            "position_error_m": q[Q_X : Q_X + 3] - self.set_point_m,
+    # -- info --------------------------------------------------------------------------------------
+    def _info(self) -> dict[str, Any]:
+        task = self.task
+        q = self.sim.summary()[0]
+        s = self.sim.state[0].tolist()
+        t = task.terms[0].tolist()
+        f = task.flags[0].tolist()
+        return {
+            "position_error_m": q[Q_X : Q_X + 3] - task.set_point[0],
             "velocity_mps": q[Q_VX : Q_VX + 3].copy(),
             "attitude_deg": q[Q_ROLL : Q_ROLL + 3] * (180.0 / math.pi),
-            "throttle_pct": float(self._throttle_pct),
-            "flap_frequency_hz": float(s[S_FLAP_HZ]),
-            "battery_voltage_v": float(s[S_VOLT] if self.config.battery else self.config.fixed_voltage_v),
-            "sim_time_s": float(s[S_TIME]),
-            "piv_ready": bool(piv_ready),
-            "reward_terms": terms,
-            "out_of_bounds": False,
-            "crashed": False,
-            "battery_empty": False,
-            "numerical_error": False,
+            "throttle_pct": task.throttle_pct[0].item(),
+            "flap_frequency_hz": s[S_FLAP_HZ],
+            "battery_voltage_v": s[S_VOLT] if self.config.battery else self.config.fixed_voltage_v,
+            "sim_time_s": s[S_TIME],
+            "piv_ready": task.piv[0].item(),
+            "reward_terms": {
+                "piv": t[T_PIV],
+                "alive": t[T_ALIVE],
+                "position": t[T_POSITION],
+                "throttle": t[T_THROTTLE],
+            },
+            "out_of_bounds": f[F_OUT_OF_BOUNDS],
+            "crashed": f[F_CRASHED],
+            "battery_empty": f[F_BATTERY_EMPTY],
+            "numerical_error": f[F_NUMERICAL],
         }
-        info.update(flags)
-        return info
 
     # -- rendering -------------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

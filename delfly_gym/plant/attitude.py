@@ -166,5 +166,5 @@ def initial_attitude_state(
     s[A_TH] = pitch_rad
     s[A_PS] = heading_rad
     if g.k_i_theta > 0.0:
-        s[A_INT_TH] = float(np.clip(elevator_trim_cmd / g.k_i_theta, -g.integrator_limit, g.integrator_limit))
+        s[A_INT_TH] = min(max(elevator_trim_cmd / g.k_i_theta, -g.integrator_limit), g.integrator_limit)
     return s

@@ -53,9 +53,19 @@ class BatteryParams:
 
 @njit(cache=True)
 def open_circuit_voltage(soc: float) -> float:
-    """OCV (V) at state of charge ``soc`` in [0, 1] (clamped), piecewise linear."""
+    """OCV (V) at state of charge ``soc`` in [0, 1] (clamped), piecewise linear (the same
+    arithmetic as ``np.interp``, without its allocation: tested equal bit for bit)."""
     s = min(max(soc, 0.0), 1.0)
-    return np.interp(s, OCV_SOC, OCV_VOLT)
+    n = OCV_SOC.shape[0]
+    if s <= OCV_SOC[0]:
+        return OCV_VOLT[0]
+    if s >= OCV_SOC[n - 1]:
+        return OCV_VOLT[n - 1]
+    j = 0
+    while OCV_SOC[j + 1] <= s:
+        j += 1
+    slope = (OCV_VOLT[j + 1] - OCV_VOLT[j]) / (OCV_SOC[j + 1] - OCV_SOC[j])
+    return slope * (s - OCV_SOC[j]) + OCV_VOLT[j]
 
 
 @njit(cache=True)

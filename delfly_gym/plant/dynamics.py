@@ -176,6 +176,9 @@ def _load_mj_step():
 
 
 _MJ_STEP = _load_mj_step()
+W_BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
+W_BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
+W_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 HAVE_COMPILED_STEP = _MJ_STEP is not None and hasattr(mujoco.MjModel, "_address")
 
 
@@ -288,20 +291,6 @@ def substep_forces(
         s[S_TIME] = t + dt
 
 
-if HAVE_COMPILED_STEP:
-    _mj_step_c = _MJ_STEP
-
-    @njit(cache=False)  # a ctypes function pointer cannot be cached
-    def _advance_compiled(
-        model_addr, data_addr, qpos, qvel, xfrc, state, cmd, pp, ap, gains, turb, noise, ring, link, dt
-    ):
-        for k in range(noise.shape[1]):
-            substep_forces(qpos, qvel, xfrc, state, cmd, pp, ap, gains, turb, noise[:, k], ring, link, dt)
-            _mj_step_c(model_addr, data_addr)
-else:  # pragma: no cover - exercised only where MuJoCo's library cannot be loaded
-    _advance_compiled = None
-
-
 @njit(cache=True)
 def uplink(
     state: np.ndarray,
@@ -317,38 +306,142 @@ def uplink(
         link_update(link[b], ring[b], pending[b], state[b, S_TIME], lp[b], noise[b], pp[b, P_MARKER_SCALE])
 
 
-def advance(
+@njit(cache=True)
+def park_blown(qpos: np.ndarray, qvel: np.ndarray, xfrc: np.ndarray, blown: np.ndarray) -> None:
+    """Per-vehicle blow-up guard before each ``mj_step``: a vehicle whose free joint or applied
+    wrench is not finite (or absurdly large) is flagged in ``blown`` and parked at rest, so that
+    MuJoCo, which resets the *whole* MjData on a bad value, never sees it; the other vehicles of
+    the batch fly on."""
+    for b in range(qpos.shape[0]):
+        if blown[b] == 0.0:
+            ok = True
+            for i in range(7):
+                if not (abs(qpos[b, i]) < 1e6):
+                    ok = False
+            for i in range(6):
+                if not (abs(qvel[b, i]) < 1e6 and abs(xfrc[b, i]) < 1e6):
+                    ok = False
+            if ok:
+                continue
+            blown[b] = 1.0
+        qpos[b, 0] = qpos[b, 1] = qpos[b, 2] = 0.0
+        qpos[b, 3], qpos[b, 4], qpos[b, 5], qpos[b, 6] = 1.0, 0.0, 0.0, 0.0
+        for i in range(6):
+            qvel[b, i] = 0.0
+            xfrc[b, i] = 0.0
+
+
+@njit(cache=True)
+def fill_link_noise(normals: np.ndarray, uniforms: np.ndarray, offset: int, out: np.ndarray) -> None:
+    """Per-send link noise (B, sends, 8): five normals from ``normals[:, offset:]``, three
+    uniforms from ``uniforms``."""
+    for b in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            for i in range(5):
+                out[b, j, i] = normals[b, offset + 5 * j + i]
+            for i in range(3):
+                out[b, j, 5 + i] = uniforms[b, 3 * j + i]
+
+
+def _control_period_body(mj_step_fn):
+    """The fused control period, with ``mj_step_fn(model_addr, data_addr)`` as the integrator."""
+
+    def body(
+        model_addr,
+        data_addr,
+        qpos,
+        qvel,
+        xfrc,
+        state,
+        cmd,
+        pp,
+        ap,
+        gains,
+        turb,
+        normals,
+        uniforms,
+        ring,
+        link,
+        pending,
+        lp,
+        link_noise,
+        blown,
+        summary,
+        warnings,
+        n_sub,
+        dt,
+        control_dt,
+    ):
+        n_sub_noise = n_sub * N_SUB_NOISE
+        slow_processes(state, pp, normals[:, n_sub_noise : n_sub_noise + N_SLOW_NOISE], control_dt)
+        bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
+        for k in range(n_sub):
+            substep_forces(
+                qpos, qvel, xfrc, state, cmd, pp, ap, gains, turb, normals[:, k * N_SUB_NOISE :], ring, link, dt
+            )
+            park_blown(qpos, qvel, xfrc, blown)
+            mj_step_fn(model_addr, data_addr)
+        fill_link_noise(normals, uniforms, n_sub_noise + N_SLOW_NOISE, link_noise)
+        uplink(state, ring, link, pending, lp, link_noise, pp)
+        summarize(qpos, qvel, state, summary)
+        whole_batch_bad = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC] != bad_before
+        for b in range(state.shape[0]):
+            if blown[b] != 0.0 or whole_batch_bad:
+                blown[b] = 1.0
+                summary[b, Q_FINITE] = 0.0
+        return whole_batch_bad
+
+    return body
+
+
+if HAVE_COMPILED_STEP:
+    _mj_step_c = _MJ_STEP
+
+    @njit(cache=False)  # a ctypes function pointer cannot be cached
+    def _mj_step_compiled(model_addr, data_addr):
+        _mj_step_c(model_addr, data_addr)
+
+    # a ctypes function pointer cannot be cached: compiled once per process (~1 s)
+    _control_period_compiled = njit(cache=False)(_control_period_body(_mj_step_compiled))
+else:  # pragma: no cover - exercised only where MuJoCo's library cannot be loaded
+    _control_period_compiled = None
+
+
+def control_period(
     model: mujoco.MjModel,
     data: mujoco.MjData,
-    views: tuple[np.ndarray, np.ndarray, np.ndarray],
-    state: np.ndarray,
-    cmd: np.ndarray,
-    pp: np.ndarray,
-    ap: np.ndarray,
-    gains: np.ndarray,
-    turb: np.ndarray,
-    noise: np.ndarray,
-    ring: np.ndarray,
-    link: np.ndarray,
+    arrays: tuple[np.ndarray, ...],
+    n_sub: int,
     dt: float,
+    control_dt: float,
     compiled: bool = True,
-) -> None:
-    """Advance every vehicle by ``noise.shape[1]`` substeps.
+    addresses: tuple | None = None,
+) -> bool:
+    """Advance every vehicle by one control period: slow processes, ``n_sub`` substeps of every
+    component plus ``mj_step``, the tracking uplink, then the true-state summary (B, 13).
 
-    ``views`` are (B, 7), (B, 6), (B, 6) views of ``qpos``, ``qvel`` and the vehicles' rows of
-    ``xfrc_applied``. With ``compiled`` (and MuJoCo's library loadable) the whole loop, ``mj_step``
-    included, runs in compiled code; otherwise Python calls ``mujoco.mj_step`` between the same
-    compiled force evaluations. Both give the same numbers.
+    ``arrays`` = (qpos, qvel, xfrc views; state, cmd, plant, aero, gains, turbulence
+    coefficients; normals, uniforms; ring, link, pending, link parameters, link-noise scratch;
+    blown flags; summary). ``normals`` (B, n) holds each vehicle's standard normals (its
+    substeps' ``N_SUB_NOISE`` each, then ``N_SLOW_NOISE``, then five per possible uplink send)
+    and ``uniforms`` (B, 3 x sends) its uniforms, so that every vehicle's randomness can come
+    from its own generator. ``blown`` (B,) flags vehicles parked after a blow-up.
+
+    With ``compiled`` (and MuJoCo's library loadable) the whole period, ``mj_step`` included,
+    is one compiled call (``addresses``: the model and data addresses and the live warning
+    counters, if already at hand); otherwise Python calls ``mujoco.mj_step`` between the same
+    compiled pieces. Both give the same numbers. Returns whether MuJoCo itself flagged bad
+    values (then the whole batch is marked blown).
     """
-    qpos, qvel, xfrc = views
     if compiled and HAVE_COMPILED_STEP:
-        _advance_compiled(
-            model._address, data._address, qpos, qvel, xfrc, state, cmd, pp, ap, gains, turb, noise, ring, link, dt
-        )
-        return
-    for k in range(noise.shape[1]):
-        substep_forces(qpos, qvel, xfrc, state, cmd, pp, ap, gains, turb, noise[:, k], ring, link, dt)
+        m_addr, d_addr, warnings = addresses or (model._address, data._address, data.warning.number)
+        return bool(_control_period_compiled(m_addr, d_addr, *arrays, warnings, n_sub, dt, control_dt))
+
+    def step_fn(_model_addr: object, _data_addr: object) -> None:
         mujoco.mj_step(model, data)
+
+    body = _control_period_body(step_fn)
+    return bool(body(None, None, *arrays, data.warning.number, n_sub, dt, control_dt))
 
 
 # ---- true state of every vehicle, in one call ----------------------------------------------------

@@ -6,11 +6,13 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from .actuators import AirframeParams, ServoParams
 from .aero import (
@@ -21,7 +23,7 @@ from .aero import (
 )
 from .attitude import N_GAINS, AttitudeGains, initial_attitude_state
 from .battery import BatteryParams, battery_current, open_circuit_voltage
-from .drive import DriveParams, throttle_for_frequency
+from .drive import DriveParams
 from .dynamics import (
     C_ELEV,
     C_HEADING,
@@ -29,12 +31,14 @@ from .dynamics import (
     C_PITCH,
     C_RUDDER,
     C_THROTTLE,
+    HAVE_COMPILED_STEP,
     N_CMD,
     N_PLANT,
     N_SLOW_NOISE,
     N_STATE,
     N_SUB_NOISE,
     N_SUMMARY,
+    Q_FINITE,
     S_AHRS_ERR,
     S_ATT,
     S_CURRENT,
@@ -52,10 +56,8 @@ from .dynamics import (
     S_V1,
     S_VOLT,
     P,
-    advance,
-    slow_processes,
+    control_period,
     summarize,
-    uplink,
 )
 from .rotations import euler_to_quat
 from .sensors import (
@@ -74,8 +76,20 @@ from .sensors import (
     LinkParams,
 )
 from .trim import Trim, solve_trim
-from .turbulence import N_TURB_COEF, discretise_dryden, stationary_turbulence_state, tunnel_turbulence_intensity
+from .turbulence import (
+    N_TURB_COEF,
+    N_TURB_STATE,
+    discretise_dryden,
+    stationary_turbulence_state,
+    tunnel_turbulence_intensity,
+)
 
+_P_DRIVE_GAIN = P["drive_gain_hz_per_pct_v"]
+_NO_ROWS = np.zeros(0, dtype=np.int64)
+_P_DRIFT_STD = P["drift_std"]
+_P_AHRS_ATT_STD = P["ahrs_attitude_std_rad"]
+_P_AHRS_HDG_STD = P["ahrs_heading_std_rad"]
+_P_GYRO_BIAS_STD = P["gyro_bias_std_rad_s"]
 MIN_WIND_SPEED_MPS = 0.4
 MAX_WIND_SPEED_MPS = 5.0
 MIN_SAMPLES_PER_FLAP = 16
@@ -86,11 +100,6 @@ _RANDOMISED_AERO = tuple(
     if n.startswith(("thrust_f2", "normal_", "axial", "side", "pitch_", "yaw_rudder", "yaw_fin", "roll_dihedral"))
     and n not in ("normal_speed_exponent", "normal_aoa_saturation", "pitch_offset_nm")
 )
-
-
-_BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
-_BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
-_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 def _check_range(name: str, value: float, lo: float, hi: float) -> None:
@@ -212,6 +221,54 @@ def build_mjcf(num_vehicles: int) -> str:
     return text[: m.start(1)] + "".join(copies) + text[m.end(1) :]
 
 
+@njit(cache=True)
+def _write_reset(qpos, qvel, xfrc, s, cmd, link, ring, pending, pp, pos, vel, att, turb, n, v):
+    """Write one vehicle's reset state (tunnel-frame ``pos``, ``vel``, ``att``; drawn
+    turbulence state and normals ``n`` for drift, AHRS errors and gyro biases; ``v`` the
+    scalars: flap Hz, flap phase, elevator, charge, voltage, avionics W, drive W/Hz^3, trim
+    pitch, trim throttle, next uplink send, last sample time)."""
+    qpos[0], qpos[1], qpos[2] = pos[0], -pos[1], -pos[2]
+    qw, qx, qy, qz = euler_to_quat(att[0], att[1], att[2])
+    # MuJoCo orientation = half turn about x times the tunnel-frame orientation
+    qpos[3], qpos[4], qpos[5], qpos[6] = -qx, qw, -qz, qy
+    qvel[0], qvel[1], qvel[2] = vel[0], -vel[1], -vel[2]
+    for i in range(3):
+        qvel[3 + i] = 0.0
+    for i in range(6):
+        xfrc[i] = 0.0
+    s[:] = 0.0
+    s[S_FLAP_HZ] = v[0]
+    s[S_FLAP_PHASE] = v[1]
+    s[S_ELEV] = v[2]
+    s[S_SOC] = v[3]
+    s[S_VOLT] = v[4]
+    s[S_CURRENT] = battery_current(v[0], v[4], v[5], v[6])
+    s[S_V1] = 0.0
+    for i in range(N_TURB_STATE):
+        s[S_TURB + i] = turb[i]
+    s[S_DRIFT] = pp[_P_DRIFT_STD] * n[0]
+    s[S_AHRS_ERR] = pp[_P_AHRS_ATT_STD] * n[1]
+    s[S_AHRS_ERR + 1] = pp[_P_AHRS_ATT_STD] * n[2]
+    s[S_AHRS_ERR + 2] = pp[_P_AHRS_HDG_STD] * n[3]
+    for i in range(3):
+        s[S_GYRO_BIAS + i] = pp[_P_GYRO_BIAS_STD] * n[4 + i]
+    for i in range(3):
+        s[S_EST + i] = att[i] + s[S_AHRS_ERR + i]
+        s[S_GYRO + i] = s[S_GYRO_BIAS + i]
+    cmd[:] = 0.0
+    cmd[C_PITCH] = v[7]
+    cmd[C_THROTTLE] = v[8]
+    link[:] = 0.0
+    link[K_NEXT_SEND] = v[9]
+    link[K_OUTAGE_UNTIL] = -1.0
+    link[K_NEXT_CAPTURE] = 0.0
+    link[K_T] = v[10]
+    link[K_X], link[K_X + 1], link[K_X + 2] = pos[0], pos[1], pos[2]
+    link[K_RECEIVED] = 1.0
+    ring[:] = 0.0
+    pending[:] = np.inf
+
+
 @dataclass
 class VehicleInit:
     """The initial condition of one vehicle at reset (tunnel frame, SI)."""
@@ -249,7 +306,8 @@ class TunnelSimulator:
         self.base_aero = self._aero_vector(config.airframe)
         self.plant = np.tile(self.base_plant, (b, 1))
         self.aero = np.tile(self.base_aero, (b, 1))
-        self.gains = np.tile(config.gains().to_array(), (b, 1))
+        self._attitude_gains = config.gains()
+        self.gains = np.tile(self._attitude_gains.to_array(), (b, 1))
         assert self.gains.shape[1] == N_GAINS
         v_w = config.wind_speed_mps
         self._dryden = discretise_dryden(
@@ -272,23 +330,54 @@ class TunnelSimulator:
         self.link = np.zeros((b, N_LINK_STATE))
         self.pending = np.full((b, PENDING_SIZE, 5), np.inf)
         self.max_sends = int(math.ceil(lp.uplink_rate_hz / config.control_rate_hz * 1.3)) + 2
-        self._n_sub_noise = b * config.physics_substeps * N_SUB_NOISE
-        self._n_normals = self._n_sub_noise + b * (N_SLOW_NOISE + self.max_sends * 5)
+        # each vehicle's random numbers for one control period (see dynamics.control_period)
+        n_normals = config.physics_substeps * N_SUB_NOISE + N_SLOW_NOISE + self.max_sends * 5
+        self._normals = np.empty((b, n_normals))
+        self._uniforms = np.empty((b, self.max_sends * 3))
         self._link_noise = np.empty((b, self.max_sends, NOISE_PER_SEND))
         self.mass_kg = np.full(b, config.airframe.mass_kg)
         self._trim_by_voltage: dict[float, Trim] = {}
+        self._voltage_cache: dict[float, float] = {}
         self._summary = np.zeros((b, N_SUMMARY))
-        # MuJoCo resets the whole MjData when an integration produces bad values; its warning
-        # counters (a live view) are how such a blow-up is noticed.
-        self._blown = np.zeros(b, dtype=bool)
-        self._warnings = self.data.warning.number
+        # 1.0 for a vehicle parked after a numerical blow-up (until its reset); see
+        # dynamics.park_blown. The true-state summary is cached until the state changes.
+        self._blown = np.zeros(b)
+        self._summary_fresh = False
+        self._bind_compiled()
         self.trims: list[Trim] = [self.nominal_trim()] * b
         self._apply_inertia()
+
+    def _bind_compiled(self) -> None:
+        """Addresses of the MuJoCo structures and the live warning counters, for the kernel."""
+        self._compiled_args = (
+            (self.model._address, self.data._address, self.data.warning.number) if HAVE_COMPILED_STEP else None
+        )
+        self._noise_rows = [(self._normals[b], self._uniforms[b]) for b in range(self.num_vehicles)]
+        self._period_arrays = (
+            *self._views,
+            self.state,
+            self.cmd,
+            self.plant,
+            self.aero,
+            self.gains,
+            self.turb,
+            self._normals,
+            self._uniforms,
+            self.ring,
+            self.link,
+            self.pending,
+            self.link_p,
+            self._link_noise,
+            self._blown,
+            self._summary,
+        )
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         del state["_views"]
-        del state["_warnings"]
+        del state["_compiled_args"]
+        del state["_noise_rows"]
+        del state["_period_arrays"]
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -299,7 +388,7 @@ class TunnelSimulator:
             self.data.qvel.reshape(b, 6),
             self.data.xfrc_applied[1 : b + 1],
         )
-        self._warnings = self.data.warning.number
+        self._bind_compiled()
 
     # -- parameters -------------------------------------------------------------------------------
     def _aero_vector(self, airframe: AirframeParams) -> np.ndarray:
@@ -368,11 +457,15 @@ class TunnelSimulator:
         c = self.config
         if not c.battery:
             return c.fixed_voltage_v
+        cached = self._voltage_cache.get(flap_hz)
+        if cached is not None:
+            return cached
         bp = c.battery_params
         ocv = float(open_circuit_voltage(c.initial_charge))
         v = ocv
         for _ in range(5):
             v = ocv - bp.r0_ohm * battery_current(flap_hz, v, bp.avionics_power_w, bp.drive_power_w_per_hz3)
+        self._voltage_cache[flap_hz] = v
         return v
 
     # -- reset ------------------------------------------------------------------------------------
@@ -411,9 +504,11 @@ class TunnelSimulator:
         With ``exact_trim`` the vehicle starts exactly at the trim (no offsets), for tests.
         """
         c = self.config
-        self._blown[b] = False
+        self._blown[b] = 0.0
+        self._summary_fresh = False
         self._randomise(b, rng)
-        self._apply_inertia()
+        if c.domain_randomization > 0.0:
+            self._apply_inertia()
         volt = self.initial_voltage(self.trims[b].flap_hz if self.trims else 13.0)
         if c.domain_randomization > 0.0:
             drive = dataclasses.replace(c.drive, gain_hz_per_pct_v=self.plant[b, P["drive_gain_hz_per_pct_v"]])
@@ -422,63 +517,59 @@ class TunnelSimulator:
             trim = self._trim_cache(volt)
         self.trims[b] = trim
 
+        # The random numbers in a fixed order (consecutive normals drawn in one call, which gives
+        # the same numbers as one call each).
         if exact_trim:
             pos = np.zeros(3)
             vel = np.zeros(3)
             att = np.array([0.0, trim.pitch_rad, 0.0])
         else:
             pos = rng.uniform(-position_offset_m, position_offset_m, 3)
-            vel = velocity_std_mps * rng.standard_normal(3)
-            att = np.array(
-                [0.0, trim.pitch_rad + pitch_std_rad * rng.standard_normal(), yaw_std_rad * rng.standard_normal()]
-            )
+            n1 = rng.standard_normal(5)
+            vel = velocity_std_mps * n1[:3]
+            att = np.array([0.0, trim.pitch_rad + pitch_std_rad * n1[3], yaw_std_rad * n1[4]])
         qpos, qvel, xfrc = self._views
-        qpos[b, 0:3] = pos * np.array([1.0, -1.0, -1.0])
-        q_w = euler_to_quat(*att)
-        # MuJoCo orientation = half turn about x times the tunnel-frame orientation
-        qpos[b, 3:7] = (-q_w[1], q_w[0], -q_w[3], q_w[2])
-        qvel[b, 0:3] = vel * np.array([1.0, -1.0, -1.0])
-        qvel[b, 3:6] = 0.0
-        xfrc[b] = 0.0
-
-        s = self.state[b]
-        s[:] = 0.0
-        s[S_FLAP_HZ] = trim.flap_hz
-        s[S_FLAP_PHASE] = rng.uniform(0.0, 2.0 * math.pi)
-        s[S_ELEV] = trim.elevator_rad
-        s[S_SOC] = c.initial_charge
-        bp = c.battery_params
-        s[S_VOLT] = volt
-        s[S_CURRENT] = battery_current(trim.flap_hz, volt, bp.avionics_power_w, bp.drive_power_w_per_hz3)
-        s[S_V1] = 0.0
-        s[S_TURB : S_TURB + 5] = stationary_turbulence_state(
-            self._dryden, c.turbulence_intensity * c.wind_speed_mps, rng
-        )
+        phase = rng.uniform(0.0, 2.0 * math.pi)
+        n2 = rng.standard_normal(N_TURB_STATE + 7)
+        turb = stationary_turbulence_state(self._dryden, c.turbulence_intensity * c.wind_speed_mps, n2[:N_TURB_STATE])
+        next_send = rng.uniform(0.0, 1.0 / self.link_params.uplink_rate_hz)
         pp = self.plant[b]
-        s[S_DRIFT] = pp[P["drift_std"]] * rng.standard_normal()
-        s[S_AHRS_ERR : S_AHRS_ERR + 2] = pp[P["ahrs_attitude_std_rad"]] * rng.standard_normal(2)
-        s[S_AHRS_ERR + 2] = pp[P["ahrs_heading_std_rad"]] * rng.standard_normal()
-        s[S_GYRO_BIAS : S_GYRO_BIAS + 3] = pp[P["gyro_bias_std_rad_s"]] * rng.standard_normal(3)
-        s[S_EST : S_EST + 3] = att + s[S_AHRS_ERR : S_AHRS_ERR + 3]
-        s[S_GYRO : S_GYRO + 3] = s[S_GYRO_BIAS : S_GYRO_BIAS + 3]
-        gains = AttitudeGains(*self.gains[b, :7], *self.gains[b, 7:])
+        bp = c.battery_params
+        gains = self._attitude_gains
         elev_trim_cmd = (trim.elevator_rad - pp[P["elevator_trim_rad"]]) / c.servo.limit_rad
-        s[S_ATT : S_ATT + 8] = initial_attitude_state(att[1], att[2], elev_trim_cmd, gains)
-
-        self.cmd[b] = 0.0
-        self.cmd[b, C_PITCH] = trim.pitch_rad
-        self.cmd[b, C_THROTTLE] = trim.throttle_pct
-
-        link = self.link[b]
-        link[:] = 0.0
-        link[K_NEXT_SEND] = rng.uniform(0.0, 1.0 / self.link_params.uplink_rate_hz)
-        link[K_OUTAGE_UNTIL] = -1.0
-        link[K_NEXT_CAPTURE] = 0.0
-        link[K_T] = -self.link_params.camera_latency_s - 1.0 / self.link_params.capture_rate_hz
-        link[K_X : K_X + 3] = pos
-        link[K_RECEIVED] = 1.0
-        self.ring[b] = 0.0
-        self.pending[b] = np.inf
+        qpos, qvel, xfrc = self._views
+        _write_reset(
+            qpos[b],
+            qvel[b],
+            xfrc[b],
+            self.state[b],
+            self.cmd[b],
+            self.link[b],
+            self.ring[b],
+            self.pending[b],
+            pp,
+            pos,
+            vel,
+            att,
+            turb,
+            n2[N_TURB_STATE:],
+            np.array(
+                [
+                    trim.flap_hz,
+                    phase,
+                    trim.elevator_rad,
+                    c.initial_charge,
+                    volt,
+                    bp.avionics_power_w,
+                    bp.drive_power_w_per_hz3,
+                    trim.pitch_rad,
+                    trim.throttle_pct,
+                    next_send,
+                    -self.link_params.camera_latency_s - 1.0 / self.link_params.capture_rate_hz,
+                ]
+            ),
+        )
+        self.state[b, S_ATT : S_ATT + 8] = initial_attitude_state(att[1], att[2], elev_trim_cmd, gains)
         return VehicleInit(position_m=pos, velocity_mps=vel, attitude_rad=att, trim=trim)
 
     def _trim_cache(self, voltage_v: float) -> Trim:
@@ -488,50 +579,85 @@ class TunnelSimulator:
         return self._trim_by_voltage[key]
 
     # -- stepping ---------------------------------------------------------------------------------
-    def step(self, rng: np.random.Generator, compiled: bool = True) -> None:
-        """Advance every vehicle by one control period with the commands in :attr:`cmd`."""
+    def step(
+        self,
+        rng: np.random.Generator | Sequence[np.random.Generator],
+        compiled: bool = True,
+        hold: np.ndarray | None = None,
+    ) -> bool:
+        """Advance every vehicle by one control period with the commands in :attr:`cmd`.
+
+        ``rng``: one generator for the whole batch (vehicle after vehicle), or one per vehicle,
+        so that vehicle ``b`` of a batch flies exactly like a single vehicle with generator
+        ``rng[b]``. ``hold`` (bool per vehicle): vehicles that draw no random numbers and are
+        put back exactly as they were (a vector env's sub-envs that were just reset). Returns
+        whether MuJoCo flagged bad values for the whole batch.
+        """
         c = self.config
-        b = self.num_vehicles
-        normals = rng.standard_normal(self._n_normals)
-        self._link_noise[:, :, :5] = normals[self._n_sub_noise + b * N_SLOW_NOISE :].reshape(b, self.max_sends, 5)
-        self._link_noise[:, :, 5:] = rng.random((b, self.max_sends, 3))
-        sub = normals[: self._n_sub_noise].reshape(b, c.physics_substeps, N_SUB_NOISE)
-        slow = normals[self._n_sub_noise : self._n_sub_noise + b * N_SLOW_NOISE].reshape(b, N_SLOW_NOISE)
-        link_noise = self._link_noise
-        slow_processes(self.state, self.plant, slow, c.control_dt_s)
-        bad_before = self._bad_count()
-        advance(
+        held = np.flatnonzero(hold) if hold is not None else _NO_ROWS
+        if isinstance(rng, np.random.Generator):
+            for n_row, u_row in self._noise_rows:
+                rng.standard_normal(out=n_row)
+                rng.random(out=u_row)
+        else:
+            if len(rng) != self.num_vehicles:
+                raise ValueError(f"rng must be one generator or {self.num_vehicles}, got {len(rng)}")
+            skip = set(held.tolist())
+            for b, (r, (n_row, u_row)) in enumerate(zip(rng, self._noise_rows, strict=True)):
+                if b in skip:
+                    n_row[:] = 0.0
+                    u_row[:] = 0.5
+                    continue
+                r.standard_normal(out=n_row)
+                r.random(out=u_row)
+        saved = self._snapshot(held) if len(held) else None
+        bad = control_period(
             self.model,
             self.data,
-            self._views,
-            self.state,
-            self.cmd,
-            self.plant,
-            self.aero,
-            self.gains,
-            self.turb,
-            sub,
-            self.ring,
-            self.link,
+            self._period_arrays,
+            c.physics_substeps,
             c.physics_dt_s,
+            c.control_dt_s,
             compiled,
+            self._compiled_args,
         )
-        if self._bad_count() != bad_before:
-            self._blown[:] = True
-        uplink(self.state, self.ring, self.link, self.pending, self.link_p, link_noise, self.plant)
+        self._summary_fresh = True
+        if saved is not None:
+            self._restore(held, saved)
+        return bad
 
-    def _bad_count(self) -> int:
-        w = self._warnings
-        return int(w[_BADQPOS]) + int(w[_BADQVEL]) + int(w[_BADQACC])
+    def _snapshot(self, rows: np.ndarray) -> tuple[np.ndarray, ...]:
+        qpos, qvel, xfrc = self._views
+        return tuple(
+            a[rows].copy()
+            for a in (qpos, qvel, xfrc, self.state, self.cmd, self.ring, self.link, self.pending, self._blown)
+        )
+
+    def _restore(self, rows: np.ndarray, saved: tuple[np.ndarray, ...]) -> None:
+        qpos, qvel, xfrc = self._views
+        for a, v in zip(
+            (qpos, qvel, xfrc, self.state, self.cmd, self.ring, self.link, self.pending, self._blown),
+            saved,
+            strict=True,
+        ):
+            a[rows] = v
+        self._summary_fresh = False
 
     # -- true state (tunnel frame) ---------------------------------------------------------------
     def summary(self) -> np.ndarray:
         """(B, 13) true state after the last step or reset: tunnel-frame position (m), velocity
         (m/s), roll/pitch/yaw (rad), body rates (rad/s), finiteness flag; see
-        :data:`~delfly_gym.plant.dynamics.Q_X` and the following indices."""
-        summarize(self._views[0], self._views[1], self.state, self._summary)
-        self._summary[self._blown, 12] = 0.0
+        :data:`~delfly_gym.plant.dynamics.Q_X` and the following indices. Computed by the
+        step kernel; call :meth:`invalidate_summary` after editing ``data`` by hand."""
+        if not self._summary_fresh:
+            summarize(self._views[0], self._views[1], self.state, self._summary)
+            self._summary[self._blown != 0.0, Q_FINITE] = 0.0
+            self._summary_fresh = True
         return self._summary
+
+    def invalidate_summary(self) -> None:
+        """Recompute the summary on the next :meth:`summary` (after direct edits of ``data``)."""
+        self._summary_fresh = False
 
     def position_m(self) -> np.ndarray:
         """(B, 3) true positions in the tunnel frame (m)."""
@@ -575,8 +701,7 @@ class TunnelSimulator:
     def throttle_for(self, b: int, flap_hz: float) -> float:
         """Throttle (%) that gives ``flap_hz`` at vehicle ``b``'s present battery voltage."""
         volt = self.state[b, S_VOLT] if self.config.battery else self.config.fixed_voltage_v
-        drive = dataclasses.replace(self.config.drive, gain_hz_per_pct_v=self.plant[b, P["drive_gain_hz_per_pct_v"]])
-        return throttle_for_frequency(flap_hz, volt, drive)
+        return (flap_hz - self.config.drive.offset_hz) / (self.plant[b, _P_DRIVE_GAIN] * volt)
 
     def sim_time_s(self, b: int = 0) -> float:
         return float(self.state[b, S_TIME])

@@ -51,6 +51,7 @@ class DrydenDiscretisation:
 
     coefficients: np.ndarray  # (N_TURB_COEF,)
     stationary_cov_2nd: np.ndarray  # (2, 2) stationary state covariance of the 2nd-order filter
+    stationary_chol_2nd: np.ndarray  # (2, 2) its Cholesky factor
 
 
 def _second_order_filter(tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -90,16 +91,21 @@ def discretise_dryden(
     coef[T_PHI00], coef[T_PHI01], coef[T_PHI10], coef[T_PHI11] = phi.ravel()
     coef[T_L00], coef[T_L10], coef[T_L11] = chol[0, 0], chol[1, 0], chol[1, 1]
     coef[T_C0], coef[T_C1] = c_scaled
-    return DrydenDiscretisation(coefficients=coef, stationary_cov_2nd=p_stat)
+    p_chol = np.linalg.cholesky(p_stat + 1e-300 * np.eye(2))
+    return DrydenDiscretisation(coefficients=coef, stationary_cov_2nd=p_stat, stationary_chol_2nd=p_chol)
 
 
-def stationary_turbulence_state(disc: DrydenDiscretisation, sigma_mps: float, rng: np.random.Generator) -> np.ndarray:
-    """A draw of the filter states from their stationary distribution (no start-up transient)."""
+def stationary_turbulence_state(
+    disc: DrydenDiscretisation, sigma_mps: float, normals: np.ndarray | np.random.Generator
+) -> np.ndarray:
+    """A draw of the filter states from their stationary distribution (no start-up transient),
+    from five standard normals (or a generator to draw them from)."""
+    n = normals.standard_normal(N_TURB_STATE) if isinstance(normals, np.random.Generator) else normals
     x = np.empty(N_TURB_STATE)
-    x[0] = sigma_mps * rng.standard_normal()
-    chol = np.linalg.cholesky(disc.stationary_cov_2nd + 1e-300 * np.eye(2))
-    x[1:3] = chol @ rng.standard_normal(2)
-    x[3:5] = chol @ rng.standard_normal(2)
+    x[0] = sigma_mps * n[0]
+    chol = disc.stationary_chol_2nd
+    x[1:3] = chol @ n[1:3]
+    x[3:5] = chol @ n[3:5]
     return x
 
 

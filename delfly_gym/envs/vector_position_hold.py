@@ -1,0 +1,273 @@
+"""The native batched vector env of ``DelFly-PositionHold-v0``: every sub-env's DelFly lives in
+one MuJoCo model and the plant and task maths run once for the whole batch."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..plant.dynamics import Q_ROLL, Q_VX, Q_X, S_FLAP_HZ, S_TIME, S_VOLT
+from ..plant.simulator import TunnelSimulator
+from .kernels import F_BATTERY_EMPTY, F_CRASHED, F_NUMERICAL, F_OUT_OF_BOUNDS, T_ALIVE, T_PIV, T_POSITION, T_THROTTLE
+from .position_hold import (
+    HEADING_HALF_RANGE_DEG,
+    PITCH_CENTER_DEG,
+    PITCH_HALF_RANGE_DEG,
+    THROTTLE_CENTER_PCT,
+    THROTTLE_HALF_RANGE_PCT,
+    DelFlyPositionHoldEnv,
+    make_task_batch,
+)
+
+_AUTORESET_MODES = {m.value: m for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)}
+
+
+class DelFlyPositionHoldVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`~delfly_gym.envs.DelFlyPositionHoldEnv` stepped as one batch.
+
+    Each sub-env has its own random generator, seeded exactly as the single env's
+    ``reset(seed=...)`` seeds its ``np_random``, and its own episode bookkeeping; sub-env ``i``
+    reset with seed ``s`` flies the same trajectory, bit for bit, as the single env reset with
+    seed ``s`` under the same actions. ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (as
+    Gymnasium's ``SyncVectorEnv``); a list gives one seed per sub-env.
+
+    Args:
+        num_envs: sub-envs, >= 1.
+        autoreset_mode: ``"NextStep"`` (Gymnasium's default: the step after an episode's end
+            resets that sub-env, returning its first observation with reward 0) or
+            ``"SameStep"`` (reset within the ending step; the ended episode's last observation
+            and info are in ``info["final_obs"]`` / ``info["final_info"]``), or the
+            :class:`gymnasium.vector.AutoresetMode` members.
+        **env_kwargs: every argument of the single env except ``render_mode``.
+
+    Info: arrays with a leading batch axis under the single env's keys (``reward_terms`` is a
+    dict of arrays), each with its ``_key`` mask as Gymnasium's vector envs do.
+    """
+
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}  # noqa: RUF012
+
+    def __init__(
+        self, num_envs: int = 1, autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, **env_kwargs: Any
+    ) -> None:
+        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) else _AUTORESET_MODES.get(autoreset_mode)
+        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+            raise ValueError(f"autoreset_mode must be 'NextStep' or 'SameStep', got {autoreset_mode!r}")
+        if env_kwargs.get("render_mode") is not None:
+            raise ValueError("the native vector env does not render; use gymnasium.make for rendering")
+        env_kwargs.pop("render_mode", None)
+        env_kwargs.pop("max_episode_steps", None)  # episodes end by episode_duration_s
+        # one single env validates the arguments and provides the conversions
+        self.template = DelFlyPositionHoldEnv(**env_kwargs)
+        t = self.template
+        self.num_envs = int(num_envs)
+        self.autoreset_mode = mode
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.config = t.config
+        self.action_mode = t.action_mode
+        self.single_action_space = t.action_space
+        self.single_observation_space = t.observation_space
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.sim = TunnelSimulator(self.config, num_vehicles=self.num_envs)
+        self.task = make_task_batch(self.num_envs, self.config, t.safety_box_m, t.reward_weights, t.episode_duration_s)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._seeds: list[int | None] = [None] * self.num_envs
+        self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._all = np.arange(self.num_envs, dtype=np.int64)
+        self._trim_actions = np.zeros((self.num_envs, 3), dtype=np.float32)
+
+    # -- seeding and resets -----------------------------------------------------------------------
+    @property
+    def np_randoms(self) -> list[np.random.Generator]:
+        """Each sub-env's generator (created unseeded on first use, like ``Env.np_random``)."""
+        for i, r in enumerate(self._rngs):
+            if r is None:
+                self._rngs[i], self._seeds[i] = seeding.np_random()
+        return self._rngs  # type: ignore[return-value]
+
+    def _reset_rows(self, rows: np.ndarray, seeds: list[int | None], options: dict[str, Any]) -> None:
+        t = self.template
+        for i, seed in zip(rows.tolist(), seeds, strict=True):
+            if seed is not None or self._rngs[i] is None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(seed)
+            if "set_point_m" in options:
+                sp = np.asarray(options["set_point_m"], dtype=np.float64)
+                if sp.shape not in ((3,), (self.num_envs, 3)) or not np.all(np.isfinite(sp)):
+                    raise ValueError("options['set_point_m'] must be three finite numbers (or one row per env)")
+                self.task.set_point[i] = sp if sp.shape == (3,) else sp[i]
+            self.sim.reset_vehicle(
+                i,
+                self._rngs[i],
+                position_offset_m=t.initial_offset_m,
+                exact_trim=bool(options.get("exact_trim", False)),
+            )
+            trim = self.sim.trims[i]
+            throttle = self.sim.throttle_for(i, trim.flap_hz)
+            if self.action_mode == "attitude":
+                prev = t.command_to_action(
+                    pitch_deg=math.degrees(trim.pitch_rad), heading_deg=0.0, throttle_pct=throttle
+                )
+            else:
+                prev = t.command_to_action(elevator_deg=0.0, rudder_deg=0.0, throttle_pct=throttle)
+            self._trim_actions[i] = prev
+            self.task.begin_episode(i, prev, THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * float(prev[2]))
+        self.task.observe(self.sim.state, self.sim.link, rows.astype(np.int64))
+        self._needs_reset[rows] = False
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset every sub-env (or those in ``options["reset_mask"]``)."""
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        rows = self._all if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        if seed is None:
+            seeds: list[int | None] = [None] * len(rows)
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(len(rows))]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
+            seeds = [seeds[i] for i in rows.tolist()]
+        self._reset_rows(rows, seeds, options)
+        return self.task.obs.copy(), self._info()
+
+    # -- stepping ---------------------------------------------------------------------------------
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 3):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {np.shape(actions)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"actions must be finite, got non-finite rows {np.flatnonzero(~np.isfinite(a).all(1))}")
+        task, sim = self.task, self.sim
+        np.clip(a, -1.0, 1.0, out=task.actions)
+        pending = (
+            self._needs_reset.copy() if self.autoreset_mode is AutoresetMode.NEXT_STEP else np.zeros(0, dtype=bool)
+        )
+        held = np.flatnonzero(pending)
+        if len(held):
+            # NEXT_STEP: sub-envs whose episode ended last step start over and ignore this action
+            self._reset_rows(held, [None] * len(held), {})
+        act = task.actions
+        throttle = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * act[:, 2]
+        cmd = sim.cmd
+        if self.action_mode == "attitude":
+            cmd[:, 0] = np.radians(PITCH_CENTER_DEG + PITCH_HALF_RANGE_DEG * act[:, 0])
+            cmd[:, 1] = np.radians(HEADING_HALF_RANGE_DEG * act[:, 1])
+            cmd[:, 2] = throttle
+            cmd[:, 3:] = 0.0
+        else:
+            cmd[:, 0:2] = 0.0
+            cmd[:, 2] = throttle
+            cmd[:, 3] = act[:, 0]
+            cmd[:, 4] = act[:, 1]
+            cmd[:, 5] = 1.0
+        sim.step(self.np_randoms, hold=pending if len(held) else None)
+        saved_throttle = task.throttle_pct[held].copy()
+        task.throttle_pct[:] = throttle
+        task.step(sim.summary(), sim.state, sim.link)
+        if len(held):
+            for i in held.tolist():
+                task.begin_episode(i, self._trim_actions[i], float(saved_throttle[held.tolist().index(i)]))
+            task.observe(sim.state, sim.link, held)
+        reward = task.reward.copy()
+        terminated = task.terminated.copy()
+        truncated = task.truncated.copy()
+        info = self._info()
+        done = terminated | truncated
+        obs = task.obs.copy()
+        if self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
+            rows = np.flatnonzero(done)
+            final_obs = np.empty(self.num_envs, dtype=object)
+            final_info = np.empty(self.num_envs, dtype=object)
+            for i in rows.tolist():
+                final_obs[i] = obs[i].copy()
+                final_info[i] = _row(info, i)
+            self._reset_rows(rows, [None] * len(rows), {})
+            obs = task.obs.copy()
+            _copy_rows(info, self._info(), done)
+            info["final_obs"], info["_final_obs"] = final_obs, done.copy()
+            info["final_info"], info["_final_info"] = final_info, done.copy()
+        elif self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            self._needs_reset = done
+        return obs, reward, terminated, truncated, info
+
+    def _info(self) -> dict[str, Any]:
+        q = self.sim.summary()
+        s = self.sim.state
+        task, n = self.task, self.num_envs
+        t, f = task.terms, task.flags
+        c = self.config
+        info: dict[str, Any] = {
+            "position_error_m": q[:, Q_X : Q_X + 3] - task.set_point,
+            "velocity_mps": q[:, Q_VX : Q_VX + 3].copy(),
+            "attitude_deg": q[:, Q_ROLL : Q_ROLL + 3] * (180.0 / math.pi),
+            "throttle_pct": task.throttle_pct.copy(),
+            "flap_frequency_hz": s[:, S_FLAP_HZ].copy(),
+            "battery_voltage_v": s[:, S_VOLT].copy() if c.battery else np.full(n, c.fixed_voltage_v),
+            "sim_time_s": s[:, S_TIME].copy(),
+            "piv_ready": task.piv.copy(),
+            "reward_terms": {
+                "piv": t[:, T_PIV].copy(),
+                "alive": t[:, T_ALIVE].copy(),
+                "position": t[:, T_POSITION].copy(),
+                "throttle": t[:, T_THROTTLE].copy(),
+            },
+            "out_of_bounds": f[:, F_OUT_OF_BOUNDS].copy(),
+            "crashed": f[:, F_CRASHED].copy(),
+            "battery_empty": f[:, F_BATTERY_EMPTY].copy(),
+            "numerical_error": f[:, F_NUMERICAL].copy(),
+        }
+        mask = np.ones(n, dtype=bool)
+        for k in list(info):
+            info["_" + k] = mask
+        return info
+
+    # -- conversions shared with the single env ---------------------------------------------------
+    def command_to_action(self, **command: float) -> np.ndarray:
+        """See :meth:`DelFlyPositionHoldEnv.command_to_action` (one action for every sub-env)."""
+        return self.template.command_to_action(**command)
+
+    def action_to_command(self, action: np.ndarray) -> dict[str, float]:
+        return self.template.action_to_command(action)
+
+    def trim_actions(self) -> np.ndarray:
+        """(num_envs, 3) the action holding each sub-env's trim at its last reset."""
+        return self._trim_actions.copy()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self.template.close()
+
+
+def _row(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """The single-env info of row ``i``."""
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        if k.startswith("_"):
+            continue
+        if isinstance(v, dict):
+            out[k] = {kk: float(vv[i]) for kk, vv in v.items()}
+        elif v.ndim == 1:
+            out[k] = v[i].item()
+        else:
+            out[k] = v[i].copy()
+    return out
+
+
+def _copy_rows(dst: dict[str, Any], src: dict[str, Any], rows: np.ndarray) -> None:
+    for k, v in src.items():
+        if k.startswith("_"):
+            continue
+        if isinstance(v, dict):
+            for kk, vv in v.items():
+                dst[k][kk][rows] = vv[rows]
+        else:
+            dst[k][rows] = v[rows]
