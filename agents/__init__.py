@@ -5,6 +5,6 @@ baseline's ``reset()`` / ``predict(...)``, so :func:`delfly_gym.evaluation.evalu
 alike. ``python -m agents.evaluate`` flies and compares controllers.
 """
 
-from .policy import PolicyLoadError, SB3Policy, load_policy
+from .policy import PolicyLoadError, ResidualPolicy, SB3Policy, load_policy
 
-__all__ = ["PolicyLoadError", "SB3Policy", "load_policy"]
+__all__ = ["PolicyLoadError", "ResidualPolicy", "SB3Policy", "load_policy"]

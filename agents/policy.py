@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -65,18 +66,51 @@ class SB3Policy:
         )
 
 
+class ResidualPolicy:
+    """A residual policy flying the plain env: the paper's cascade plus the learned correction
+    ``clip(a_cascade + scale * a_policy, -1, 1)`` (see :mod:`agents.residual`)."""
+
+    def __init__(self, policy: SB3Policy, env: Any, scale: float) -> None:
+        from baselines import CascadeController
+
+        self.policy = policy
+        self.base = CascadeController(env)
+        self.scale = float(scale)
+        self.name = policy.name
+
+    def reset(self) -> None:
+        self.base.reset()
+        self.policy.reset()
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        from .residual import combine
+
+        base, _ = self.base.predict(observation, episode_start=episode_start)
+        correction, state = self.policy.predict(observation, state, episode_start, deterministic)
+        return combine(base, correction, self.scale), state
+
+
 def _algorithm_class(name: str) -> Any:
     import stable_baselines3
 
     return getattr(stable_baselines3, name)
 
 
-def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None) -> SB3Policy:
+def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None) -> SB3Policy | ResidualPolicy:
     """Load a saved SB3 model (``.zip``) as a controller for ``env``.
 
-    ``path`` is the model archive or a directory holding ``model.zip`` (and optionally
-    ``vecnormalize.pkl``). The algorithm is read from ``algorithm`` or tried in the order of
-    :data:`ALGORITHMS`.
+    ``path`` is the model archive or a run directory of ``train.py`` (then its best model,
+    else its final one). Beside the archive ``X.zip``, ``X_vecnormalize.pkl`` or
+    ``vecnormalize.pkl`` hold the observation normalisation, and a ``config.json`` written by
+    ``train.py`` names the algorithm and whether the policy is a residual on the cascade
+    baseline (which then needs ``env``). Otherwise the algorithm is ``algorithm`` or tried in
+    the order of :data:`ALGORITHMS`.
 
     Raises:
         PolicyLoadError: the file is missing, not a zip archive, or no algorithm loads it; the
@@ -84,11 +118,19 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
     """
     p = Path(path)
     if p.is_dir():
-        p = p / "model.zip"
+        p = p / "best_model.zip" if (p / "best_model.zip").exists() else p / "model.zip"
     if not p.exists():
         raise PolicyLoadError(f"no model file at {str(p)!r}")
     if not zipfile.is_zipfile(p):
         raise PolicyLoadError(f"{str(p)!r} is not a Stable-Baselines3 model archive (not a zip file; corrupt?)")
+    config: dict[str, Any] = {}
+    cfg_path = p.parent / "config.json"
+    if cfg_path.exists():
+        try:
+            config = json.loads(cfg_path.read_text()).get("config", {})
+        except (OSError, ValueError) as exc:
+            raise PolicyLoadError(f"could not read {str(cfg_path)!r}: {exc}") from exc
+    algorithm = algorithm or config.get("algorithm")
     names = (algorithm,) if algorithm else ALGORITHMS
     errors = []
     model = None
@@ -102,7 +144,9 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
         raise PolicyLoadError(f"could not load {str(p)!r} as an SB3 model ({'; '.join(errors)})")
     obs_mean = obs_var = None
     clip_obs, eps = 10.0, 1e-8
-    stats = p.parent / "vecnormalize.pkl"
+    stats = p.parent / f"{p.stem}_vecnormalize.pkl"
+    if not stats.exists():
+        stats = p.parent / "vecnormalize.pkl"
     if stats.exists():
         import pickle
 
@@ -118,4 +162,11 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
             f"{str(p)!r} expects observations of shape {model.observation_space.shape}, "
             f"the env gives {env.observation_space.shape}"
         )
-    return SB3Policy(model, obs_mean, obs_var, clip_obs, eps, name=p.stem)
+    policy = SB3Policy(
+        model, obs_mean, obs_var, clip_obs, eps, name=p.parent.name if p.stem in ("model", "best_model") else p.stem
+    )
+    if config.get("residual"):
+        if env is None:
+            raise PolicyLoadError(f"{str(p)!r} is a residual policy on the cascade baseline: pass the env it flies")
+        return ResidualPolicy(policy, env, float(config.get("residual_scale", 0.2)))
+    return policy

@@ -1,0 +1,467 @@
+"""Training learned controllers for ``DelFly-PositionHold-v0`` with Stable-Baselines3.
+
+:func:`train` takes a :class:`TrainConfig` and writes a run directory::
+
+    RUN/config.json           the resolved config, hyperparameters, git revision, versions
+    RUN/model.zip             the final model        RUN/vecnormalize.pkl       its normalisation
+    RUN/best_model.zip        best on the PIV-ready share in the periodic evaluations
+    RUN/best_model_vecnormalize.pkl
+    RUN/checkpoints/          model_<steps>_steps.zip (+ normalisation, replay buffer)
+    RUN/tb/                   TensorBoard logs (training and evaluation scalars)
+    RUN/evaluation.json/.csv  the final comparison with the baseline
+
+:func:`resume` continues an interrupted run from its newest checkpoint. The sub-envs run in the
+native batched vector env (one per tunnel speed group), with seeds from ``seed`` upwards, far
+from the evaluation seeds (1,000,000 + i).
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import json
+import platform
+import re
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
+
+from baselines import CascadeController
+from delfly_gym import ENV_ID
+from delfly_gym.envs import DelFlyPositionHoldEnv
+from delfly_gym.evaluation import Evaluation, evaluate, format_table, save_results
+from delfly_gym.sb3 import make_sb3_vec_env
+
+from .policy import ResidualPolicy, SB3Policy
+from .residual import DEFAULT_RESIDUAL_SCALE, ResidualVecEnv
+
+ALGORITHMS = ("PPO", "SAC", "TD3")
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+_ZOO_ONLY_KEYS = {"n_envs", "n_timesteps", "policy", "normalize", "noise_type", "noise_std"}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on (``train.py --help`` lists the same options).
+
+    Attributes:
+        algorithm: ``PPO`` (default), ``SAC`` or ``TD3``.
+        wind_speeds_mps: tunnel speeds; the sub-envs are split evenly between them (a mix).
+        timesteps: total env steps (None: the hyperparameter file's ``n_timesteps``).
+        n_envs: sub-envs in all (None: the hyperparameter file's ``n_envs``).
+        seed: training seed (sub-env seeds start there).
+        residual: the policy adds a bounded correction to the cascade baseline's action (the
+            default: a short run then starts from the baseline's behaviour; from scratch a
+            policy needs millions of steps to stay in the test section).
+        residual_scale: that bound, in action units.
+        out_dir: the run directory.
+        episode_duration_s: training episode length (s).
+        eval_freq: env steps between evaluations (0: none).
+        eval_episodes: episodes per speed in each evaluation and the final comparison.
+        eval_duration_s: scored seconds per evaluation episode (after 30 s settling).
+        checkpoint_freq: env steps between checkpoints.
+        hyperparams: overrides of the hyperparameter file's entries.
+        env_kwargs: further env arguments (e.g. ``domain_randomization``).
+    """
+
+    algorithm: str = "PPO"
+    wind_speeds_mps: tuple[float, ...] = (1.2,)
+    timesteps: int | None = None
+    n_envs: int | None = None
+    seed: int = 0
+    residual: bool = True
+    residual_scale: float = DEFAULT_RESIDUAL_SCALE
+    out_dir: str = "runs/ppo_residual"
+    episode_duration_s: float = 30.0
+    eval_freq: int = 50_000
+    eval_episodes: int = 3
+    eval_duration_s: float = 60.0
+    checkpoint_freq: int = 50_000
+    hyperparams: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm must be one of {ALGORITHMS}, got {self.algorithm!r}")
+        if not self.wind_speeds_mps or not all(0.4 <= v <= 5.0 for v in self.wind_speeds_mps):
+            raise ValueError(f"wind_speeds_mps must be speeds in [0.4, 5] m/s, got {self.wind_speeds_mps!r}")
+        if self.timesteps is not None and self.timesteps < 1:
+            raise ValueError(f"timesteps must be >= 1, got {self.timesteps}")
+        if self.n_envs is not None and self.n_envs < len(self.wind_speeds_mps):
+            raise ValueError(f"n_envs must be >= the number of speeds ({len(self.wind_speeds_mps)}), got {self.n_envs}")
+        if not 0.0 < self.residual_scale <= 2.0:
+            raise ValueError(f"residual_scale must be in (0, 2], got {self.residual_scale}")
+        for name in ("eval_freq", "checkpoint_freq"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0")
+        if self.eval_episodes < 1:
+            raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["wind_speeds_mps"] = list(self.wind_speeds_mps)
+        return d
+
+
+def load_hyperparams(algorithm: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The entry for the env id in ``agents/hyperparams/<algo>.yml`` (rl-zoo3's format), with
+    ``overrides`` applied."""
+    path = HYPERPARAMS_DIR / f"{algorithm.lower()}.yml"
+    data = yaml.safe_load(path.read_text())
+    if ENV_ID not in data:
+        raise ValueError(f"{path} has no entry for {ENV_ID}")
+    hp = dict(data[ENV_ID])
+    hp.update(overrides or {})
+    return hp
+
+
+def _policy_kwargs(text: str | dict | None) -> dict[str, Any]:
+    """rl-zoo3 writes policy_kwargs as a Python expression of dicts and lists."""
+    if text is None or isinstance(text, dict):
+        return dict(text or {})
+    tree = ast.parse(text, mode="eval")
+    allowed = (ast.Expression, ast.Call, ast.Name, ast.Load, ast.keyword, ast.Dict, ast.List, ast.Tuple, ast.Constant)
+    allowed += (ast.UnaryOp, ast.USub)
+    for node in ast.walk(tree):
+        if not isinstance(node, allowed) or (isinstance(node, ast.Name) and node.id != "dict"):
+            raise ValueError(f"policy_kwargs may only use dict(...), lists and numbers, got {text!r}")
+    return eval(compile(tree, "<policy_kwargs>", "eval"), {"__builtins__": {}, "dict": dict})
+
+
+def git_revision() -> str:
+    """The working tree's git revision (with ``-dirty``), or ``unknown``."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "status", "--porcelain"], cwd=root, capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    if rev.returncode != 0:
+        return "unknown"
+    return rev.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+
+
+# -- envs ------------------------------------------------------------------------------------------
+class ConcatVecEnv(VecEnv):
+    """Several SB3 ``VecEnv`` side by side (one per tunnel speed) as one."""
+
+    def __init__(self, venvs: list[VecEnv]) -> None:
+        self.venvs = venvs
+        self._sizes = [v.num_envs for v in venvs]
+        super().__init__(sum(self._sizes), venvs[0].observation_space, venvs[0].action_space)
+
+    def _split(self, x: np.ndarray) -> list[np.ndarray]:
+        return np.split(x, np.cumsum(self._sizes)[:-1])
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        out, k = [], 0
+        for v in self.venvs:
+            out += list(v.seed(None if seed is None else seed + k))
+            k += v.num_envs
+        return out
+
+    def reset(self) -> np.ndarray:
+        return np.concatenate([v.reset() for v in self.venvs])
+
+    def step_async(self, actions: np.ndarray) -> None:
+        for v, a in zip(self.venvs, self._split(np.asarray(actions)), strict=True):
+            v.step_async(a)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        parts = [v.step_wait() for v in self.venvs]
+        obs = np.concatenate([p[0] for p in parts])
+        rew = np.concatenate([p[1] for p in parts])
+        done = np.concatenate([p[2] for p in parts])
+        infos = [i for p in parts for i in p[3]]
+        return obs, rew, done, infos
+
+    def close(self) -> None:
+        for v in self.venvs:
+            v.close()
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list:
+        return [x for v in self.venvs for x in v.get_attr(attr_name)][: self.num_envs]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        for v in self.venvs:
+            v.set_attr(attr_name, value)
+
+    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list:
+        return [x for v in self.venvs for x in v.env_method(method_name, *args, **kwargs)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False] * self.num_envs
+
+    def get_images(self) -> list:
+        return [None] * self.num_envs
+
+
+def make_train_env(config: TrainConfig, n_envs: int) -> VecEnv:
+    """The training ``VecEnv``: native batched vector envs, one per speed, each optionally
+    behind the residual wrapper, monitored; not yet normalised."""
+    speeds = config.wind_speeds_mps
+    sizes = [n_envs // len(speeds) + (1 if i < n_envs % len(speeds) else 0) for i in range(len(speeds))]
+    kwargs = {"episode_duration_s": config.episode_duration_s, **config.env_kwargs}
+    parts: list[VecEnv] = []
+    for v, n in zip(speeds, sizes, strict=True):
+        venv: VecEnv = make_sb3_vec_env(num_envs=n, wind_speed_mps=v, **kwargs)
+        if config.residual:
+            venv = ResidualVecEnv(venv, DelFlyPositionHoldEnv(wind_speed_mps=v, **kwargs), config.residual_scale)
+        parts.append(venv)
+    env = parts[0] if len(parts) == 1 else ConcatVecEnv(parts)
+    env.seed(config.seed)
+    return VecMonitor(env)
+
+
+# -- callbacks -------------------------------------------------------------------------------------
+class TqdmCallback(BaseCallback):
+    """A progress bar over the run's env steps."""
+
+    def __init__(self, total: int) -> None:
+        super().__init__()
+        self.total = total
+        self.bar = None
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        self.bar = tqdm(total=self.total, initial=self.model.num_timesteps, unit="step", desc="training")
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.model.num_timesteps - self.bar.n)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()
+
+
+def _controller_factory(model: Any, venv: VecNormalize | None, config: TrainConfig):
+    """``env -> controller`` for the current model (normalisation frozen at call time)."""
+    if venv is not None:
+        mean, var = venv.obs_rms.mean.copy(), venv.obs_rms.var.copy()
+        clip, eps = venv.clip_obs, venv.epsilon
+    else:
+        mean = var = None
+        clip, eps = 10.0, 1e-8
+
+    def factory(env: Any) -> Any:
+        policy = SB3Policy(model, mean, var, clip, eps, name=config.algorithm)
+        return ResidualPolicy(policy, env, config.residual_scale) if config.residual else policy
+
+    return factory
+
+
+class PivEvalCallback(BaseCallback):
+    """Every ``eval_freq`` env steps: fly the evaluation episodes (the same code as
+    ``python -m agents.evaluate``), log rms and PIV-ready share, keep the best model."""
+
+    def __init__(self, config: TrainConfig, run_dir: Path) -> None:
+        super().__init__()
+        self.config = config
+        self.run_dir = run_dir
+        self.best = -np.inf
+        self._last = 0
+
+    def _on_step(self) -> bool:
+        if self.config.eval_freq and self.model.num_timesteps - self._last >= self.config.eval_freq:
+            self._last = self.model.num_timesteps
+            self.evaluate_now()
+        return True
+
+    def evaluate_now(self) -> float:
+        venv = self.model.get_vec_normalize_env()
+        ev = evaluate(
+            _controller_factory(self.model, venv, self.config),
+            wind_speeds_mps=self.config.wind_speeds_mps,
+            episodes=self.config.eval_episodes,
+            duration_s=self.config.eval_duration_s,
+            env_kwargs=self.config.env_kwargs,
+            name="policy",
+            progress=False,
+        )
+        sums = ev.summaries()
+        piv = float(np.mean([s["piv_ready_share"] for s in sums]))
+        self.logger.record("eval/piv_ready_share", piv)
+        self.logger.record("eval/crashes", sum(s["crashes"] for s in sums))
+        for axis, k in zip("xyz", range(3), strict=True):
+            self.logger.record(f"eval/rms_{axis}_mm", float(np.mean([s["rms_mm"][k] for s in sums])))
+        if piv > self.best:
+            self.best = piv
+            self.model.save(self.run_dir / "best_model.zip")
+            if venv is not None:
+                venv.save(str(self.run_dir / "best_model_vecnormalize.pkl"))
+        return piv
+
+
+# -- the run ---------------------------------------------------------------------------------------
+def _build_model(config: TrainConfig, env: VecEnv, hp: dict[str, Any], tb_dir: Path) -> Any:
+    import stable_baselines3 as sb3
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    cls = getattr(sb3, config.algorithm)
+    kwargs = {k: v for k, v in hp.items() if k not in _ZOO_ONLY_KEYS}
+    kwargs["policy_kwargs"] = _policy_kwargs(hp.get("policy_kwargs"))
+    if config.algorithm == "TD3" and hp.get("noise_type") == "normal":
+        n = env.action_space.shape[0]
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(n), float(hp.get("noise_std", 0.1)) * np.ones(n))
+    return cls(
+        hp.get("policy", "MlpPolicy"),
+        env,
+        seed=config.seed,
+        device="cpu",
+        tensorboard_log=str(tb_dir),
+        verbose=0,
+        **kwargs,
+    )
+
+
+def _resolved(config: TrainConfig) -> tuple[dict[str, Any], int, int]:
+    hp = load_hyperparams(config.algorithm, config.hyperparams)
+    n_envs = int(config.n_envs or hp.get("n_envs", 8))
+    total = int(config.timesteps or hp.get("n_timesteps", 100_000))
+    return hp, n_envs, total
+
+
+def _write_config(run_dir: Path, config: TrainConfig, hp: dict[str, Any], n_envs: int, total: int) -> None:
+    import stable_baselines3
+    import torch
+
+    info = {
+        "config": config.to_json(),
+        "hyperparams": hp,
+        "n_envs": n_envs,
+        "timesteps": total,
+        "git_revision": git_revision(),
+        "versions": {
+            "python": platform.python_version(),
+            "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__,
+        },
+        "command": "python train.py",
+    }
+    (run_dir / "config.json").write_text(json.dumps(info, indent=2, default=str))
+
+
+def _learn(model: Any, config: TrainConfig, run_dir: Path, total: int, reset: bool) -> PivEvalCallback:
+    n_envs = model.get_env().num_envs
+    ckpt = CheckpointCallback(
+        save_freq=max(1, config.checkpoint_freq // n_envs) if config.checkpoint_freq else 10**12,
+        save_path=str(run_dir / "checkpoints"),
+        name_prefix="model",
+        save_vecnormalize=True,
+        save_replay_buffer=config.algorithm != "PPO",
+    )
+    evaluator = PivEvalCallback(config, run_dir)
+    remaining = max(0, total - model.num_timesteps)
+    model.learn(
+        remaining,
+        callback=CallbackList([ckpt, evaluator, TqdmCallback(total)]),
+        reset_num_timesteps=reset,
+        tb_log_name="tb",
+    )
+    return evaluator
+
+
+def _finish(model: Any, config: TrainConfig, run_dir: Path, evaluator: PivEvalCallback) -> list[Evaluation]:
+    model.save(run_dir / "model.zip")
+    venv = model.get_vec_normalize_env()
+    if venv is not None:
+        venv.save(str(run_dir / "vecnormalize.pkl"))
+    if config.eval_freq:
+        evaluator.evaluate_now()  # the final model competes for best too
+    else:
+        model.save(run_dir / "best_model.zip")
+        if venv is not None:
+            venv.save(str(run_dir / "best_model_vecnormalize.pkl"))
+    from .policy import load_policy
+
+    kwargs = {"wind_speeds_mps": config.wind_speeds_mps, "episodes": config.eval_episodes}
+    kwargs |= {"duration_s": config.eval_duration_s, "env_kwargs": config.env_kwargs, "progress": False}
+    import functools
+
+    ev_policy = evaluate(functools.partial(load_policy, run_dir), name=f"{config.algorithm} (this run)", **kwargs)
+    ev_base = evaluate(CascadeController, name="paper cascade", **kwargs)
+    save_results([ev_base, ev_policy], run_dir)
+    return [ev_base, ev_policy]
+
+
+def train(config: TrainConfig) -> tuple[Path, list[Evaluation]]:
+    """Train from scratch into ``config.out_dir``; returns the run directory and the final
+    evaluations (baseline, policy)."""
+    run_dir = Path(config.out_dir)
+    if (run_dir / "config.json").exists():
+        raise ValueError(f"{run_dir} already holds a run; resume it or choose another out_dir")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    hp, n_envs, total = _resolved(config)
+    _write_config(run_dir, config, hp, n_envs, total)
+    env = make_train_env(config, n_envs)
+    if hp.get("normalize", False):
+        env = VecNormalize(env, norm_obs=True, norm_reward=config.algorithm == "PPO", gamma=hp.get("gamma", 0.99))
+    model = _build_model(config, env, hp, run_dir)
+    t0 = time.perf_counter()
+    evaluator = _learn(model, config, run_dir, total, reset=True)
+    evals = _finish(model, config, run_dir, evaluator)
+    _record_wall_clock(run_dir, time.perf_counter() - t0)
+    return run_dir, evals
+
+
+def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
+    """The newest ``model_<steps>_steps.zip`` of a run and its step count."""
+    best = None
+    for p in (run_dir / "checkpoints").glob("model_*_steps.zip"):
+        m = re.fullmatch(r"model_(\d+)_steps\.zip", p.name)
+        if m and (best is None or int(m.group(1)) > best[1]):
+            best = (p, int(m.group(1)))
+    return best
+
+
+def resume(run_dir: str | Path, timesteps: int | None = None) -> tuple[Path, list[Evaluation]]:
+    """Continue an interrupted run from its newest checkpoint up to its total (or
+    ``timesteps``)."""
+    import stable_baselines3 as sb3
+
+    run_dir = Path(run_dir)
+    cfg_path = run_dir / "config.json"
+    if not cfg_path.exists():
+        raise ValueError(f"{run_dir} holds no run (no config.json)")
+    info = json.loads(cfg_path.read_text())
+    c = info["config"]
+    c["wind_speeds_mps"] = tuple(c["wind_speeds_mps"])
+    config = TrainConfig(**c)
+    total = int(timesteps or info["timesteps"])
+    ckpt = latest_checkpoint(run_dir)
+    if ckpt is None:
+        raise ValueError(f"{run_dir} has no checkpoint to resume from")
+    path, steps = ckpt
+    env = make_train_env(config, int(info["n_envs"]))
+    stats = path.with_name(f"model_vecnormalize_{steps}_steps.pkl")
+    if stats.exists():
+        env = VecNormalize.load(str(stats), env)
+    model = getattr(sb3, config.algorithm).load(path, env=env, device="cpu", tensorboard_log=str(run_dir))
+    buffer = path.with_name(f"model_replay_buffer_{steps}_steps.pkl")
+    if buffer.exists() and hasattr(model, "load_replay_buffer"):
+        model.load_replay_buffer(buffer)
+    t0 = time.perf_counter()
+    evaluator = _learn(model, config, run_dir, total, reset=False)
+    evals = _finish(model, config, run_dir, evaluator)
+    _record_wall_clock(run_dir, time.perf_counter() - t0)
+    return run_dir, evals
+
+
+def _record_wall_clock(run_dir: Path, seconds: float) -> None:
+    cfg_path = run_dir / "config.json"
+    info = json.loads(cfg_path.read_text())
+    info.setdefault("wall_clock_s", []).append(round(seconds, 1))
+    cfg_path.write_text(json.dumps(info, indent=2, default=str))
+
+
+def report(evals: list[Evaluation]) -> str:
+    """The final comparison table."""
+    return format_table(evals)

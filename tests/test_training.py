@@ -1,0 +1,143 @@
+"""train.py and agents.training: smoke runs per algorithm, resume, residual mode, configs."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents import PolicyLoadError, ResidualPolicy, load_policy
+from agents.residual import combine
+from agents.training import (
+    TrainConfig,
+    _policy_kwargs,
+    latest_checkpoint,
+    load_hyperparams,
+    make_train_env,
+    resume,
+    train,
+)
+from delfly_gym import ENV_ID
+from delfly_gym.evaluation import fly_episode
+
+FAST = {"eval_episodes": 1, "eval_duration_s": 2.0, "episode_duration_s": 5.0}
+
+
+@pytest.mark.parametrize(
+    ("algorithm", "steps", "hp", "residual"),
+    [
+        ("PPO", 1024, {"n_steps": 128, "batch_size": 256}, False),
+        ("SAC", 400, {"learning_starts": 100, "buffer_size": 2000}, True),
+        ("TD3", 400, {"learning_starts": 100, "buffer_size": 2000}, True),
+    ],
+)
+def test_training_smoke_run_per_algorithm(tmp_path, algorithm, steps, hp, residual):
+    cfg = TrainConfig(
+        algorithm=algorithm,
+        residual=residual,
+        timesteps=steps,
+        n_envs=4 if algorithm == "PPO" else 2,
+        out_dir=str(tmp_path / algorithm),
+        eval_freq=steps // 2,
+        checkpoint_freq=steps // 2,
+        hyperparams=hp,
+        **FAST,
+    )
+    run_dir, evals = train(cfg)
+    for name in ("model.zip", "best_model.zip", "vecnormalize.pkl", "config.json", "evaluation.json"):
+        assert (run_dir / name).exists(), name
+    info = json.loads((run_dir / "config.json").read_text())
+    assert info["config"]["algorithm"] == algorithm and info["git_revision"]
+    assert info["timesteps"] == steps and len(info["wall_clock_s"]) == 1
+    assert list((run_dir).glob("tb_*")), "TensorBoard logs"
+    assert [e.name for e in evals] == ["paper cascade", f"{algorithm} (this run)"]
+    # the saved policy flies the plain env through the evaluation code
+    env = gym.make(ENV_ID, wind_speed_mps=1.2, episode_duration_s=1.0)
+    rec = fly_episode(env, load_policy(run_dir, env), seed=0, settle_s=0.0)
+    assert len(rec.time_s) >= 1
+
+
+def test_resume_continues_the_step_count(tmp_path):
+    cfg = TrainConfig(
+        timesteps=1024,
+        n_envs=4,
+        out_dir=str(tmp_path / "run"),
+        eval_freq=0,
+        checkpoint_freq=512,
+        hyperparams={"n_steps": 128, "batch_size": 256},
+        **FAST,
+    )
+    run_dir, _ = train(cfg)
+    assert latest_checkpoint(run_dir)[1] == 1024
+    run_dir, _ = resume(run_dir, timesteps=2048)
+    assert latest_checkpoint(run_dir)[1] == 2048
+    from stable_baselines3 import PPO
+
+    assert PPO.load(run_dir / "model.zip").num_timesteps == 2048
+    assert len(json.loads((run_dir / "config.json").read_text())["wall_clock_s"]) == 2
+    with pytest.raises(ValueError, match="already holds a run"):
+        train(cfg)
+    with pytest.raises(ValueError, match=r"no config\.json"):
+        resume(tmp_path / "nothing")
+
+
+def test_residual_mode_flies_the_baseline_plus_a_bounded_correction(tmp_path):
+    cfg = TrainConfig(
+        residual=True,
+        residual_scale=0.1,
+        timesteps=512,
+        n_envs=4,
+        out_dir=str(tmp_path / "res"),
+        eval_freq=0,
+        checkpoint_freq=0,
+        hyperparams={"n_steps": 128, "batch_size": 256},
+        **FAST,
+    )
+    run_dir, _ = train(cfg)
+    env = gym.make(ENV_ID, wind_speed_mps=1.2)
+    policy = load_policy(run_dir, env)
+    assert isinstance(policy, ResidualPolicy) and policy.scale == 0.1
+    obs, _ = env.reset(seed=0)
+    policy.reset()
+    a, _ = policy.predict(obs, episode_start=np.ones(1, dtype=bool))
+    from baselines import CascadeController
+
+    base, _ = CascadeController(env).predict(obs)
+    assert np.all(np.abs(a - base) <= 0.1 + 1e-6)
+    with pytest.raises(PolicyLoadError, match="residual"):
+        load_policy(run_dir)
+    np.testing.assert_allclose(combine([0.95, 0.0, -0.5], [1.0, -1.0, 0.5], 0.1), [1.0, -0.1, -0.45], rtol=1e-6)
+
+
+def test_speed_mix_splits_the_sub_envs():
+    venv = make_train_env(TrainConfig(wind_speeds_mps=(0.8, 2.0, 2.4), n_envs=7), 7)
+    obs = venv.reset()
+    assert obs.shape == (7, 18)
+    np.testing.assert_allclose(obs[:, 17], [0.8, 0.8, 0.8, 2.0, 2.0, 2.4, 2.4])
+    obs, rew, done, infos = venv.step(np.zeros((7, 3), dtype=np.float32))
+    assert rew.shape == (7,) and len(infos) == 7
+
+
+def test_config_validation_and_hyperparameter_files():
+    for bad, match in (
+        ({"algorithm": "DQN"}, "algorithm"),
+        ({"wind_speeds_mps": (9.0,)}, "wind_speeds_mps"),
+        ({"timesteps": 0}, "timesteps"),
+        ({"residual_scale": 0.0}, "residual_scale"),
+        ({"n_envs": 1, "wind_speeds_mps": (0.8, 1.2)}, "n_envs"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            TrainConfig(**bad)
+    for algo in ("PPO", "SAC", "TD3"):
+        hp = load_hyperparams(algo)
+        assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] > 0
+        assert isinstance(_policy_kwargs(hp["policy_kwargs"]), dict)
+    with pytest.raises(ValueError, match="policy_kwargs"):
+        _policy_kwargs("__import__('os').system('true')")
+
+
+def test_train_command_line_reports_errors(capsys):
+    from train import main
+
+    assert main(["--algorithm", "PPO", "--speeds", "9.0"]) == 2
+    assert "wind_speeds_mps" in capsys.readouterr().err

@@ -1,0 +1,105 @@
+"""Train a learned controller for DelFly-PositionHold-v0 and compare it with the paper's cascade.
+
+    python train.py                                   # residual PPO at 1.2 m/s on its defaults (~2 min)
+    python train.py --algorithm SAC --speeds 0.8 1.2 2.0 2.4 --timesteps 500000 --out runs/sac
+    python train.py --no-residual --timesteps 5000000   # the whole action, from scratch
+    python train.py --resume runs/ppo                 # continue an interrupted run
+
+Options map one to one onto ``agents.training.TrainConfig``; hyperparameters come from
+``agents/hyperparams/<algo>.yml`` (rl-zoo3 format), overridable with ``--hp key=value``. The
+run directory holds the model, its normalisation statistics, the best model on the PIV-ready
+share, checkpoints, TensorBoard logs (``tensorboard --logdir RUN``), the resolved config with
+the git revision, and the final comparison with the baseline, which is also printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import sys
+import time
+from collections.abc import Sequence
+
+from agents.training import ALGORITHMS, TrainConfig, report, resume, train
+
+
+def _value(text: str) -> object:
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+
+
+def _default_out(algorithm: str, residual: bool) -> str:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return f"runs/{algorithm.lower()}{'_residual' if residual else ''}_{stamp}"
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    d = TrainConfig()
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--algorithm", choices=ALGORITHMS, default=d.algorithm)
+    p.add_argument("--speeds", type=float, nargs="+", default=list(d.wind_speeds_mps), help="tunnel speeds, m/s")
+    p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the hyperparameter file)")
+    p.add_argument("--n-envs", type=int, default=None, help="sub-envs (default: the hyperparameter file)")
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument(
+        "--residual",
+        action=argparse.BooleanOptionalAction,
+        default=d.residual,
+        help="learn a bounded correction to the cascade baseline (default) or, --no-residual, the whole action",
+    )
+    p.add_argument("--residual-scale", type=float, default=d.residual_scale)
+    p.add_argument("--out", default=None, help="run directory (default runs/<algo>_<date-time>)")
+    p.add_argument("--episode-duration", type=float, default=d.episode_duration_s, help="training episode, s")
+    p.add_argument("--eval-freq", type=int, default=d.eval_freq, help="env steps between evaluations (0: none)")
+    p.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
+    p.add_argument("--eval-duration", type=float, default=d.eval_duration_s, help="scored s per evaluation episode")
+    p.add_argument("--checkpoint-freq", type=int, default=d.checkpoint_freq)
+    p.add_argument("--randomize", type=float, default=0.0, help="domain-randomisation scale while training")
+    p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE", help="override a hyperparameter")
+    p.add_argument("--resume", metavar="RUN_DIR", default=None, help="continue this run from its last checkpoint")
+    return p.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        if args.resume:
+            run_dir, evals = resume(args.resume, timesteps=args.timesteps)
+        else:
+            overrides = {}
+            for item in args.hp:
+                key, sep, value = item.partition("=")
+                if not sep:
+                    raise ValueError(f"--hp takes KEY=VALUE, got {item!r}")
+                overrides[key] = _value(value)
+            config = TrainConfig(
+                algorithm=args.algorithm,
+                wind_speeds_mps=tuple(args.speeds),
+                timesteps=args.timesteps,
+                n_envs=args.n_envs,
+                seed=args.seed,
+                residual=args.residual,
+                residual_scale=args.residual_scale,
+                out_dir=args.out or _default_out(args.algorithm, args.residual),
+                episode_duration_s=args.episode_duration,
+                eval_freq=args.eval_freq,
+                eval_episodes=args.eval_episodes,
+                eval_duration_s=args.eval_duration,
+                checkpoint_freq=args.checkpoint_freq,
+                hyperparams=overrides,
+                env_kwargs={"domain_randomization": args.randomize} if args.randomize else {},
+            )
+            run_dir, evals = train(config)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print()
+    print(report(evals))
+    print(f"\nrun directory: {run_dir}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
