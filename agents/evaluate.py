@@ -1,7 +1,7 @@
 """Fly controllers in ``DelFly-PositionHold-v0`` and set their figures beside the paper's.
 
     python -m agents.evaluate                       # the paper's cascade at 0.8/1.2/2.0/2.4 m/s
-    python -m agents.evaluate -c baseline -c runs/ppo/model.zip --episodes 10
+    python -m agents.evaluate -c baseline -c tuned -c runs/ppo/model.zip --episodes 10
     python -m agents.evaluate --speeds 1.2 --episodes 3 --no-extra
 
 Prints the steady-state table (rms x/y/z, PIV-ready share, mean attitude, with the paper's
@@ -25,7 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from baselines import CascadeController
+from baselines import CascadeController, tuned_cascade
 from delfly_gym import ENV_ID
 from delfly_gym.evaluation import (
     DEFAULT_DURATION_S,
@@ -44,6 +44,7 @@ from delfly_gym.evaluation import (
 from .policy import load_policy
 
 BASELINE_NAMES = ("baseline", "paper", "cascade")
+TUNED_NAMES = ("tuned", "tuned-cascade")
 STEP_SCHEDULE = ((40.0, (0.2, 0.0, 0.0)), (60.0, (0.2, 0.2, 0.0)), (80.0, (0.2, 0.2, -0.2)), (100.0, (0.0, 0.0, 0.0)))
 STEP_FLIGHT_S = 120.0
 CREEP_FLIGHT_S = 180.0
@@ -53,6 +54,8 @@ def controller_factory(spec: str) -> tuple[str, ControllerFactory]:
     """A (name, factory) for ``baseline`` or the path of a saved SB3 model / run directory."""
     if spec.lower() in BASELINE_NAMES:
         return "paper cascade", CascadeController
+    if spec.lower() in TUNED_NAMES:
+        return "tuned cascade", tuned_cascade
     path = Path(spec)
     load_policy(path)  # fail early, with a readable message, before any flying
     return path.stem if path.suffix else path.name, functools.partial(load_policy, path)
@@ -101,8 +104,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "-c",
         "--controller",
         action="append",
-        help="'baseline' (the paper's cascade) or a saved SB3 model / run directory; repeat to compare "
-        "(default: baseline)",
+        help="'baseline' (the paper's cascade), 'tuned' (the cascade with simulator-tuned gains) or a saved "
+        "SB3 model / run directory; repeat to compare (default: baseline)",
     )
     p.add_argument("--speeds", type=float, nargs="+", default=list(PAPER_SPEEDS_MPS), help="tunnel speeds, m/s")
     p.add_argument("--episodes", type=int, default=10, help="seeded episodes per speed (default 10)")

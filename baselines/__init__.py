@@ -2,7 +2,9 @@
 
 * :class:`CascadeController`: the paper's cascade (guidance, speed-thrust with semi-adaptation,
   the vehicle's own attitude loop) with the paper's gains;
-* ``paper_tables``: the paper's gains and its clamped-airframe force model as data.
+* ``paper_tables``: the paper's gains and its clamped-airframe force model as data;
+* ``tuning``: the same cascade with gains optimised on the simulator per tunnel speed
+  (:func:`tuned_cascade`, :func:`tuned_gains`; ``python -m baselines.tuning``).
 """
 
 from .cascade import (
@@ -14,6 +16,7 @@ from .cascade import (
     speed_thrust_inverse,
 )
 from .paper_tables import CascadeGains, ClampedModel, clamped_model, paper_gains
+from .tuning import tuned_cascade, tuned_gains
 
 __all__ = [
     "CascadeController",
@@ -26,4 +29,6 @@ __all__ = [
     "guidance_vertical",
     "paper_gains",
     "speed_thrust_inverse",
+    "tuned_cascade",
+    "tuned_gains",
 ]

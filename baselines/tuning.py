@@ -1,0 +1,186 @@
+"""A tuned classical reference: the paper's cascade with its guidance and speed-thrust gains
+optimised on the simulator per tunnel speed (CMA-ES), on tuning seeds disjoint from the
+evaluation seeds.
+
+    python -m baselines.tuning --speeds 0.8 1.2 2.0 2.4 --budget 100 --episodes 4
+
+Each candidate flies ``episodes`` episodes (seeds 10,000 + i; the evaluation uses 1,000,000 + i)
+with every disturbance on: 30 s settling, then ``duration_s`` scored; the objective is the mean
+PIV-ready share minus half the crash fraction. CMA-ES searches the logarithm of each gain
+relative to the paper's (zero paper gains are searched additively), starting from the paper's
+gains, which stay a candidate: the result is never worse than the paper on the tuning seeds.
+The result, with the command, seeds and objective values, is written to
+``baselines/data/tuned_gains.json``; :func:`tuned_gains` reads it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+import math
+import time
+from collections.abc import Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from delfly_gym.evaluation import evaluate
+
+from .cascade import CascadeController
+from .paper_tables import HIGH_SPEED_SPLIT_MPS, LOW_SPEED_SPLIT_MPS, CascadeGains, paper_gains
+
+TUNING_SEED = 10_000
+TUNED_FIELDS = tuple(f.name for f in dataclasses.fields(CascadeGains))
+TUNED_GAINS_FILE = "data/tuned_gains.json"
+
+
+def gains_from_vector(x: np.ndarray, reference: CascadeGains) -> CascadeGains:
+    """Gains from a search vector: ``g = g_ref exp(x)`` where the reference is positive,
+    ``g = max(x, 0)`` where it is zero."""
+    values = {}
+    for xi, name in zip(x, TUNED_FIELDS, strict=True):
+        ref = getattr(reference, name)
+        values[name] = float(ref * math.exp(float(np.clip(xi, -3.0, 3.0))) if ref > 0.0 else max(float(xi), 0.0))
+    return CascadeGains(**values)
+
+
+def objective(
+    gains: CascadeGains, wind_speed_mps: float, episodes: int, duration_s: float, seed: int = TUNING_SEED
+) -> float:
+    """Mean PIV-ready share minus half the crash fraction over the tuning episodes."""
+    ev = evaluate(
+        functools.partial(CascadeController, gains=gains),
+        wind_speeds_mps=[wind_speed_mps],
+        episodes=episodes,
+        seed=seed,
+        duration_s=duration_s,
+        progress=False,
+    )
+    s = ev.summaries()[0]
+    return float(s["piv_ready_share"] - 0.5 * s["crashes"] / s["episodes"])
+
+
+def tune(
+    wind_speed_mps: float,
+    budget: int = 100,
+    episodes: int = 4,
+    duration_s: float = 60.0,
+    sigma0: float = 0.3,
+    seed: int = 0,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """CMA-ES over the cascade's gains at one tunnel speed; returns the best gains found and
+    the objective values (the paper's included)."""
+    import cma
+
+    if budget < 1 or episodes < 1:
+        raise ValueError(f"budget and episodes must be >= 1, got {budget}, {episodes}")
+    ref = paper_gains(wind_speed_mps)
+    x0 = np.zeros(len(TUNED_FIELDS))
+    paper_value = objective(ref, wind_speed_mps, episodes, duration_s)
+    best = (paper_value, x0.copy())
+    es = cma.CMAEvolutionStrategy(x0, sigma0, {"seed": seed + 1, "verbose": -9, "maxfevals": budget})
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=budget, desc=f"tuning at {wind_speed_mps} m/s", unit="candidate")
+    evals = 0
+    while not es.stop() and evals < budget:
+        xs = es.ask()
+        values = []
+        for x in xs:
+            if evals >= budget:
+                break
+            v = objective(gains_from_vector(np.asarray(x), ref), wind_speed_mps, episodes, duration_s)
+            values.append(-v)
+            evals += 1
+            if v > best[0]:
+                best = (v, np.asarray(x).copy())
+            if bar is not None:
+                bar.update()
+                bar.set_postfix(best=f"{best[0]:.3f}", paper=f"{paper_value:.3f}")
+        if len(values) == len(xs):
+            es.tell(xs, values)
+    if bar is not None:
+        bar.close()
+    gains = gains_from_vector(best[1], ref)
+    return {
+        "gains": dataclasses.asdict(gains),
+        "objective": best[0],
+        "paper_objective": paper_value,
+        "evaluations": evals + 1,
+    }
+
+
+def tuned_gains(wind_speed_mps: float, path: str | Path | None = None) -> CascadeGains:
+    """The shipped tuned gains for a tunnel speed: the 0.8 m/s set below 1.0 m/s, the 1.2 m/s set
+    to 1.6 m/s, and above it the nearer of the 2.0 and 2.4 m/s sets (the paper's split)."""
+    text = Path(path).read_text() if path else resources.files("baselines").joinpath(TUNED_GAINS_FILE).read_text()
+    data = json.loads(text)["speeds"]
+    speeds = sorted(float(v) for v in data)
+    if wind_speed_mps < LOW_SPEED_SPLIT_MPS:
+        pool = [v for v in speeds if v < LOW_SPEED_SPLIT_MPS]
+    elif wind_speed_mps < HIGH_SPEED_SPLIT_MPS:
+        pool = [v for v in speeds if LOW_SPEED_SPLIT_MPS <= v < HIGH_SPEED_SPLIT_MPS]
+    else:
+        pool = [v for v in speeds if v >= HIGH_SPEED_SPLIT_MPS]
+    pool = pool or speeds
+    key = min(pool, key=lambda v: abs(v - wind_speed_mps))
+    entry = next(e for k, e in data.items() if abs(float(k) - key) < 1e-9)
+    return CascadeGains(**entry["gains"])
+
+
+def tuned_cascade(env: Any) -> CascadeController:
+    """The cascade with the tuned gains for the env's tunnel speed (a controller factory)."""
+    base = getattr(env, "unwrapped", env)
+    return CascadeController(env, gains=tuned_gains(base.config.wind_speed_mps))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m baselines.tuning", description=__doc__.splitlines()[0])
+    p.add_argument("--speeds", type=float, nargs="+", default=[0.8, 1.2, 2.0, 2.4])
+    p.add_argument("--budget", type=int, default=100, help="candidates per speed")
+    p.add_argument("--episodes", type=int, default=4, help="tuning episodes per candidate")
+    p.add_argument("--duration", type=float, default=60.0, help="scored seconds per episode")
+    p.add_argument("--seed", type=int, default=0, help="CMA-ES seed")
+    p.add_argument("--out", default=str(Path(__file__).parent / TUNED_GAINS_FILE))
+    args = p.parse_args(argv)
+    result: dict[str, Any] = {
+        "command": "python -m baselines.tuning "
+        + " ".join(
+            [
+                "--speeds",
+                *map(str, args.speeds),
+                "--budget",
+                str(args.budget),
+                "--episodes",
+                str(args.episodes),
+                "--duration",
+                str(args.duration),
+                "--seed",
+                str(args.seed),
+            ]
+        ),
+        "tuning_seeds": [TUNING_SEED, TUNING_SEED + args.episodes - 1],
+        "objective": "mean PIV-ready share - 0.5 x crash fraction (30 s settle, then --duration scored)",
+        "speeds": {},
+    }
+    t0 = time.perf_counter()
+    for v in args.speeds:
+        result["speeds"][str(v)] = tune(v, args.budget, args.episodes, args.duration, seed=args.seed)
+        r = result["speeds"][str(v)]
+        print(f"{v} m/s: objective {r['objective']:.3f} (paper's gains {r['paper_objective']:.3f})")
+    result["wall_clock_s"] = round(time.perf_counter() - t0, 1)
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(args.out).write_text(json.dumps(result, indent=2))
+    print(f"wrote {args.out} ({result['wall_clock_s']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
