@@ -260,7 +260,8 @@ def _controller_factory(model: Any, venv: VecNormalize | None, config: TrainConf
 
 class PivEvalCallback(BaseCallback):
     """Every ``eval_freq`` env steps: fly the evaluation episodes (the same code as
-    ``python -m agents.evaluate``), log rms and PIV-ready share, keep the best model."""
+    ``python -m agents.evaluate``), log rms, PIV-ready share and crashes, and keep the best model
+    on the PIV-ready share less half the crash fraction."""
 
     def __init__(self, config: TrainConfig, run_dir: Path) -> None:
         super().__init__()
@@ -288,16 +289,20 @@ class PivEvalCallback(BaseCallback):
         )
         sums = ev.summaries()
         piv = float(np.mean([s["piv_ready_share"] for s in sums]))
+        crashes = sum(s["crashes"] for s in sums)
+        # the score that picks the best model: PIV-ready share, a crash costing half an episode
+        score = piv - 0.5 * crashes / sum(s["episodes"] for s in sums)
         self.logger.record("eval/piv_ready_share", piv)
-        self.logger.record("eval/crashes", sum(s["crashes"] for s in sums))
+        self.logger.record("eval/crashes", crashes)
+        self.logger.record("eval/score", score)
         for axis, k in zip("xyz", range(3), strict=True):
             self.logger.record(f"eval/rms_{axis}_mm", float(np.mean([s["rms_mm"][k] for s in sums])))
-        if piv > self.best:
-            self.best = piv
+        if score > self.best:
+            self.best = score
             self.model.save(self.run_dir / "best_model.zip")
             if venv is not None:
                 venv.save(str(self.run_dir / "best_model_vecnormalize.pkl"))
-        return piv
+        return score
 
 
 # -- the run ---------------------------------------------------------------------------------------
