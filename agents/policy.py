@@ -68,7 +68,8 @@ class SB3Policy:
 
 class ResidualPolicy:
     """A residual policy flying the plain env: the paper's cascade plus the learned correction
-    ``clip(a_cascade + scale * a_policy, -1, 1)`` (see :mod:`agents.residual`)."""
+    ``clip(a_cascade + scale * a_policy, -1, 1)``, off while the link is silent (see
+    :mod:`agents.residual`)."""
 
     def __init__(self, policy: SB3Policy, env: Any, scale: float) -> None:
         from baselines import CascadeController
@@ -77,10 +78,14 @@ class ResidualPolicy:
         self.base = CascadeController(env)
         self.scale = float(scale)
         self.name = policy.name
+        from .residual import CorrectionHold
+
+        self.hold = CorrectionHold(self.base.stale_after_s)
 
     def reset(self) -> None:
         self.base.reset()
         self.policy.reset()
+        self.hold.reset()
 
     def predict(
         self,
@@ -93,7 +98,9 @@ class ResidualPolicy:
 
         base, _ = self.base.predict(observation, episode_start=episode_start)
         correction, state = self.policy.predict(observation, state, episode_start, deterministic)
-        return combine(base, correction, self.scale), state
+        if episode_start is not None:
+            self.hold.reset(np.asarray(episode_start, dtype=bool).reshape(-1))
+        return combine(base, self.hold(observation, correction), self.scale), state
 
 
 def _algorithm_class(name: str) -> Any:

@@ -1,5 +1,12 @@
 """Residual learning on top of the paper's cascade: the policy adds a bounded correction to the
-baseline's action, ``a = clip(a_cascade + scale * a_policy, -1, 1)``."""
+baseline's action, ``a = clip(a_cascade + scale * a_policy, -1, 1)``.
+
+While the tracking link is silent (the newest sample older than the cascade's
+``stale_after_s``, 0.25 s: a WiFi outage) the correction is held at its last value computed on
+a fresh sample, as the cascade holds its equilibrium: a correction computed from a stale
+position, or one dropped all at once, can otherwise steer the vehicle out of the test section
+(both seen in evaluation before this rule).
+"""
 
 from __future__ import annotations
 
@@ -13,9 +20,37 @@ from baselines import CascadeController
 DEFAULT_RESIDUAL_SCALE = 0.2
 
 
+OBS_AGE = 3  # the observation's sample-age entry
+
+
 def combine(base_action: np.ndarray, policy_action: np.ndarray, scale: float) -> np.ndarray:
     """The action flown: the baseline's plus ``scale`` times the policy's, clipped to [-1, 1]."""
-    return np.clip(np.asarray(base_action) + scale * np.asarray(policy_action), -1.0, 1.0).astype(np.float32)
+    correction = scale * np.asarray(policy_action, dtype=np.float64)
+    return np.clip(np.asarray(base_action) + correction, -1.0, 1.0).astype(np.float32)
+
+
+class CorrectionHold:
+    """Holds each row's last correction while its tracking sample is stale."""
+
+    def __init__(self, stale_after_s: float) -> None:
+        self.stale_after_s = float(stale_after_s)
+        self.last: np.ndarray | None = None
+
+    def reset(self, rows: np.ndarray | None = None) -> None:
+        if rows is None or self.last is None:
+            self.last = None
+        else:
+            self.last[np.asarray(rows, dtype=bool)] = 0.0
+
+    def __call__(self, observation: np.ndarray, policy_action: np.ndarray) -> np.ndarray:
+        obs = np.atleast_2d(np.asarray(observation))
+        act = np.atleast_2d(np.asarray(policy_action, dtype=np.float64))
+        if self.last is None or self.last.shape != act.shape:
+            self.last = np.zeros_like(act)
+        fresh = obs[:, OBS_AGE] <= self.stale_after_s
+        self.last[fresh] = act[fresh]
+        out = self.last.copy()
+        return out.reshape(np.shape(policy_action))
 
 
 class ResidualVecEnv(VecEnvWrapper):
@@ -33,19 +68,22 @@ class ResidualVecEnv(VecEnvWrapper):
         super().__init__(venv)
         self.scale = float(scale)
         self.controller = CascadeController(env)
+        self.hold = CorrectionHold(self.controller.stale_after_s)
         self._obs: np.ndarray | None = None
         self._starts = np.ones(self.num_envs, dtype=bool)
 
     def reset(self) -> np.ndarray:
         self._obs = self.venv.reset()
         self._starts = np.ones(self.num_envs, dtype=bool)
+        self.hold.reset()
         return self._obs
 
     def step_async(self, actions: np.ndarray) -> None:
         if self._obs is None:
             raise RuntimeError("reset() the env before stepping it")
         base, _ = self.controller.predict(self._obs, episode_start=self._starts)
-        self.venv.step_async(combine(base, actions, self.scale))
+        self.hold.reset(self._starts)
+        self.venv.step_async(combine(base, self.hold(self._obs, actions), self.scale))
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         obs, rewards, dones, infos = self.venv.step_wait()

@@ -107,6 +107,15 @@ def test_residual_mode_flies_the_baseline_plus_a_bounded_correction(tmp_path):
     with pytest.raises(PolicyLoadError, match="residual"):
         load_policy(run_dir)
     np.testing.assert_allclose(combine([0.95, 0.0, -0.5], [1.0, -1.0, 0.5], 0.1), [1.0, -0.1, -0.45], rtol=1e-6)
+    # the correction is held at its last fresh value while the tracking link is silent
+    from agents.residual import CorrectionHold
+
+    hold = CorrectionHold(0.25)
+    fresh, stale = np.zeros(18), np.zeros(18)
+    fresh[3], stale[3] = 0.03, 1.5
+    np.testing.assert_allclose(hold(np.stack([fresh, fresh]), np.array([[0.5] * 3, [0.2] * 3])), [[0.5] * 3, [0.2] * 3])
+    held = hold(np.stack([stale, fresh]), np.array([[-1.0] * 3, [0.1] * 3]))
+    np.testing.assert_allclose(held, [[0.5] * 3, [0.1] * 3])
 
 
 def test_speed_mix_splits_the_sub_envs():
