@@ -57,7 +57,11 @@ def controller_factory(spec: str) -> tuple[str, ControllerFactory]:
     if spec.lower() in TUNED_NAMES:
         return "tuned cascade", tuned_cascade
     path = Path(spec)
-    load_policy(path)  # fail early, with a readable message, before any flying
+    env = gym.make(ENV_ID)
+    try:
+        load_policy(path, env)  # fail early, with a readable message, before any flying
+    finally:
+        env.close()
     return path.stem if path.suffix else path.name, functools.partial(load_policy, path)
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import multiprocessing
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -349,7 +350,9 @@ def evaluate(
                 if bar is not None:
                     bar.update()
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            # spawned, not forked: a parent that has started torch's threads (a loaded policy)
+            # would deadlock forked workers
+            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
                 for rec in pool.map(_episode_job, jobs):
                     records.append(rec)
                     if bar is not None:

@@ -106,6 +106,11 @@ def test_residual_mode_flies_the_baseline_plus_a_bounded_correction(tmp_path):
     assert np.all(np.abs(a - base) <= 0.1 + 1e-6)
     with pytest.raises(PolicyLoadError, match="residual"):
         load_policy(run_dir)
+    # the evaluation command accepts a residual run directory
+    from agents.evaluate import controller_factory
+
+    name, factory = controller_factory(str(run_dir))
+    assert name == "res" and isinstance(factory(env), ResidualPolicy)
     np.testing.assert_allclose(combine([0.95, 0.0, -0.5], [1.0, -1.0, 0.5], 0.1), [1.0, -0.1, -0.45], rtol=1e-6)
     # the correction is held at its last fresh value while the tracking link is silent
     from agents.residual import CorrectionHold
