@@ -10,6 +10,10 @@ from typing import Any
 
 import numpy as np
 
+from baselines import CascadeController
+
+from .residual import CorrectionHold, combine
+
 ALGORITHMS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
 
 
@@ -72,14 +76,10 @@ class ResidualPolicy:
     :mod:`agents.residual`)."""
 
     def __init__(self, policy: SB3Policy, env: Any, scale: float) -> None:
-        from baselines import CascadeController
-
         self.policy = policy
         self.base = CascadeController(env)
         self.scale = float(scale)
         self.name = policy.name
-        from .residual import CorrectionHold
-
         self.hold = CorrectionHold(self.base.stale_after_s)
 
     def reset(self) -> None:
@@ -94,8 +94,6 @@ class ResidualPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        from .residual import combine
-
         base, _ = self.base.predict(observation, episode_start=episode_start)
         correction, state = self.policy.predict(observation, state, episode_start, deterministic)
         if episode_start is not None:

@@ -268,8 +268,12 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
     def trim_action(self) -> np.ndarray:
         """The action that holds the current episode's trim (attitude mode: trim pitch, zero
         heading, trim throttle at the present battery voltage)."""
-        trim = self.sim.trims[0]
-        throttle = self.sim.throttle_for(0, trim.flap_hz)
+        return self.trim_action_of(self.sim, 0)
+
+    def trim_action_of(self, sim: TunnelSimulator, b: int) -> np.ndarray:
+        """The trim action of vehicle ``b`` of a simulator of this env's configuration."""
+        trim = sim.trims[b]
+        throttle = sim.throttle_for(b, trim.flap_hz)
         if self.action_mode == "attitude":
             return self.command_to_action(
                 pitch_deg=math.degrees(trim.pitch_rad), heading_deg=0.0, throttle_pct=throttle

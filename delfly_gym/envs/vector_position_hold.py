@@ -108,14 +108,7 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
                 position_offset_m=t.initial_offset_m,
                 exact_trim=bool(options.get("exact_trim", False)),
             )
-            trim = self.sim.trims[i]
-            throttle = self.sim.throttle_for(i, trim.flap_hz)
-            if self.action_mode == "attitude":
-                prev = t.command_to_action(
-                    pitch_deg=math.degrees(trim.pitch_rad), heading_deg=0.0, throttle_pct=throttle
-                )
-            else:
-                prev = t.command_to_action(elevator_deg=0.0, rudder_deg=0.0, throttle_pct=throttle)
+            prev = t.trim_action_of(self.sim, i)
             self._trim_actions[i] = prev
             self.task.begin_episode(i, prev, THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * float(prev[2]))
         self.task.observe(self.sim.state, self.sim.link, rows.astype(np.int64))
@@ -171,12 +164,12 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
             cmd[:, 4] = act[:, 1]
             cmd[:, 5] = 1.0
         sim.step(self.np_randoms, hold=pending if len(held) else None)
-        saved_throttle = task.throttle_pct[held].copy()
+        reset_throttle = task.throttle_pct[held].tolist()
         task.throttle_pct[:] = throttle
         task.step(sim.summary(), sim.state, sim.link)
         if len(held):
-            for i in held.tolist():
-                task.begin_episode(i, self._trim_actions[i], float(saved_throttle[held.tolist().index(i)]))
+            for i, thr in zip(held.tolist(), reset_throttle, strict=True):
+                task.begin_episode(i, self._trim_actions[i], thr)
             task.observe(sim.state, sim.link, held)
         reward = task.reward.copy()
         terminated = task.terminated.copy()

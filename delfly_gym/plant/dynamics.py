@@ -397,11 +397,11 @@ def _control_period_body(mj_step_fn):
 if HAVE_COMPILED_STEP:
     _mj_step_c = _MJ_STEP
 
-    @njit(cache=False)  # a ctypes function pointer cannot be cached
+    # a ctypes function pointer cannot be cached: both are compiled once per process (~1 s)
+    @njit(cache=False)
     def _mj_step_compiled(model_addr, data_addr):
         _mj_step_c(model_addr, data_addr)
 
-    # a ctypes function pointer cannot be cached: compiled once per process (~1 s)
     _control_period_compiled = njit(cache=False)(_control_period_body(_mj_step_compiled))
 else:  # pragma: no cover - exercised only where MuJoCo's library cannot be loaded
     _control_period_compiled = None

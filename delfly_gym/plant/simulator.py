@@ -86,6 +86,7 @@ from .turbulence import (
 
 _P_DRIVE_GAIN = P["drive_gain_hz_per_pct_v"]
 _NO_ROWS = np.zeros(0, dtype=np.int64)
+_NO_SKIP: frozenset[int] = frozenset()
 _P_DRIFT_STD = P["drift_std"]
 _P_AHRS_ATT_STD = P["ahrs_attitude_std_rad"]
 _P_AHRS_HDG_STD = P["ahrs_heading_std_rad"]
@@ -595,21 +596,18 @@ class TunnelSimulator:
         """
         c = self.config
         held = np.flatnonzero(hold) if hold is not None else _NO_ROWS
-        if isinstance(rng, np.random.Generator):
-            for n_row, u_row in self._noise_rows:
-                rng.standard_normal(out=n_row)
-                rng.random(out=u_row)
-        else:
-            if len(rng) != self.num_vehicles:
-                raise ValueError(f"rng must be one generator or {self.num_vehicles}, got {len(rng)}")
-            skip = set(held.tolist())
-            for b, (r, (n_row, u_row)) in enumerate(zip(rng, self._noise_rows, strict=True)):
-                if b in skip:
-                    n_row[:] = 0.0
-                    u_row[:] = 0.5
-                    continue
-                r.standard_normal(out=n_row)
-                r.random(out=u_row)
+        single = isinstance(rng, np.random.Generator)
+        if not single and len(rng) != self.num_vehicles:
+            raise ValueError(f"rng must be one generator or {self.num_vehicles}, got {len(rng)}")
+        skip = set(held.tolist()) if len(held) else _NO_SKIP
+        for b, (n_row, u_row) in enumerate(self._noise_rows):
+            if b in skip:  # a held vehicle draws nothing from its generator
+                n_row[:] = 0.0
+                u_row[:] = 0.5
+                continue
+            r = rng if single else rng[b]
+            r.standard_normal(out=n_row)
+            r.random(out=u_row)
         saved = self._snapshot(held) if len(held) else None
         bad = control_period(
             self.model,
@@ -626,20 +624,15 @@ class TunnelSimulator:
             self._restore(held, saved)
         return bad
 
+    def _vehicle_arrays(self) -> tuple[np.ndarray, ...]:
+        """Every array that holds a vehicle's evolving state (one row per vehicle)."""
+        return (*self._views, self.state, self.cmd, self.ring, self.link, self.pending, self._blown)
+
     def _snapshot(self, rows: np.ndarray) -> tuple[np.ndarray, ...]:
-        qpos, qvel, xfrc = self._views
-        return tuple(
-            a[rows].copy()
-            for a in (qpos, qvel, xfrc, self.state, self.cmd, self.ring, self.link, self.pending, self._blown)
-        )
+        return tuple(a[rows].copy() for a in self._vehicle_arrays())
 
     def _restore(self, rows: np.ndarray, saved: tuple[np.ndarray, ...]) -> None:
-        qpos, qvel, xfrc = self._views
-        for a, v in zip(
-            (qpos, qvel, xfrc, self.state, self.cmd, self.ring, self.link, self.pending, self._blown),
-            saved,
-            strict=True,
-        ):
+        for a, v in zip(self._vehicle_arrays(), saved, strict=True):
             a[rows] = v
         self._summary_fresh = False
 
