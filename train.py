@@ -50,6 +50,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="learn a bounded correction to the cascade baseline (default) or, --no-residual, the whole action",
     )
     p.add_argument("--residual-scale", type=float, default=d.residual_scale)
+    p.add_argument(
+        "--throttle-smoothing",
+        type=float,
+        default=d.throttle_smoothing,
+        help="weight of the training penalty on throttle activity (agents/shaping.py; 0: off)",
+    )
     p.add_argument("--out", default=None, help="run directory (default runs/<algo>_<date-time>)")
     p.add_argument("--episode-duration", type=float, default=d.episode_duration_s, help="training episode, s")
     p.add_argument("--eval-freq", type=int, default=d.eval_freq, help="env steps between evaluations (0: none)")
@@ -82,6 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 seed=args.seed,
                 residual=args.residual,
                 residual_scale=args.residual_scale,
+                throttle_smoothing=args.throttle_smoothing,
                 out_dir=args.out or _default_out(args.algorithm, args.residual),
                 episode_duration_s=args.episode_duration,
                 eval_freq=args.eval_freq,

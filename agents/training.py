@@ -41,6 +41,7 @@ from delfly_gym.sb3 import make_sb3_vec_env
 
 from .policy import ResidualPolicy, SB3Policy
 from .residual import DEFAULT_RESIDUAL_SCALE, ResidualVecEnv
+from .shaping import ThrottleSmoothingReward
 
 ALGORITHMS = ("PPO", "SAC", "TD3")
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
@@ -61,6 +62,8 @@ class TrainConfig:
             default: a short run then starts from the baseline's behaviour; from scratch a
             policy needs millions of steps to stay in the test section).
         residual_scale: that bound, in action units.
+        throttle_smoothing: weight of the training-only penalty on the throttle's deviation
+            from its 2 s running mean, per 1 % squared (:mod:`agents.shaping`; 0: off).
         out_dir: the run directory.
         episode_duration_s: training episode length (s).
         eval_freq: env steps between evaluations (0: none).
@@ -78,6 +81,7 @@ class TrainConfig:
     seed: int = 0
     residual: bool = True
     residual_scale: float = DEFAULT_RESIDUAL_SCALE
+    throttle_smoothing: float = 0.0
     out_dir: str = "runs/ppo_residual"
     episode_duration_s: float = 30.0
     eval_freq: int = 50_000
@@ -98,6 +102,8 @@ class TrainConfig:
             raise ValueError(f"n_envs must be >= the number of speeds ({len(self.wind_speeds_mps)}), got {self.n_envs}")
         if not 0.0 < self.residual_scale <= 2.0:
             raise ValueError(f"residual_scale must be in (0, 2], got {self.residual_scale}")
+        if not (np.isfinite(self.throttle_smoothing) and self.throttle_smoothing >= 0.0):
+            raise ValueError(f"throttle_smoothing must be finite and >= 0, got {self.throttle_smoothing}")
         for name in ("eval_freq", "checkpoint_freq"):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0")
@@ -214,6 +220,9 @@ def make_train_env(config: TrainConfig, n_envs: int) -> VecEnv:
         venv: VecEnv = make_sb3_vec_env(num_envs=n, wind_speed_mps=v, **kwargs)
         if config.residual:
             venv = ResidualVecEnv(venv, DelFlyPositionHoldEnv(wind_speed_mps=v, **kwargs), config.residual_scale)
+        if config.throttle_smoothing > 0.0:
+            dt = float(venv.get_attr("config")[0].control_dt_s)
+            venv = ThrottleSmoothingReward(venv, config.throttle_smoothing, control_dt_s=dt)
         parts.append(venv)
     env = parts[0] if len(parts) == 1 else ConcatVecEnv(parts)
     env.seed(config.seed)
