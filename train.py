@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import shlex
 import sys
 import time
 from collections.abc import Sequence
@@ -98,7 +99,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 hyperparams=overrides,
                 env_kwargs={"domain_randomization": args.randomize} if args.randomize else {},
             )
-            run_dir, evals = train(config)
+            words = list(sys.argv[1:] if argv is None else argv)
+            if not args.out:
+                words += ["--out", config.out_dir]
+            run_dir, evals = train(config, command=shlex.join(["python", "train.py", *words]))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -1,14 +1,16 @@
 """Fly controllers in ``DelFly-PositionHold-v0`` and set their figures beside the paper's.
 
-    python -m agents.evaluate                       # the paper's cascade at 0.8/1.2/2.0/2.4 m/s
+    python -m agents.evaluate                       # paper's cascade, tuned cascade, shipped policy
+    python -m agents.evaluate -c baseline           # the paper's cascade alone (calibration check)
     python -m agents.evaluate -c baseline -c tuned -c runs/ppo/model.zip --episodes 10
     python -m agents.evaluate --speeds 1.2 --episodes 3 --no-extra
 
 Prints the steady-state table (rms x/y/z, PIV-ready share, mean attitude, with the paper's
-values beside them; for the baseline also whether each row meets the calibration targets),
-writes ``evaluation.json`` / ``evaluation.csv`` and the figures (steady-state traces per
-controller and speed, baseline-vs-policy bars, step response and throttle creep at 1.2 m/s)
-into ``--out``.
+values beside them; for the baseline also whether each row meets the calibration targets) and
+the competition table (each controller's PIV-ready lead over the paper's cascade); writes
+``evaluation.json`` / ``evaluation.csv`` and the figures (steady-state traces per controller
+and speed, every controller's traces of the same flight side by side, baseline-vs-policy bars,
+step response and throttle creep at 1.2 m/s) into ``--out``.
 """
 
 from __future__ import annotations
@@ -37,14 +39,16 @@ from delfly_gym.evaluation import (
     FlightRecord,
     evaluate,
     fly_episode,
+    format_comparison,
     format_table,
     save_results,
 )
 
-from .policy import load_policy
+from .policy import SHIPPED_POLICY, load_policy, load_shipped_policy, shipped_policies
 
 BASELINE_NAMES = ("baseline", "paper", "cascade")
 TUNED_NAMES = ("tuned", "tuned-cascade")
+SHIPPED_NAMES = ("policy", "shipped", "pretrained")
 STEP_SCHEDULE = ((40.0, (0.2, 0.0, 0.0)), (60.0, (0.2, 0.2, 0.0)), (80.0, (0.2, 0.2, -0.2)), (100.0, (0.0, 0.0, 0.0)))
 STEP_FLIGHT_S = 120.0
 CREEP_FLIGHT_S = 180.0
@@ -56,6 +60,9 @@ def controller_factory(spec: str) -> tuple[str, ControllerFactory]:
         return "paper cascade", CascadeController
     if spec.lower() in TUNED_NAMES:
         return "tuned cascade", tuned_cascade
+    if spec.lower() in SHIPPED_NAMES or spec in shipped_policies():
+        name = SHIPPED_POLICY if spec.lower() in SHIPPED_NAMES else spec
+        return f"{name} (shipped)", functools.partial(load_shipped_policy, name=name)
     path = Path(spec)
     env = gym.make(ENV_ID)
     try:
@@ -108,8 +115,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "-c",
         "--controller",
         action="append",
-        help="'baseline' (the paper's cascade), 'tuned' (the cascade with simulator-tuned gains) or a saved "
-        "SB3 model / run directory; repeat to compare (default: baseline)",
+        help="'baseline' (the paper's cascade), 'tuned' (the cascade with simulator-tuned gains), 'policy' "
+        "(the shipped pretrained policy, or a shipped policy's name) or a saved SB3 model / run directory; "
+        "repeat to compare (default: baseline, tuned and policy)",
     )
     p.add_argument("--speeds", type=float, nargs="+", default=list(PAPER_SPEEDS_MPS), help="tunnel speeds, m/s")
     p.add_argument("--episodes", type=int, default=10, help="seeded episodes per speed (default 10)")
@@ -132,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.episodes < 1:
         print("error: --episodes must be >= 1", file=sys.stderr)
         return 2
-    specs = args.controller or ["baseline"]
+    specs = args.controller or (["baseline", "tuned", "policy"] if shipped_policies() else ["baseline"])
     try:
         controllers = [controller_factory(s) for s in specs]
     except ValueError as exc:
@@ -157,19 +165,22 @@ def main(argv: Sequence[str] | None = None) -> int:
                 progress=not args.no_progress,
             )
         )
-    only_baseline = all(n == "paper cascade" for n, _ in controllers)
+    has_baseline = any(n == "paper cascade" for n, _ in controllers)
     print()
     print(
         f"Steady state, {args.episodes} episodes x {args.duration:.0f} s per speed after {args.settle:.0f} s "
         f"settling, seeds {args.seed}..{args.seed + args.episodes - 1}"
         + (f", domain randomisation {args.randomize:g}" if args.randomize else "")
     )
-    print(format_table(evaluations, check_calibration=only_baseline and not args.randomize))
+    print(format_table(evaluations, check_calibration=has_baseline and not args.randomize))
+    if has_baseline and len(evaluations) > 1:
+        print("\nPIV-ready share against the paper's cascade")
+        print(format_comparison(evaluations))
     jpath, cpath = save_results(evaluations, out)
     print(f"\nwrote {jpath} and {cpath}")
 
     if not args.no_plots:
-        from delfly_gym.plots import comparison_figure, steady_state_figure
+        from delfly_gym.plots import comparison_figure, steady_state_figure, trace_comparison_figure
 
         figs = []
         for ev in evaluations:
@@ -180,6 +191,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                         steady_state_figure(s.records[0], out / f"steady_state_{slug}_{s.wind_speed_mps:.1f}.png")
                     )
         figs.append(comparison_figure(evaluations, out / "comparison.png"))
+        if len(evaluations) > 1:
+            for k, v in enumerate(evaluations[0].speeds):
+                flights = [(ev.name, ev.speeds[k].records[0]) for ev in evaluations if ev.speeds[k].records]
+                if len(flights) > 1:
+                    figs.append(trace_comparison_figure(flights, out / f"traces_{v.wind_speed_mps:.1f}.png"))
         print("figures: " + ", ".join(str(f) for f in figs))
     if not args.no_extra:
         from delfly_gym.plots import step_response_figure, throttle_creep_figure, throttle_trend

@@ -15,6 +15,10 @@ from baselines import CascadeController
 from .residual import CorrectionHold, combine
 
 ALGORITHMS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
+MODELS_DIR = Path(__file__).parent / "models"
+"""The shipped pretrained policies, one directory each (model, normalisation, config, card)."""
+SHIPPED_POLICY = "ppo_residual"
+"""The default shipped policy."""
 
 
 class PolicyLoadError(ValueError):
@@ -175,3 +179,27 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
             raise PolicyLoadError(f"{str(p)!r} is a residual policy on the cascade baseline: pass the env it flies")
         return ResidualPolicy(policy, env, float(config.get("residual_scale", 0.2)))
     return policy
+
+
+def shipped_policies() -> list[str]:
+    """Names of the pretrained policies shipped in ``agents/models``."""
+    if not MODELS_DIR.is_dir():
+        return []
+    return sorted(d.name for d in MODELS_DIR.iterdir() if (d / "model.zip").exists())
+
+
+def shipped_policy_path(name: str = SHIPPED_POLICY) -> Path:
+    """The directory of a shipped policy (see its ``MODEL_CARD.md``).
+
+    Raises:
+        PolicyLoadError: no shipped policy has that name.
+    """
+    path = MODELS_DIR / name
+    if not (path / "model.zip").exists():
+        raise PolicyLoadError(f"no shipped policy named {name!r}; shipped: {shipped_policies()}")
+    return path
+
+
+def load_shipped_policy(env: Any, name: str = SHIPPED_POLICY) -> SB3Policy | ResidualPolicy:
+    """A shipped pretrained policy as a controller for ``env`` (same interface as the baseline)."""
+    return load_policy(shipped_policy_path(name), env)

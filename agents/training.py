@@ -343,7 +343,9 @@ def _resolved(config: TrainConfig) -> tuple[dict[str, Any], int, int]:
     return hp, n_envs, total
 
 
-def _write_config(run_dir: Path, config: TrainConfig, hp: dict[str, Any], n_envs: int, total: int) -> None:
+def _write_config(
+    run_dir: Path, config: TrainConfig, hp: dict[str, Any], n_envs: int, total: int, command: str | None
+) -> None:
     import stable_baselines3
     import torch
 
@@ -358,7 +360,7 @@ def _write_config(run_dir: Path, config: TrainConfig, hp: dict[str, Any], n_envs
             "stable_baselines3": stable_baselines3.__version__,
             "torch": torch.__version__,
         },
-        "command": "python train.py",
+        "command": command or f"agents.training.train({config!r})",
     }
     (run_dir / "config.json").write_text(json.dumps(info, indent=2, default=str))
 
@@ -406,15 +408,15 @@ def _finish(model: Any, config: TrainConfig, run_dir: Path, evaluator: PivEvalCa
     return [ev_base, ev_policy]
 
 
-def train(config: TrainConfig) -> tuple[Path, list[Evaluation]]:
+def train(config: TrainConfig, command: str | None = None) -> tuple[Path, list[Evaluation]]:
     """Train from scratch into ``config.out_dir``; returns the run directory and the final
-    evaluations (baseline, policy)."""
+    evaluations (baseline, policy). ``command``: the command line to record in the config."""
     run_dir = Path(config.out_dir)
     if (run_dir / "config.json").exists():
         raise ValueError(f"{run_dir} already holds a run; resume it or choose another out_dir")
     run_dir.mkdir(parents=True, exist_ok=True)
     hp, n_envs, total = _resolved(config)
-    _write_config(run_dir, config, hp, n_envs, total)
+    _write_config(run_dir, config, hp, n_envs, total, command)
     env = make_train_env(config, n_envs)
     if hp.get("normalize", False):
         env = VecNormalize(env, norm_obs=True, norm_reward=config.algorithm == "PPO", gamma=hp.get("gamma", 0.99))

@@ -389,9 +389,12 @@ def evaluate(
 
 
 # -- reports ----------------------------------------------------------------------------------
-def format_table(evaluations: Sequence[Evaluation], check_calibration: bool = False) -> str:
+def format_table(
+    evaluations: Sequence[Evaluation], check_calibration: bool = False, reference: str = "paper cascade"
+) -> str:
     """The paper's steady-state table with every evaluation's figures beside the paper's
-    (markdown). ``check_calibration`` adds the calibration verdict (for the baseline)."""
+    (markdown). ``check_calibration`` adds the calibration verdict to the rows of the
+    ``reference`` evaluation (the paper's controller, which the plant is calibrated with)."""
     head = (
         "| controller | V_W m/s | rms x / y / z mm | paper | PIV-ready % | paper | "
         "roll / pitch / yaw deg | paper | longest ready s | throttle std % | crashes |"
@@ -414,13 +417,50 @@ def format_table(evaluations: Sequence[Evaluation], check_calibration: bool = Fa
                 f"| {s['crashes']}/{s['episodes']} |"
             )
             if check_calibration:
-                c = calibration_checks(s)
+                c = calibration_checks(s) if ev.name == reference else None
                 row += (
                     (" yes |" if all(c.values()) else f" no ({', '.join(k for k, ok in c.items() if not ok)}) |")
                     if c
                     else " - |"
                 )
             lines.append(row)
+    return "\n".join(lines)
+
+
+def format_comparison(evaluations: Sequence[Evaluation], reference: str = "paper cascade") -> str:
+    """The competition table (markdown): per speed, each controller's PIV-ready share, crashes
+    and throttle std, with its lead over the ``reference`` evaluation (PIV-ready points and
+    ratio, throttle std ratio)."""
+    ref = next((ev for ev in evaluations if ev.name == reference), None)
+    if ref is None:
+        raise ValueError(
+            f"reference must name one of the evaluations {[ev.name for ev in evaluations]}, got {reference!r}"
+        )
+    ref_by_speed = {s["wind_speed_mps"]: s for s in ref.summaries()}
+    head = (
+        "| V_W m/s | controller | PIV-ready % | vs reference, points | x reference | crashes "
+        "| throttle std % | x reference |"
+    )
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    speeds = sorted({s["wind_speed_mps"] for ev in evaluations for s in ev.summaries()})
+    for v in speeds:
+        r = ref_by_speed.get(v)
+        for ev in evaluations:
+            s = next((x for x in ev.summaries() if x["wind_speed_mps"] == v), None)
+            if s is None:
+                continue
+            piv = 100 * s["piv_ready_share"]
+            if r is None or ev is ref:
+                lead = ratio = thr_ratio = "-"
+            else:
+                rp = 100 * r["piv_ready_share"]
+                lead = f"{piv - rp:+.1f}"
+                ratio = f"{piv / rp:.1f}" if rp > 0 else "-"
+                thr_ratio = f"{s['throttle_std_pct'] / r['throttle_std_pct']:.2f}" if r["throttle_std_pct"] > 0 else "-"
+            lines.append(
+                f"| {v:.1f} | {ev.name} | {piv:.1f} | {lead} | {ratio} | {s['crashes']}/{s['episodes']} "
+                f"| {s['throttle_std_pct']:.2f} | {thr_ratio} |"
+            )
     return "\n".join(lines)
 
 

@@ -2,6 +2,7 @@
 
 * :func:`steady_state_figure`: the paper's steady-state figure, error from the set-point per
   axis over time with the PIV-ready stretches drawn thick red;
+* :func:`trace_comparison_figure`: the same flight's error traces for several controllers;
 * :func:`step_response_figure`: set-point steps in x, y, z with position, attitude, throttle
   and pitch commands;
 * :func:`throttle_creep_figure`: throttle command and battery voltage over a long flight;
@@ -40,10 +41,8 @@ def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
 
 
-def steady_state_figure(record: FlightRecord, path: str | Path, title: str | None = None) -> Path:
-    """Error from the set-point (mm) per axis over the scored part of a flight; PIV-ready
-    stretches (the instants from which the next 2 s stay below 25 mm rms in every axis, and
-    those 2 s) drawn thick red."""
+def _covered(record: FlightRecord) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Scored time (s), error (mm), the rows inside a PIV-ready stretch, and the PIV-ready share."""
     m = record.measured()
     t = record.time_s[m]
     e = record.error_m[m] * 1e3
@@ -52,23 +51,71 @@ def steady_state_figure(record: FlightRecord, path: str | Path, title: str | Non
     covered = np.zeros(len(t), dtype=bool)
     for i in np.flatnonzero(ready):
         covered[i : i + window] = True
-    fig, axes = plt.subplots(3, 1, figsize=(10, 6.5), sharex=True)
-    share = ready.mean() if len(ready) else 0.0
-    fig.suptitle(title or f"V_W = {record.wind_speed_mps:.1f} m/s: PIV-ready {100 * share:.0f} % of the time")
+    return t, e, covered, float(ready.mean()) if len(ready) else 0.0
+
+
+def _error_panels(axes: Sequence[plt.Axes], record: FlightRecord, lim_mm: float | None = None) -> float:
+    """Draw a flight's error per axis into three axes; returns its PIV-ready share."""
+    t, e, covered, share = _covered(record)
     for k, ax in enumerate(axes):
         ax.plot(t, e[:, k], color="0.35", lw=0.8)
         for a, b in _runs(covered):
             ax.plot(t[a:b], e[a:b, k], color="red", lw=2.2)
-        lim = max(60.0, float(np.nanmax(np.abs(e[:, k]))) * 1.1) if len(e) else 60.0
+        lim = lim_mm or (max(60.0, float(np.nanmax(np.abs(e[:, k]))) * 1.1) if len(e) else 60.0)
         ax.set_ylim(-lim, lim)
         ax.axhline(0.0, color="0.7", lw=0.6)
         for s in (-1, 1):
             ax.axhline(s * PIV_THRESHOLD_M * 1e3, color="0.6", lw=0.6, ls=":")
-        ax.set_ylabel(f"error {AXES[k]} [mm]")
         ax.grid(alpha=0.3)
+    return share
+
+
+def steady_state_figure(record: FlightRecord, path: str | Path, title: str | None = None) -> Path:
+    """Error from the set-point (mm) per axis over the scored part of a flight; PIV-ready
+    stretches (the instants from which the next 2 s stay below 25 mm rms in every axis, and
+    those 2 s) drawn thick red."""
+    fig, axes = plt.subplots(3, 1, figsize=(10, 6.5), sharex=True)
+    share = _error_panels(axes, record)
+    fig.suptitle(title or f"V_W = {record.wind_speed_mps:.1f} m/s: PIV-ready {100 * share:.0f} % of the time")
+    for k, ax in enumerate(axes):
+        ax.set_ylabel(f"error {AXES[k]} [mm]")
     axes[-1].set_xlabel("time [s]")
     axes[0].plot([], [], color="red", lw=2.2, label="PIV-ready (next 2 s rms < 25 mm in x, y, z)")
     axes[0].legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def trace_comparison_figure(
+    flights: Sequence[tuple[str, FlightRecord]], path: str | Path, span_s: float | None = 60.0
+) -> Path:
+    """Several controllers' error traces side by side (one column each, x/y/z rows, one shared
+    scale), PIV-ready stretches thick red: the same flight (speed, seed, disturbances) flown
+    by each. ``span_s`` limits the plot to the first seconds of the scored part."""
+    if not flights:
+        raise ValueError("flights must hold at least one (name, record) pair")
+    lim = 60.0
+    for _, rec in flights:
+        _, e, _, _ = _covered(rec)
+        if len(e):
+            lim = max(lim, float(np.nanmax(np.abs(e))) * 1.1)
+    lim = min(lim, 400.0)
+    n = len(flights)
+    fig, axes = plt.subplots(3, n, figsize=(5.2 * n, 6.5), sharex=True, sharey=True, squeeze=False)
+    for j, (name, rec) in enumerate(flights):
+        share = _error_panels(axes[:, j], rec, lim_mm=lim)
+        axes[0, j].set_title(f"{name}: PIV-ready {100 * share:.0f} %")
+        axes[-1, j].set_xlabel("time [s]")
+        if span_s is not None:
+            t0 = rec.time_s[rec.measured()][0] if len(rec.time_s[rec.measured()]) else 0.0
+            axes[-1, j].set_xlim(t0, t0 + span_s)
+    for k in range(3):
+        axes[k, 0].set_ylabel(f"error {AXES[k]} [mm]")
+    rec0 = flights[0][1]
+    fig.suptitle(
+        f"V_W = {rec0.wind_speed_mps:.1f} m/s, seed {rec0.seed}: thick red = PIV-ready "
+        "(next 2 s rms < 25 mm in x, y, z)"
+    )
     fig.tight_layout()
     return _save(fig, path)
 

@@ -23,7 +23,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from .envs.vector_position_hold import DelFlyPositionHoldVectorEnv
+from .envs.vector_position_hold import DelFlyPositionHoldVectorEnv, info_row
 
 _INFO_KEYS = ("position_error_m", "piv_ready", "out_of_bounds", "crashed", "battery_empty", "numerical_error")
 
@@ -65,7 +65,7 @@ class SB3VecEnv(VecEnv):
             for i in np.flatnonzero(dones).tolist():
                 infos[i]["terminal_observation"] = info["final_obs"][i]
                 infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-                infos[i]["final_info"] = info["final_info"][i]
+                infos[i]["final_info"] = info_row(info["final_info"], i)
         return obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:

@@ -30,6 +30,7 @@ from delfly_gym.plots import (
     step_response_figure,
     throttle_creep_figure,
     throttle_trend,
+    trace_comparison_figure,
 )
 
 DT = 1.0 / 30.0
@@ -152,10 +153,13 @@ def test_figures_are_written(tmp_path):
         steady_state_figure(rec, tmp_path / "ss.png"),
         step_response_figure(rec, tmp_path / "step.png"),
         throttle_creep_figure(rec, tmp_path / "creep.png", start_s=0.0),
+        trace_comparison_figure([("a", rec), ("b", rec)], tmp_path / "traces.png"),
     ):
         assert f.stat().st_size > 10_000
     ev = evaluate(CascadeController, wind_speeds_mps=[1.2], episodes=1, settle_s=1.0, duration_s=2.0, progress=False)
     assert comparison_figure([ev], tmp_path / "bars.png").stat().st_size > 10_000
+    with pytest.raises(ValueError, match="flights"):
+        trace_comparison_figure([], tmp_path / "none.png")
 
 
 def test_throttle_trend_and_step_metrics_by_hand():

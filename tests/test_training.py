@@ -8,6 +8,7 @@ import pytest
 
 from agents import PolicyLoadError, ResidualPolicy, load_policy
 from agents.residual import combine
+from agents.shaping import ThrottleSmoothingReward
 from agents.training import (
     TrainConfig,
     _policy_kwargs,
@@ -19,6 +20,7 @@ from agents.training import (
 )
 from delfly_gym import ENV_ID
 from delfly_gym.evaluation import fly_episode
+from delfly_gym.sb3 import make_sb3_vec_env
 
 FAST = {"eval_episodes": 1, "eval_duration_s": 2.0, "episode_duration_s": 5.0}
 
@@ -49,6 +51,7 @@ def test_training_smoke_run_per_algorithm(tmp_path, algorithm, steps, hp, residu
     info = json.loads((run_dir / "config.json").read_text())
     assert info["config"]["algorithm"] == algorithm and info["git_revision"]
     assert info["timesteps"] == steps and len(info["wall_clock_s"]) == 1
+    assert info["command"].startswith("agents.training.train(TrainConfig(")
     assert list((run_dir).glob("tb_*")), "TensorBoard logs"
     assert [e.name for e in evals] == ["paper cascade", f"{algorithm} (this run)"]
     # the saved policy flies the plain env through the evaluation code
@@ -138,6 +141,7 @@ def test_config_validation_and_hyperparameter_files():
         ({"wind_speeds_mps": (9.0,)}, "wind_speeds_mps"),
         ({"timesteps": 0}, "timesteps"),
         ({"residual_scale": 0.0}, "residual_scale"),
+        ({"throttle_smoothing": -0.1}, "throttle_smoothing"),
         ({"n_envs": 1, "wind_speeds_mps": (0.8, 1.2)}, "n_envs"),
     ):
         with pytest.raises(ValueError, match=match):
@@ -155,3 +159,38 @@ def test_train_command_line_reports_errors(capsys):
 
     assert main(["--algorithm", "PPO", "--speeds", "9.0"]) == 2
     assert "wind_speeds_mps" in capsys.readouterr().err
+
+
+def test_throttle_smoothing_adds_the_hand_computed_penalty():
+    """Reward = the env's reward - w min(((u - u_ema)/1 %)^2, cap), u the throttle flown (%) and
+    u_ema its running mean with alpha = dt / 2 s, restarted at each episode's first throttle."""
+    w, cap = 0.2, 4.0
+    plain = make_sb3_vec_env(num_envs=2, seed=3, wind_speed_mps=1.2, episode_duration_s=1.0)
+    shaped = ThrottleSmoothingReward(
+        make_sb3_vec_env(num_envs=2, seed=3, wind_speed_mps=1.2, episode_duration_s=1.0), w, cap=cap
+    )
+    obs_p, obs_s = plain.reset(), shaped.reset()
+    np.testing.assert_array_equal(obs_p, obs_s)
+    alpha = (1.0 / 30.0) / 2.0
+    mean = 50.0 + 50.0 * obs_p[:, 16].astype(np.float64)
+    rng = np.random.default_rng(0)
+    seen_penalty = seen_done = False
+    for _ in range(40):  # past the 1 s episode end: the running mean restarts
+        act = np.clip(rng.normal(0.0, 0.5, (2, 3)), -1, 1).astype(np.float32)
+        act[:, 2] = rng.choice([-0.2, 0.4], 2)
+        obs_p, r_p, d_p, i_p = plain.step(act)
+        obs_s, r_s, d_s, i_s = shaped.step(act)
+        np.testing.assert_array_equal(obs_p, obs_s)
+        flown = 50.0 + 50.0 * act[:, 2].astype(np.float64)  # unclipped here: |a| < 1
+        mean += alpha * (flown - mean)
+        expected = -w * np.minimum((flown - mean) ** 2, cap)
+        np.testing.assert_allclose(r_s - r_p, expected, atol=1e-5)
+        assert [i["throttle_smoothing_reward"] for i in i_s] == pytest.approx(expected)
+        seen_penalty |= bool(np.any(expected < -0.05))
+        seen_done |= bool(d_s.any())
+        mean[d_s] = 50.0 + 50.0 * obs_s[d_s, 16]
+    assert seen_penalty and seen_done
+    with pytest.raises(ValueError, match="scale_pct"):
+        ThrottleSmoothingReward(plain, 0.1, scale_pct=0.0)
+    with pytest.raises(ValueError, match="weight"):
+        ThrottleSmoothingReward(plain, float("nan"))

@@ -128,7 +128,8 @@ def test_same_step_final_observation_and_pickling():
         assert not (te | tr).any()
     last_obs, _, te, tr, info = v.step(trim)
     assert tr.all() and info["_final_obs"].all()
-    assert info["final_info"][0]["sim_time_s"] == pytest.approx(1.0)
+    assert info["final_info"]["sim_time_s"][0] == pytest.approx(1.0) and info["final_info"]["_sim_time_s"].all()
+    assert info["sim_time_s"][0] == pytest.approx(0.0)  # the new episode's info
     assert not np.array_equal(info["final_obs"][0], last_obs[0])  # last_obs is the new episode's first
     clone = pickle.loads(pickle.dumps(v))
     a = v.step(trim)[0]
@@ -157,3 +158,37 @@ def test_sb3_adapter_terminal_observation_and_training():
     model = PPO("MlpPolicy", VecMonitor(venv), n_steps=32, batch_size=32, n_epochs=1, seed=0, device="cpu")
     model.learn(128)
     assert model.num_timesteps == 128
+
+
+def test_same_step_info_layout_matches_gymnasiums_sync_vector_env():
+    """Same seeds, same actions: the native env's SameStep info (final_obs, final_info and
+    their masks included) has Gymnasium's SyncVectorEnv layout and values."""
+    from gymnasium.vector import AutoresetMode
+
+    kw = {**KW, "episode_duration_s": 0.5}
+    native = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", autoreset_mode="SameStep", **kw)
+    sync = gym.make_vec(
+        ENV_ID, num_envs=2, vectorization_mode="sync", vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP}, **kw
+    )
+    native.reset(seed=5)
+    sync.reset(seed=5)
+    act = np.tile(native.unwrapped.trim_actions()[:1], (2, 1))
+    ended = False
+    for _ in range(16):
+        on, rn, ten, trn, inf_n = native.step(act)
+        os_, rs, tes, trs, inf_s = sync.step(act)
+        np.testing.assert_array_equal(on, os_)
+        np.testing.assert_array_equal(rn, rs)
+        if (ten | trn).any():
+            ended = True
+            assert set(inf_n) == set(inf_s)
+            assert set(inf_n["final_info"]) == set(inf_s["final_info"])
+            for k in ("sim_time_s", "piv_ready", "position_error_m", "_sim_time_s"):
+                np.testing.assert_array_equal(inf_n["final_info"][k], inf_s["final_info"][k])
+            np.testing.assert_array_equal(
+                inf_n["final_info"]["reward_terms"]["piv"], inf_s["final_info"]["reward_terms"]["piv"]
+            )
+            for i in range(2):
+                np.testing.assert_array_equal(inf_n["final_obs"][i], inf_s["final_obs"][i])
+            np.testing.assert_array_equal(inf_n["sim_time_s"], inf_s["sim_time_s"])
+    assert ended

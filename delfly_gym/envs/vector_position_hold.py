@@ -41,7 +41,8 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         autoreset_mode: ``"NextStep"`` (Gymnasium's default: the step after an episode's end
             resets that sub-env, returning its first observation with reward 0) or
             ``"SameStep"`` (reset within the ending step; the ended episode's last observation
-            and info are in ``info["final_obs"]`` / ``info["final_info"]``), or the
+            and info are in ``info["final_obs"]``, an object array, and ``info["final_info"]``,
+            a vector info of the ended rows, laid out as Gymnasium's ``SyncVectorEnv`` does), or the
             :class:`gymnasium.vector.AutoresetMode` members.
         **env_kwargs: every argument of the single env except ``render_mode``.
 
@@ -179,11 +180,10 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         obs = task.obs.copy()
         if self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
             rows = np.flatnonzero(done)
-            final_obs = np.empty(self.num_envs, dtype=object)
-            final_info = np.empty(self.num_envs, dtype=object)
+            final_obs = np.full(self.num_envs, None, dtype=object)
             for i in rows.tolist():
                 final_obs[i] = obs[i].copy()
-                final_info[i] = _row(info, i)
+            final_info = _masked(info, done)
             self._reset_rows(rows, [None] * len(rows), {})
             obs = task.obs.copy()
             _copy_rows(info, self._info(), done)
@@ -240,14 +240,31 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         self.template.close()
 
 
-def _row(info: dict[str, Any], i: int) -> dict[str, Any]:
-    """The single-env info of row ``i``."""
+def _masked(info: dict[str, Any], rows: np.ndarray) -> dict[str, Any]:
+    """A copy of a vector info holding only ``rows`` (zeros elsewhere, ``_key`` masks =
+    ``rows``), as Gymnasium's vector envs lay out ``info["final_info"]``."""
     out: dict[str, Any] = {}
     for k, v in info.items():
         if k.startswith("_"):
             continue
         if isinstance(v, dict):
-            out[k] = {kk: float(vv[i]) for kk, vv in v.items()}
+            out[k] = _masked(v, rows)
+        else:
+            a = np.zeros_like(v)
+            a[rows] = v[rows]
+            out[k] = a
+        out["_" + k] = rows.copy()
+    return out
+
+
+def info_row(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """The single-env info of row ``i`` of a vector info."""
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        if k.startswith("_"):
+            continue
+        if isinstance(v, dict):
+            out[k] = info_row(v, i)
         elif v.ndim == 1:
             out[k] = v[i].item()
         else:

@@ -86,6 +86,9 @@ from .turbulence import (
 
 _P_DRIVE_GAIN = P["drive_gain_hz_per_pct_v"]
 _NO_ROWS = np.zeros(0, dtype=np.int64)
+NOISE_BLOCK_PERIODS = 8
+"""Control periods of random numbers a vehicle draws from its generator at a time (two
+generator calls per block instead of two per period; a reset discards the rest of a block)."""
 _NO_SKIP: frozenset[int] = frozenset()
 _P_DRIFT_STD = P["drift_std"]
 _P_AHRS_ATT_STD = P["ahrs_attitude_std_rad"]
@@ -331,10 +334,16 @@ class TunnelSimulator:
         self.link = np.zeros((b, N_LINK_STATE))
         self.pending = np.full((b, PENDING_SIZE, 5), np.inf)
         self.max_sends = int(math.ceil(lp.uplink_rate_hz / config.control_rate_hz * 1.3)) + 2
-        # each vehicle's random numbers for one control period (see dynamics.control_period)
+        # each vehicle's random numbers for one control period (see dynamics.control_period),
+        # taken from blocks of NOISE_BLOCK_PERIODS periods drawn at once; _block_row[b] is the
+        # next unused period of vehicle b's block (NOISE_BLOCK_PERIODS: none left)
         n_normals = config.physics_substeps * N_SUB_NOISE + N_SLOW_NOISE + self.max_sends * 5
         self._normals = np.empty((b, n_normals))
         self._uniforms = np.empty((b, self.max_sends * 3))
+        self._normal_block = np.zeros((b, NOISE_BLOCK_PERIODS, n_normals))
+        self._uniform_block = np.zeros((b, NOISE_BLOCK_PERIODS, self.max_sends * 3))
+        self._block_row = np.full(b, NOISE_BLOCK_PERIODS, dtype=np.int64)
+        self._rows = np.arange(b)
         self._link_noise = np.empty((b, self.max_sends, NOISE_PER_SEND))
         self.mass_kg = np.full(b, config.airframe.mass_kg)
         self._trim_by_voltage: dict[float, Trim] = {}
@@ -353,7 +362,7 @@ class TunnelSimulator:
         self._compiled_args = (
             (self.model._address, self.data._address, self.data.warning.number) if HAVE_COMPILED_STEP else None
         )
-        self._noise_rows = [(self._normals[b], self._uniforms[b]) for b in range(self.num_vehicles)]
+        self._noise_blocks = [(self._normal_block[b], self._uniform_block[b]) for b in range(self.num_vehicles)]
         self._period_arrays = (
             *self._views,
             self.state,
@@ -377,7 +386,7 @@ class TunnelSimulator:
         state = self.__dict__.copy()
         del state["_views"]
         del state["_compiled_args"]
-        del state["_noise_rows"]
+        del state["_noise_blocks"]
         del state["_period_arrays"]
         return state
 
@@ -507,6 +516,7 @@ class TunnelSimulator:
         c = self.config
         self._blown[b] = 0.0
         self._summary_fresh = False
+        self._block_row[b] = NOISE_BLOCK_PERIODS  # the next period draws a fresh block
         self._randomise(b, rng)
         if c.domain_randomization > 0.0:
             self._apply_inertia()
@@ -599,15 +609,39 @@ class TunnelSimulator:
         single = isinstance(rng, np.random.Generator)
         if not single and len(rng) != self.num_vehicles:
             raise ValueError(f"rng must be one generator or {self.num_vehicles}, got {len(rng)}")
-        skip = set(held.tolist()) if len(held) else _NO_SKIP
-        for b, (n_row, u_row) in enumerate(self._noise_rows):
-            if b in skip:  # a held vehicle draws nothing from its generator
-                n_row[:] = 0.0
-                u_row[:] = 0.5
-                continue
-            r = rng if single else rng[b]
-            r.standard_normal(out=n_row)
-            r.random(out=u_row)
+        row = self._block_row
+        if self.num_vehicles == 1:  # the single env's path, in scalars
+            if not len(held):
+                k = int(row[0])
+                if k == NOISE_BLOCK_PERIODS:
+                    r = rng if single else rng[0]
+                    r.standard_normal(out=self._normal_block[0])
+                    r.random(out=self._uniform_block[0])
+                    k = 0
+                self._normals[0] = self._normal_block[0, k]
+                self._uniforms[0] = self._uniform_block[0, k]
+                row[0] = k + 1
+            else:
+                self._normals[0] = 0.0
+                self._uniforms[0] = 0.5
+        else:
+            skip = set(held.tolist()) if len(held) else _NO_SKIP
+            for b in np.flatnonzero(row == NOISE_BLOCK_PERIODS).tolist():
+                if b in skip:  # a held vehicle draws nothing from its generator
+                    continue
+                r = rng if single else rng[b]
+                n_block, u_block = self._noise_blocks[b]
+                r.standard_normal(out=n_block)
+                r.random(out=u_block)
+                row[b] = 0
+            index = self._rows * NOISE_BLOCK_PERIODS + np.minimum(row, NOISE_BLOCK_PERIODS - 1)
+            np.take(self._normal_block.reshape(-1, self._normals.shape[1]), index, axis=0, out=self._normals)
+            np.take(self._uniform_block.reshape(-1, self._uniforms.shape[1]), index, axis=0, out=self._uniforms)
+            if len(held):
+                self._normals[held] = 0.0
+                self._uniforms[held] = 0.5
+                row[held] -= 1  # undone by the increment below: held vehicles use nothing
+            row += 1
         saved = self._snapshot(held) if len(held) else None
         bad = control_period(
             self.model,

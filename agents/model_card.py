@@ -1,0 +1,199 @@
+"""Ship a trained policy: copy it into ``agents/models/<name>``, evaluate it beside the
+paper's cascade and the tuned cascade (nominal and domain-randomised airframes), and write its
+model card from the measured figures.
+
+    python -m agents.model_card runs/ppo_residual_mix --name ppo_residual
+
+The card (``MODEL_CARD.md``) gives the training command, seed, steps, wall-clock time and
+versions from the run's ``config.json``, and the evaluation tables as measured here; the
+evaluations go to ``evaluation.json`` (nominal) and ``evaluation_randomized.json`` beside it,
+the figures (error traces of the same flight, comparison bars) to ``--figures``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from baselines import CascadeController, tuned_cascade
+from delfly_gym.evaluation import (
+    DEFAULT_DURATION_S,
+    DEFAULT_SETTLE_S,
+    EVALUATION_SEED,
+    PAPER_SPEEDS_MPS,
+    Evaluation,
+    evaluate,
+    format_comparison,
+    format_table,
+)
+
+from .policy import MODELS_DIR, PolicyLoadError, load_policy
+
+RANDOMIZATION_SCALE = 1.0
+
+
+def install(run_dir: Path, dest: Path, use_final: bool = False) -> Path:
+    """Copy a run's best (or final) model, its normalisation and config into ``dest``."""
+    stem = "model" if use_final else "best_model"
+    model = run_dir / f"{stem}.zip"
+    if not model.exists():
+        raise PolicyLoadError(f"{run_dir} has no {model.name}")
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(model, dest / "model.zip")
+    stats = run_dir / ("vecnormalize.pkl" if use_final else "best_model_vecnormalize.pkl")
+    if stats.exists():
+        shutil.copyfile(stats, dest / "vecnormalize.pkl")
+    info = json.loads((run_dir / "config.json").read_text())
+    info["shipped_from"] = {"run_dir": str(run_dir), "model": model.name}
+    (dest / "config.json").write_text(json.dumps(info, indent=2, default=str))
+    return dest
+
+
+def evaluate_all(dest: Path, name: str, episodes: int, workers: int, randomize: float) -> list[Evaluation]:
+    """The paper's cascade, the tuned cascade and the shipped policy on the same seeded flights."""
+    import functools
+
+    env_kwargs = {"domain_randomization": randomize} if randomize else {}
+    common: dict[str, Any] = {
+        "wind_speeds_mps": PAPER_SPEEDS_MPS,
+        "episodes": episodes,
+        "seed": EVALUATION_SEED,
+        "settle_s": DEFAULT_SETTLE_S,
+        "duration_s": DEFAULT_DURATION_S,
+        "env_kwargs": env_kwargs,
+        "workers": workers,
+    }
+    return [
+        evaluate(CascadeController, name="paper cascade", **common),
+        evaluate(tuned_cascade, name="tuned cascade", **common),
+        evaluate(functools.partial(load_policy, dest), name=name, **common),
+    ]
+
+
+def _fmt_seconds(s: float) -> str:
+    return f"{s / 60:.0f} min" if s >= 90 else f"{s:.0f} s"
+
+
+def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], randomized: list[Evaluation]) -> str:
+    """The model card (markdown) from the run's config and the measured evaluations."""
+    c = info["config"]
+    wall = info.get("wall_clock_s", [])
+    hp = info.get("hyperparams", {})
+    speeds = ", ".join(f"{v:g}" for v in c["wind_speeds_mps"])
+    ev = nominal[0].settings
+    lines = [
+        f"# Model card: `{name}`",
+        "",
+        f"A {c['algorithm']} policy for `DelFly-PositionHold-v0`"
+        + (
+            f" in residual mode: it adds a correction bounded by {c['residual_scale']:g} (action units) to the "
+            "paper's cascade controller's action, and holds its last fresh correction while the tracking "
+            "link is silent (`agents/residual.py`)."
+            if c.get("residual")
+            else ", flying the whole action."
+        ),
+        "",
+        "Load it with `agents.load_shipped_policy(env)` (or `agents.load_policy(path, env)`); it has the "
+        "baseline's `reset()` / `predict(...)`, normalisation and residual wrapper inside. Evaluate it with "
+        "`python -m agents.evaluate` (the default compares it with both cascades).",
+        "",
+        "## Training",
+        "",
+        f"- Command: `{info.get('command', 'python train.py')}`",
+        f"- Seed {c['seed']}, {info['timesteps']:,} env steps, {info['n_envs']} sub-envs of the native vector env, "
+        f"tunnel speeds {speeds} m/s mixed, {c['episode_duration_s']:g} s episodes, "
+        f"throttle-smoothing weight {c.get('throttle_smoothing', 0.0):g}"
+        + (f", domain randomisation {c['env_kwargs']['domain_randomization']:g}" if c["env_kwargs"] else "")
+        + ".",
+        f"- Wall-clock: {' + '.join(_fmt_seconds(w) for w in wall) or 'not recorded'} on the 2-core development "
+        "machine (no GPU)" + (f"; {info['wall_clock_note']}" if info.get("wall_clock_note") else "") + ".",
+        f"- Shipped model: `{info.get('shipped_from', {}).get('model', 'model.zip')}` of the run (best periodic "
+        "evaluation on the PIV-ready share less half the crash fraction).",
+        f"- Git revision {info.get('git_revision', 'unknown')}; "
+        + ", ".join(f"{k} {v}" for k, v in info.get("versions", {}).items())
+        + ".",
+        "- Hyperparameters (`agents/hyperparams/ppo.yml` plus overrides): "
+        + ", ".join(f"{k}={v}" for k, v in hp.items() if k not in ("n_envs", "n_timesteps"))
+        + ".",
+        "",
+        "## Evaluation",
+        "",
+        f"`python -m agents.model_card` ran the evaluation of `python -m agents.evaluate`: {ev['episodes']} "
+        f"episodes per speed, seeds {ev['seed']}..{ev['seed'] + ev['episodes'] - 1} (disjoint from training "
+        f"and tuning seeds), {ev['settle_s']:g} s settling then {ev['duration_s']:g} s scored, every disturbance "
+        "on. PIV-ready: the next 2 s stay below 25 mm rms in every axis.",
+        "",
+        "### Nominal airframe",
+        "",
+        format_comparison(nominal),
+        "",
+        "### Domain-randomised airframes (scale 1: aero coefficients +-10 %, mass +-5 %, trims, lags)",
+        "",
+        format_comparison(randomized),
+        "",
+        "### Full table (nominal), beside the paper's real flights",
+        "",
+        format_table(nominal),
+        "",
+        "## Limitations",
+        "",
+        "- Trained and evaluated in simulation only; the plant is calibrated to the paper's baseline flights, "
+        "not to flights of a learned policy. The policy may exploit the model where it is wrong (roll and yaw "
+        "are calmer in the simulator than in the paper's tunnel).",
+        "- It expects the env's observation (18 entries, the default attitude action mode) and the tunnel "
+        "speeds it saw (0.8-2.4 m/s); outside them it is untested.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m agents.model_card", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("run_dir", help="a train.py run directory")
+    p.add_argument("--name", required=True, help="the shipped policy's name (agents/models/<name>)")
+    p.add_argument("--final", action="store_true", help="ship the final model instead of the best")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--figures", default="docs/figures", help="where the README's figures go")
+    p.add_argument("--note", default="", help="a note on the wall-clock time (e.g. what ran beside it)")
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    try:
+        dest = install(Path(args.run_dir), MODELS_DIR / args.name, use_final=args.final)
+    except (PolicyLoadError, OSError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    info = json.loads((dest / "config.json").read_text())
+    if args.note:
+        info["wall_clock_note"] = args.note
+        (dest / "config.json").write_text(json.dumps(info, indent=2, default=str))
+    nominal = evaluate_all(dest, args.name, args.episodes, args.workers, 0.0)
+    randomized = evaluate_all(dest, args.name, args.episodes, args.workers, RANDOMIZATION_SCALE)
+    (dest / "evaluation.json").write_text(json.dumps([e.to_json() for e in nominal], indent=2, default=float))
+    (dest / "evaluation_randomized.json").write_text(
+        json.dumps([e.to_json() for e in randomized], indent=2, default=float)
+    )
+    card = card_text(args.name, info, nominal, randomized)
+    (dest / "MODEL_CARD.md").write_text(card)
+    print(card)
+    from delfly_gym.plots import comparison_figure, trace_comparison_figure
+
+    figures = Path(args.figures)
+    comparison_figure(nominal, figures / f"comparison_{args.name}.png")
+    for k, s in enumerate(nominal[0].speeds):
+        flights = [(e.name, e.speeds[k].records[0]) for e in (nominal[0], nominal[2]) if e.speeds[k].records]
+        trace_comparison_figure(flights, figures / f"traces_{args.name}_{s.wind_speed_mps:.1f}.png")
+    print(f"\nwrote {dest} and figures in {figures} ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
