@@ -1,3 +1,4 @@
+import math
 import pickle
 import warnings
 
@@ -199,3 +200,16 @@ def test_observation_is_what_the_autopilot_sees():
     assert np.all(np.abs(obs[0:3] - info["position_error_m"]) < 0.02)
     assert obs[8] == pytest.approx(np.radians(info["attitude_deg"][1]), abs=np.radians(4.0))
     assert obs[17] == pytest.approx(1.2)
+
+
+@pytest.mark.parametrize("mode", ["attitude", "actuator"])
+def test_trim_action_is_the_command_of_the_trim(mode):
+    env = DelFlyPositionHoldEnv(wind_speed_mps=2.0, action_mode=mode)
+    env.reset(seed=4)
+    trim = env.sim.trims[0]
+    throttle = env.sim.throttle_for(0, trim.flap_hz)
+    if mode == "attitude":
+        expected = env.command_to_action(pitch_deg=math.degrees(trim.pitch_rad), heading_deg=0.0, throttle_pct=throttle)
+    else:
+        expected = env.command_to_action(elevator_deg=0.0, rudder_deg=0.0, throttle_pct=throttle)
+    np.testing.assert_array_equal(env.trim_action(), expected)

@@ -84,3 +84,38 @@ def test_open_circuit_voltage_equals_numpy_interp_bit_for_bit():
     socs = np.concatenate([np.linspace(-0.1, 1.1, 20001), OCV_SOC, np.random.default_rng(0).uniform(0, 1, 10000)])
     ours = np.array([open_circuit_voltage(s) for s in socs])
     np.testing.assert_array_equal(ours, np.interp(np.clip(socs, 0.0, 1.0), OCV_SOC, OCV_VOLT))
+
+
+def test_reset_state_from_its_drawn_numbers():
+    """A reset takes five uniforms then N_RESET_NORMALS normals from the generator; the
+    turbulence filters start at the stationary draw of turbulence.stationary_turbulence_state
+    and the attitude firmware at attitude.initial_attitude_state, the position offsets as
+    Generator.uniform(-0.05, 0.05) would give them."""
+    import copy
+
+    from delfly_gym.plant.attitude import N_ATT_STATE, initial_attitude_state
+    from delfly_gym.plant.dynamics import S_ATT, S_TURB, P
+    from delfly_gym.plant.simulator import N_RESET_NORMALS, N_RESET_UNIFORMS
+    from delfly_gym.plant.turbulence import N_TURB_STATE, stationary_turbulence_state
+
+    sim = TunnelSimulator(PlantConfig(wind_speed_mps=2.0))
+    rng = np.random.default_rng(11)
+    twin = copy.deepcopy(rng)
+    init = sim.reset_vehicle(0, rng, position_offset_m=0.05)
+    twin_offsets = twin.uniform(-0.05, 0.05, 3)
+    u = twin.random(N_RESET_UNIFORMS - 3)
+    z = twin.standard_normal(N_RESET_NORMALS)
+    assert rng.random() == twin.random()  # the reset used exactly these numbers
+    np.testing.assert_array_equal(init.position_m, twin_offsets)
+    np.testing.assert_allclose(sim.position_m()[0], twin_offsets, atol=1e-15)
+    np.testing.assert_array_equal(init.velocity_mps, 0.02 * z[:3])
+    c = sim.config
+    expected = stationary_turbulence_state(
+        sim._dryden, c.turbulence_intensity * c.wind_speed_mps, z[5 : 5 + N_TURB_STATE]
+    )
+    np.testing.assert_allclose(sim.state[0, S_TURB : S_TURB + N_TURB_STATE], expected, rtol=1e-14, atol=1e-18)
+    trim = init.trim
+    elev_cmd = (trim.elevator_rad - sim.plant[0, P["elevator_trim_rad"]]) / c.servo.limit_rad
+    att = initial_attitude_state(init.attitude_rad[1], init.attitude_rad[2], elev_cmd, c.gains())
+    np.testing.assert_allclose(sim.state[0, S_ATT : S_ATT + N_ATT_STATE], att, rtol=1e-14)
+    assert 0.0 <= u[0] < 1.0

@@ -271,14 +271,18 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         return self.trim_action_of(self.sim, 0)
 
     def trim_action_of(self, sim: TunnelSimulator, b: int) -> np.ndarray:
-        """The trim action of vehicle ``b`` of a simulator of this env's configuration."""
+        """The trim action of vehicle ``b`` of a simulator of this env's configuration (the
+        arithmetic of :meth:`command_to_action`, without its argument checks: it runs at every
+        reset)."""
         trim = sim.trims[b]
         throttle = sim.throttle_for(b, trim.flap_hz)
-        if self.action_mode == "attitude":
-            return self.command_to_action(
-                pitch_deg=math.degrees(trim.pitch_rad), heading_deg=0.0, throttle_pct=throttle
-            )
-        return self.command_to_action(elevator_deg=0.0, rudder_deg=0.0, throttle_pct=throttle)
+        a0 = (
+            (math.degrees(trim.pitch_rad) - PITCH_CENTER_DEG) / PITCH_HALF_RANGE_DEG
+            if self.action_mode == "attitude"
+            else 0.0
+        )
+        a2 = (throttle - THROTTLE_CENTER_PCT) / THROTTLE_HALF_RANGE_PCT
+        return np.array([min(max(a0, -1.0), 1.0), 0.0, min(max(a2, -1.0), 1.0)], dtype=np.float32)
 
     def move_set_point(self, position_m: np.ndarray) -> np.ndarray:
         """Move the set-point (tunnel frame, m) in the middle of an episode, as in the paper's

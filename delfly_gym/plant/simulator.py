@@ -21,7 +21,7 @@ from .aero import (
     YAW_BIAS,
     AeroParams,
 )
-from .attitude import N_GAINS, AttitudeGains, initial_attitude_state
+from .attitude import A_INT_TH, A_PS, A_TH, N_GAINS, AttitudeGains
 from .battery import BatteryParams, battery_current, open_circuit_voltage
 from .drive import DriveParams
 from .dynamics import (
@@ -80,11 +80,11 @@ from .turbulence import (
     N_TURB_COEF,
     N_TURB_STATE,
     discretise_dryden,
-    stationary_turbulence_state,
     tunnel_turbulence_intensity,
 )
 
 _P_DRIVE_GAIN = P["drive_gain_hz_per_pct_v"]
+_P_ELEV_TRIM = P["elevator_trim_rad"]
 _NO_ROWS = np.zeros(0, dtype=np.int64)
 NOISE_BLOCK_PERIODS = 8
 """Control periods of random numbers a vehicle draws from its generator at a time (two
@@ -225,31 +225,76 @@ def build_mjcf(num_vehicles: int) -> str:
     return text[: m.start(1)] + "".join(copies) + text[m.end(1) :]
 
 
+# the scalars of a reset (see _write_reset)
+(
+    R_FLAP_HZ,
+    R_ELEV,
+    R_CHARGE,
+    R_VOLT,
+    R_AVIONICS,
+    R_DRIVE_POWER,
+    R_PITCH,
+    R_THROTTLE,
+    R_LAST_SAMPLE_T,
+    R_OFFSET,
+    R_VEL_STD,
+    R_PITCH_STD,
+    R_YAW_STD,
+    R_EXACT,
+    R_SIGMA,
+    R_SEND_PERIOD,
+    R_ELEV_TRIM_CMD,
+    R_K_I_THETA,
+    R_INT_LIMIT,
+) = range(19)
+N_RESET = 19
+N_RESET_UNIFORMS = 5  # position offsets (3), flap phase, first uplink send
+N_RESET_NORMALS = 5 + N_TURB_STATE + 7  # velocity (3), pitch, yaw; turbulence; drift, AHRS, gyro biases
+
+
 @njit(cache=True)
-def _write_reset(qpos, qvel, xfrc, s, cmd, link, ring, pending, pp, pos, vel, att, turb, n, v):
-    """Write one vehicle's reset state (tunnel-frame ``pos``, ``vel``, ``att``; drawn
-    turbulence state and normals ``n`` for drift, AHRS errors and gyro biases; ``v`` the
-    scalars: flap Hz, flap phase, elevator, charge, voltage, avionics W, drive W/Hz^3, trim
-    pitch, trim throttle, next uplink send, last sample time)."""
-    qpos[0], qpos[1], qpos[2] = pos[0], -pos[1], -pos[2]
-    qw, qx, qy, qz = euler_to_quat(att[0], att[1], att[2])
+def _write_reset(
+    b, qpos_all, qvel_all, xfrc_all, state, cmd_all, link_all, ring_all, pending_all, plant, chol, u, z, v, init
+):
+    """Write vehicle ``b``'s reset state (rows ``b`` of the batch arrays) from its uniforms
+    ``u`` (N_RESET_UNIFORMS), normals ``z`` (N_RESET_NORMALS) and scalars ``v`` (the R_*
+    entries); ``chol`` is the Dryden filter's stationary Cholesky factor. ``init`` receives the
+    tunnel-frame position, velocity and attitude (9)."""
+    qpos, qvel, xfrc, s, cmd = qpos_all[b], qvel_all[b], xfrc_all[b], state[b], cmd_all[b]
+    link, ring, pending, pp = link_all[b], ring_all[b], pending_all[b], plant[b]
+    exact = v[R_EXACT] != 0.0
+    off = v[R_OFFSET]
+    for i in range(3):  # as Generator.uniform(-off, off)
+        init[i] = 0.0 if exact else -off + (off - -off) * u[i]
+        init[3 + i] = 0.0 if exact else v[R_VEL_STD] * z[i]
+    init[6] = 0.0
+    init[7] = v[R_PITCH] + (0.0 if exact else v[R_PITCH_STD] * z[3])
+    init[8] = 0.0 if exact else v[R_YAW_STD] * z[4]
+    qpos[0], qpos[1], qpos[2] = init[0], -init[1], -init[2]
+    qw, qx, qy, qz = euler_to_quat(init[6], init[7], init[8])
     # MuJoCo orientation = half turn about x times the tunnel-frame orientation
     qpos[3], qpos[4], qpos[5], qpos[6] = -qx, qw, -qz, qy
-    qvel[0], qvel[1], qvel[2] = vel[0], -vel[1], -vel[2]
+    qvel[0], qvel[1], qvel[2] = init[3], -init[4], -init[5]
     for i in range(3):
         qvel[3 + i] = 0.0
     for i in range(6):
         xfrc[i] = 0.0
     s[:] = 0.0
-    s[S_FLAP_HZ] = v[0]
-    s[S_FLAP_PHASE] = v[1]
-    s[S_ELEV] = v[2]
-    s[S_SOC] = v[3]
-    s[S_VOLT] = v[4]
-    s[S_CURRENT] = battery_current(v[0], v[4], v[5], v[6])
+    s[S_FLAP_HZ] = v[R_FLAP_HZ]
+    s[S_FLAP_PHASE] = 2.0 * math.pi * u[3]
+    s[S_ELEV] = v[R_ELEV]
+    s[S_SOC] = v[R_CHARGE]
+    s[S_VOLT] = v[R_VOLT]
+    s[S_CURRENT] = battery_current(v[R_FLAP_HZ], v[R_VOLT], v[R_AVIONICS], v[R_DRIVE_POWER])
     s[S_V1] = 0.0
-    for i in range(N_TURB_STATE):
-        s[S_TURB + i] = turb[i]
+    # the turbulence filters drawn from their stationary distribution (no start-up transient)
+    t = 5
+    s[S_TURB] = v[R_SIGMA] * z[t]
+    for k in range(2):
+        n1, n2 = z[t + 1 + 2 * k], z[t + 2 + 2 * k]
+        s[S_TURB + 1 + 2 * k] = chol[0, 0] * n1 + chol[0, 1] * n2
+        s[S_TURB + 2 + 2 * k] = chol[1, 0] * n1 + chol[1, 1] * n2
+    n = z[5 + N_TURB_STATE :]
     s[S_DRIFT] = pp[_P_DRIFT_STD] * n[0]
     s[S_AHRS_ERR] = pp[_P_AHRS_ATT_STD] * n[1]
     s[S_AHRS_ERR + 1] = pp[_P_AHRS_ATT_STD] * n[2]
@@ -257,17 +302,23 @@ def _write_reset(qpos, qvel, xfrc, s, cmd, link, ring, pending, pp, pos, vel, at
     for i in range(3):
         s[S_GYRO_BIAS + i] = pp[_P_GYRO_BIAS_STD] * n[4 + i]
     for i in range(3):
-        s[S_EST + i] = att[i] + s[S_AHRS_ERR + i]
+        s[S_EST + i] = init[6 + i] + s[S_AHRS_ERR + i]
         s[S_GYRO + i] = s[S_GYRO_BIAS + i]
+    # the attitude firmware at rest, its pitch integrator preloaded with the trim elevator
+    s[S_ATT + A_TH] = init[7]
+    s[S_ATT + A_PS] = init[8]
+    if v[R_K_I_THETA] > 0.0:
+        lim = v[R_INT_LIMIT]
+        s[S_ATT + A_INT_TH] = min(max(v[R_ELEV_TRIM_CMD] / v[R_K_I_THETA], -lim), lim)
     cmd[:] = 0.0
-    cmd[C_PITCH] = v[7]
-    cmd[C_THROTTLE] = v[8]
+    cmd[C_PITCH] = v[R_PITCH]
+    cmd[C_THROTTLE] = v[R_THROTTLE]
     link[:] = 0.0
-    link[K_NEXT_SEND] = v[9]
+    link[K_NEXT_SEND] = u[4] * v[R_SEND_PERIOD]
     link[K_OUTAGE_UNTIL] = -1.0
     link[K_NEXT_CAPTURE] = 0.0
-    link[K_T] = v[10]
-    link[K_X], link[K_X + 1], link[K_X + 2] = pos[0], pos[1], pos[2]
+    link[K_T] = v[R_LAST_SAMPLE_T]
+    link[K_X], link[K_X + 1], link[K_X + 2] = init[0], init[1], init[2]
     link[K_RECEIVED] = 1.0
     ring[:] = 0.0
     pending[:] = np.inf
@@ -353,6 +404,14 @@ class TunnelSimulator:
         # dynamics.park_blown. The true-state summary is cached until the state changes.
         self._blown = np.zeros(b)
         self._summary_fresh = False
+        self._reset_scalars = np.zeros(N_RESET)
+        bp = config.battery_params
+        self._reset_scalars[R_CHARGE] = config.initial_charge
+        self._reset_scalars[R_AVIONICS] = bp.avionics_power_w
+        self._reset_scalars[R_DRIVE_POWER] = bp.drive_power_w_per_hz3
+        self._reset_scalars[R_LAST_SAMPLE_T] = -lp.camera_latency_s - 1.0 / lp.capture_rate_hz
+        self._reset_scalars[R_SIGMA] = config.turbulence_intensity * config.wind_speed_mps
+        self._reset_scalars[R_SEND_PERIOD] = 1.0 / lp.uplink_rate_hz
         self._bind_compiled()
         self.trims: list[Trim] = [self.nominal_trim()] * b
         self._apply_inertia()
@@ -528,59 +587,46 @@ class TunnelSimulator:
             trim = self._trim_cache(volt)
         self.trims[b] = trim
 
-        # The random numbers in a fixed order (consecutive normals drawn in one call, which gives
-        # the same numbers as one call each).
-        if exact_trim:
-            pos = np.zeros(3)
-            vel = np.zeros(3)
-            att = np.array([0.0, trim.pitch_rad, 0.0])
-        else:
-            pos = rng.uniform(-position_offset_m, position_offset_m, 3)
-            n1 = rng.standard_normal(5)
-            vel = velocity_std_mps * n1[:3]
-            att = np.array([0.0, trim.pitch_rad + pitch_std_rad * n1[3], yaw_std_rad * n1[4]])
-        qpos, qvel, xfrc = self._views
-        phase = rng.uniform(0.0, 2.0 * math.pi)
-        n2 = rng.standard_normal(N_TURB_STATE + 7)
-        turb = stationary_turbulence_state(self._dryden, c.turbulence_intensity * c.wind_speed_mps, n2[:N_TURB_STATE])
-        next_send = rng.uniform(0.0, 1.0 / self.link_params.uplink_rate_hz)
+        # the reset's random numbers in two calls: uniforms, then normals (drawn also with
+        # exact_trim, which ignores the offsets, so that the streams do not depend on it)
+        u = rng.random(N_RESET_UNIFORMS)
+        z = rng.standard_normal(N_RESET_NORMALS)
         pp = self.plant[b]
-        bp = c.battery_params
         gains = self._attitude_gains
-        elev_trim_cmd = (trim.elevator_rad - pp[P["elevator_trim_rad"]]) / c.servo.limit_rad
+        v = self._reset_scalars
+        v[R_FLAP_HZ] = trim.flap_hz
+        v[R_ELEV] = trim.elevator_rad
+        v[R_VOLT] = volt
+        v[R_PITCH] = trim.pitch_rad
+        v[R_THROTTLE] = trim.throttle_pct
+        v[R_OFFSET] = position_offset_m
+        v[R_VEL_STD] = velocity_std_mps
+        v[R_PITCH_STD] = pitch_std_rad
+        v[R_YAW_STD] = yaw_std_rad
+        v[R_EXACT] = 1.0 if exact_trim else 0.0
+        v[R_ELEV_TRIM_CMD] = (trim.elevator_rad - pp[_P_ELEV_TRIM]) / c.servo.limit_rad
+        v[R_K_I_THETA] = gains.k_i_theta
+        v[R_INT_LIMIT] = gains.integrator_limit
         qpos, qvel, xfrc = self._views
+        init = np.empty(9)
         _write_reset(
-            qpos[b],
-            qvel[b],
-            xfrc[b],
-            self.state[b],
-            self.cmd[b],
-            self.link[b],
-            self.ring[b],
-            self.pending[b],
-            pp,
-            pos,
-            vel,
-            att,
-            turb,
-            n2[N_TURB_STATE:],
-            np.array(
-                [
-                    trim.flap_hz,
-                    phase,
-                    trim.elevator_rad,
-                    c.initial_charge,
-                    volt,
-                    bp.avionics_power_w,
-                    bp.drive_power_w_per_hz3,
-                    trim.pitch_rad,
-                    trim.throttle_pct,
-                    next_send,
-                    -self.link_params.camera_latency_s - 1.0 / self.link_params.capture_rate_hz,
-                ]
-            ),
+            b,
+            qpos,
+            qvel,
+            xfrc,
+            self.state,
+            self.cmd,
+            self.link,
+            self.ring,
+            self.pending,
+            self.plant,
+            self._dryden.stationary_chol_2nd,
+            u,
+            z,
+            v,
+            init,
         )
-        self.state[b, S_ATT : S_ATT + 8] = initial_attitude_state(att[1], att[2], elev_trim_cmd, gains)
+        pos, vel, att = init[0:3], init[3:6], init[6:9]
         return VehicleInit(position_m=pos, velocity_mps=vel, attitude_rad=att, trim=trim)
 
     def _trim_cache(self, voltage_v: float) -> Trim:
