@@ -219,6 +219,27 @@ class Evaluation:
     def summaries(self) -> list[dict[str, Any]]:
         return [s.summary() for s in self.speeds]
 
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Evaluation:
+        """An evaluation read back from :meth:`to_json`'s output (scores and attitudes, no
+        time series), e.g. to tabulate or plot a stored ``evaluation.json``."""
+        speeds = []
+        for key, episodes in data["episodes"].items():
+            scores = []
+            for e in episodes:
+                fields = {k: e[k] for k in FlightScore.__dataclass_fields__}
+                fields["rms_mm"] = tuple(fields["rms_mm"])
+                scores.append(FlightScore(**fields))
+            speeds.append(
+                SpeedResult(
+                    float(key),
+                    scores,
+                    [tuple(e["attitude_mean_deg"]) for e in episodes],
+                    [tuple(e["attitude_std_deg"]) for e in episodes],
+                )
+            )
+        return cls(data["name"], dict(data["settings"]), speeds)
+
     def to_json(self) -> dict[str, Any]:
         return {
             "name": self.name,

@@ -14,10 +14,12 @@ from agents.evaluate import step_metrics
 from baselines import CascadeController
 from delfly_gym import ENV_ID
 from delfly_gym.evaluation import (
+    Evaluation,
     FlightRecord,
     calibration_checks,
     evaluate,
     fly_episode,
+    format_comparison,
     format_table,
     paper_row,
     save_results,
@@ -134,6 +136,25 @@ def test_results_files(tmp_path):
     assert data[0]["paper"]["2.4"]["rms_mm"] == [65, 43, 42]
     rows = cpath.read_text().strip().splitlines()
     assert len(rows) == 2 and rows[1].startswith("controller,2.4,2,")
+    back = Evaluation.from_json(data[0])  # read back: the same summaries and tables
+    assert back.summaries() == ev.summaries()
+    assert format_table([back]) == format_table([ev])
+
+
+def test_comparison_table_by_hand():
+    from dataclasses import replace
+
+    ev = evaluate(CascadeController, wind_speeds_mps=[1.2], episodes=1, settle_s=1.0, duration_s=3.0, progress=False)
+    base = Evaluation.from_json(ev.to_json())
+    base.speeds[0].scores = [replace(sc, piv_ready_share=0.2, throttle_std_pct=1.0) for sc in base.speeds[0].scores]
+    better = Evaluation.from_json(ev.to_json())
+    better.name = "better"
+    better.speeds[0].scores = [replace(sc, piv_ready_share=0.7, throttle_std_pct=1.5) for sc in better.speeds[0].scores]
+    text = format_comparison([base, better], reference=ev.name)
+    assert f"| 1.2 | {ev.name} | 20.0 | - | - | 0/1 | 1.00 | - |" in text
+    assert "| 1.2 | better | 70.0 | +50.0 | 3.5 | 0/1 | 1.50 | 1.50 |" in text
+    with pytest.raises(ValueError, match="reference"):
+        format_comparison([ev], reference="nobody")
 
 
 def _synthetic_record(n=600):

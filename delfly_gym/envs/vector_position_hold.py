@@ -186,28 +186,32 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
             final_info = _masked(info, done)
             self._reset_rows(rows, [None] * len(rows), {})
             obs = task.obs.copy()
-            _copy_rows(info, self._info(), done)
+            _copy_rows(info, self._info(rows), rows)
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done.copy()
         elif self.autoreset_mode is AutoresetMode.NEXT_STEP:
             self._needs_reset = done
         return obs, reward, terminated, truncated, info
 
-    def _info(self) -> dict[str, Any]:
-        q = self.sim.summary()
-        s = self.sim.state
-        task, n = self.task, self.num_envs
-        t, f = task.terms, task.flags
+    def _info(self, rows: np.ndarray | None = None) -> dict[str, Any]:
+        """The vector info (with its ``_key`` masks); with ``rows``, only those rows' values
+        (no masks), for :func:`_copy_rows`."""
+        r = slice(None) if rows is None else rows
+        q = self.sim.summary()[r]
+        s = self.sim.state[r]
+        task = self.task
+        t, f = task.terms[r], task.flags[r]
         c = self.config
+        n = len(q)
         info: dict[str, Any] = {
-            "position_error_m": q[:, Q_X : Q_X + 3] - task.set_point,
+            "position_error_m": q[:, Q_X : Q_X + 3] - task.set_point[r],
             "velocity_mps": q[:, Q_VX : Q_VX + 3].copy(),
             "attitude_deg": q[:, Q_ROLL : Q_ROLL + 3] * (180.0 / math.pi),
-            "throttle_pct": task.throttle_pct.copy(),
+            "throttle_pct": task.throttle_pct[r].copy(),
             "flap_frequency_hz": s[:, S_FLAP_HZ].copy(),
             "battery_voltage_v": s[:, S_VOLT].copy() if c.battery else np.full(n, c.fixed_voltage_v),
             "sim_time_s": s[:, S_TIME].copy(),
-            "piv_ready": task.piv.copy(),
+            "piv_ready": task.piv[r].copy(),
             "reward_terms": {
                 "piv": t[:, T_PIV].copy(),
                 "alive": t[:, T_ALIVE].copy(),
@@ -219,9 +223,10 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
             "battery_empty": f[:, F_BATTERY_EMPTY].copy(),
             "numerical_error": f[:, F_NUMERICAL].copy(),
         }
-        mask = np.ones(n, dtype=bool)
-        for k in list(info):
-            info["_" + k] = mask
+        if rows is None:
+            mask = np.ones(n, dtype=bool)
+            for k in list(info):
+                info["_" + k] = mask
         return info
 
     # -- conversions shared with the single env ---------------------------------------------------
@@ -273,11 +278,9 @@ def info_row(info: dict[str, Any], i: int) -> dict[str, Any]:
 
 
 def _copy_rows(dst: dict[str, Any], src: dict[str, Any], rows: np.ndarray) -> None:
+    """Write ``src``, the info of ``rows`` only, into those rows of the vector info ``dst``."""
     for k, v in src.items():
-        if k.startswith("_"):
-            continue
         if isinstance(v, dict):
-            for kk, vv in v.items():
-                dst[k][kk][rows] = vv[rows]
+            _copy_rows(dst[k], v, rows)
         else:
-            dst[k][rows] = v[rows]
+            dst[k][rows] = v
