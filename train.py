@@ -64,6 +64,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-duration", type=float, default=d.eval_duration_s, help="scored s per evaluation episode")
     p.add_argument("--checkpoint-freq", type=int, default=d.checkpoint_freq)
     p.add_argument("--randomize", type=float, default=0.0, help="domain-randomisation scale while training")
+    p.add_argument(
+        "--init-from", default=None, metavar="MODEL_ZIP", help="start from this saved model's weights (warm start)"
+    )
     p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE", help="override a hyperparameter")
     p.add_argument("--resume", metavar="RUN_DIR", default=None, help="continue this run from its last checkpoint")
     return p.parse_args(argv)
@@ -97,6 +100,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 eval_duration_s=args.eval_duration,
                 checkpoint_freq=args.checkpoint_freq,
                 hyperparams=overrides,
+                init_from=args.init_from,
                 env_kwargs={"domain_randomization": args.randomize} if args.randomize else {},
             )
             words = list(sys.argv[1:] if argv is None else argv)

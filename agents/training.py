@@ -71,6 +71,9 @@ class TrainConfig:
         eval_duration_s: scored seconds per evaluation episode (after 30 s settling).
         checkpoint_freq: env steps between checkpoints.
         hyperparams: overrides of the hyperparameter file's entries.
+        init_from: a saved model (``.zip``, same algorithm and network) whose weights, and
+            normalisation statistics beside it, the run starts from (a warm start, e.g. a
+            curriculum on the reward weights); None: a fresh network.
         env_kwargs: further env arguments (e.g. ``domain_randomization``).
     """
 
@@ -89,6 +92,7 @@ class TrainConfig:
     eval_duration_s: float = 60.0
     checkpoint_freq: int = 50_000
     hyperparams: dict[str, Any] = field(default_factory=dict)
+    init_from: str | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -109,6 +113,8 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 0")
         if self.eval_episodes < 1:
             raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
+        if self.init_from is not None and not Path(self.init_from).is_file():
+            raise ValueError(f"init_from must be a saved model file, got {self.init_from!r}")
 
     def to_json(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -421,11 +427,32 @@ def train(config: TrainConfig, command: str | None = None) -> tuple[Path, list[E
     if hp.get("normalize", False):
         env = VecNormalize(env, norm_obs=True, norm_reward=config.algorithm == "PPO", gamma=hp.get("gamma", 0.99))
     model = _build_model(config, env, hp, run_dir)
+    if config.init_from is not None:
+        _warm_start(model, Path(config.init_from))
     t0 = time.perf_counter()
     evaluator = _learn(model, config, run_dir, total, reset=True)
     evals = _finish(model, config, run_dir, evaluator)
     _record_wall_clock(run_dir, time.perf_counter() - t0)
     return run_dir, evals
+
+
+def _warm_start(model: Any, path: Path) -> None:
+    """Load a saved model's weights into ``model`` and, if its normalisation statistics lie
+    beside it (``<stem>_vecnormalize.pkl`` or ``vecnormalize.pkl``), those too."""
+    import pickle
+
+    try:
+        model.set_parameters(str(path), exact_match=True, device="cpu")
+    except Exception as exc:
+        raise ValueError(f"cannot start from {str(path)!r}: {type(exc).__name__}: {exc}") from exc
+    venv = model.get_vec_normalize_env()
+    for stats in (path.with_name(f"{path.stem}_vecnormalize.pkl"), path.with_name("vecnormalize.pkl")):
+        if venv is not None and stats.exists():
+            with stats.open("rb") as f:
+                saved = pickle.load(f)
+            venv.obs_rms = saved.obs_rms
+            venv.ret_rms = saved.ret_rms
+            break
 
 
 def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:

@@ -82,6 +82,32 @@ def test_resume_continues_the_step_count(tmp_path):
         train(cfg)
     with pytest.raises(ValueError, match=r"no config\.json"):
         resume(tmp_path / "nothing")
+    # a warm start takes the saved weights (learning rate 0: they stay as loaded)
+    import dataclasses
+
+    import torch
+
+    warm = dataclasses.replace(
+        cfg,
+        out_dir=str(tmp_path / "warm"),
+        init_from=str(run_dir / "model.zip"),
+        timesteps=512,
+        checkpoint_freq=0,
+        hyperparams={"n_steps": 128, "batch_size": 256, "learning_rate": 0.0},
+    )
+    warm_dir, _ = train(warm)
+    a = PPO.load(run_dir / "model.zip").policy.state_dict()
+    b = PPO.load(warm_dir / "model.zip").policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    other = dataclasses.replace(
+        warm,
+        out_dir=str(tmp_path / "other"),
+        hyperparams={"n_steps": 128, "batch_size": 256, "policy_kwargs": "dict(net_arch=[8])"},
+    )
+    with pytest.raises(ValueError, match="cannot start from"):
+        train(other)
+    with pytest.raises(ValueError, match="init_from"):
+        TrainConfig(init_from=str(tmp_path / "missing.zip"))
 
 
 def test_residual_mode_flies_the_baseline_plus_a_bounded_correction(tmp_path):
