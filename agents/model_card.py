@@ -3,6 +3,7 @@ paper's cascade and the tuned cascade (nominal and domain-randomised airframes),
 model card from the measured figures.
 
     python -m agents.model_card runs/ppo_residual_mix --name ppo_residual
+    python -m agents.model_card --name ppo_residual --card-only   # rewrite the card only
 
 The card (``MODEL_CARD.md``) gives the training command, seed, steps, wall-clock time and
 versions from the run's ``config.json``, and the evaluation tables as measured here; the
@@ -80,12 +81,57 @@ def _fmt_seconds(s: float) -> str:
     return f"{s / 60:.0f} min" if s >= 90 else f"{s:.0f} s"
 
 
+def _stages(info: dict[str, Any]) -> list[dict[str, Any]]:
+    """The run and the runs it was warm-started from (``init_from``), first stage first."""
+    chain = [info]
+    while chain[0]["config"].get("init_from"):
+        parent = Path(chain[0]["config"]["init_from"]).parent / "config.json"
+        if not parent.exists() or len(chain) > 10:
+            break
+        chain.insert(0, json.loads(parent.read_text()))
+    return chain
+
+
+def _stage_lines(info: dict[str, Any]) -> list[str]:
+    stages = _stages(info)
+    out = []
+    for k, st in enumerate(stages):
+        c = st["config"]
+        speeds = ", ".join(f"{v:g}" for v in c["wind_speeds_mps"])
+        wall = " + ".join(_fmt_seconds(w) for w in st.get("wall_clock_s", [])) or "not recorded"
+        head = f"- Stage {k + 1} of {len(stages)}: " if len(stages) > 1 else "- "
+        out.append(f"{head}`{st.get('command', 'python train.py')}`")
+        out.append(
+            f"  (seed {c['seed']}, {st['timesteps']:,} env steps, {st['n_envs']} sub-envs of the native vector env, "
+            f"tunnel speeds {speeds} m/s mixed, {c['episode_duration_s']:g} s episodes, throttle-smoothing weight "
+            f"{c.get('throttle_smoothing', 0.0):g}"
+            + (f", domain randomisation {c['env_kwargs']['domain_randomization']:g}" if c.get("env_kwargs") else "")
+            + (f", warm-started from `{c['init_from']}`" if c.get("init_from") else "")
+            + f"; {wall}; git revision {st.get('git_revision', 'unknown')})"
+        )
+    return out
+
+
+def _throttle_caveats(evaluations: list[Evaluation], limit: float = 1.5) -> list[str]:
+    """A line per speed where the policy's throttle std exceeds ``limit`` x the paper's cascade's."""
+    base = {s["wind_speed_mps"]: s for s in evaluations[0].summaries()}
+    out = []
+    for s in evaluations[-1].summaries():
+        b = base.get(s["wind_speed_mps"])
+        if b and b["throttle_std_pct"] > 0 and s["throttle_std_pct"] > limit * b["throttle_std_pct"]:
+            out.append(
+                f"- On domain-randomised airframes at {s['wind_speed_mps']:.1f} m/s its throttle std is "
+                f"{s['throttle_std_pct']:.2f} %, {s['throttle_std_pct'] / b['throttle_std_pct']:.1f}x the paper's "
+                f"cascade's ({b['throttle_std_pct']:.2f} %, which crashed in {b['crashes']} of {b['episodes']} of "
+                "those flights)."
+            )
+    return out
+
+
 def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], randomized: list[Evaluation]) -> str:
     """The model card (markdown) from the run's config and the measured evaluations."""
     c = info["config"]
-    wall = info.get("wall_clock_s", [])
     hp = info.get("hyperparams", {})
-    speeds = ", ".join(f"{v:g}" for v in c["wind_speeds_mps"])
     ev = nominal[0].settings
     lines = [
         f"# Model card: `{name}`",
@@ -105,19 +151,18 @@ def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], random
         "",
         "## Training",
         "",
-        f"- Command: `{info.get('command', 'python train.py')}`",
-        f"- Seed {c['seed']}, {info['timesteps']:,} env steps, {info['n_envs']} sub-envs of the native vector env, "
-        f"tunnel speeds {speeds} m/s mixed, {c['episode_duration_s']:g} s episodes, "
-        f"throttle-smoothing weight {c.get('throttle_smoothing', 0.0):g}"
-        + (f", domain randomisation {c['env_kwargs']['domain_randomization']:g}" if c["env_kwargs"] else "")
+        *_stage_lines(info),
+        f"- Wall-clock in all: {_fmt_seconds(sum(sum(i.get('wall_clock_s', [])) for i in _stages(info)))} on the "
+        "2-core development machine (no GPU)"
+        + (f"; {info['wall_clock_note']}" if info.get("wall_clock_note") else "")
         + ".",
-        f"- Wall-clock: {' + '.join(_fmt_seconds(w) for w in wall) or 'not recorded'} on the 2-core development "
-        "machine (no GPU)" + (f"; {info['wall_clock_note']}" if info.get("wall_clock_note") else "") + ".",
-        f"- Shipped model: `{info.get('shipped_from', {}).get('model', 'model.zip')}` of the run (best periodic "
-        "evaluation on the PIV-ready share less half the crash fraction).",
-        f"- Git revision {info.get('git_revision', 'unknown')}; "
-        + ", ".join(f"{k} {v}" for k, v in info.get("versions", {}).items())
-        + ".",
+        "- Shipped model: "
+        + (
+            "the run's `best_model.zip` (best periodic evaluation on the PIV-ready share less half the crash fraction)."
+            if info.get("shipped_from", {}).get("model") == "best_model.zip"
+            else "the run's final `model.zip`."
+        ),
+        "- Versions: " + ", ".join(f"{k} {v}" for k, v in info.get("versions", {}).items()) + ".",
         "- Hyperparameters (`agents/hyperparams/ppo.yml` plus overrides): "
         + ", ".join(f"{k}={v}" for k, v in hp.items() if k not in ("n_envs", "n_timesteps"))
         + ".",
@@ -148,6 +193,7 @@ def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], random
         "are calmer in the simulator than in the paper's tunnel).",
         "- It expects the env's observation (18 entries, the default attitude action mode) and the tunnel "
         "speeds it saw (0.8-2.4 m/s); outside them it is untested.",
+        *_throttle_caveats(randomized),
         "",
     ]
     return "\n".join(lines)
@@ -157,17 +203,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m agents.model_card", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    p.add_argument("run_dir", help="a train.py run directory")
+    p.add_argument("run_dir", nargs="?", default="", help="a train.py run directory")
     p.add_argument("--name", required=True, help="the shipped policy's name (agents/models/<name>)")
     p.add_argument("--final", action="store_true", help="ship the final model instead of the best")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--figures", default="docs/figures", help="where the README's figures go")
     p.add_argument("--note", default="", help="a note on the wall-clock time (e.g. what ran beside it)")
+    p.add_argument(
+        "--card-only", action="store_true", help="rewrite the card from the stored evaluations of an installed policy"
+    )
     args = p.parse_args(argv)
     t0 = time.perf_counter()
+    dest = MODELS_DIR / args.name
+    if args.card_only:
+        from delfly_gym.evaluation import Evaluation
+
+        try:
+            info = json.loads((dest / "config.json").read_text())
+            nominal = [Evaluation.from_json(e) for e in json.loads((dest / "evaluation.json").read_text())]
+            randomized = [
+                Evaluation.from_json(e) for e in json.loads((dest / "evaluation_randomized.json").read_text())
+            ]
+        except (OSError, ValueError, KeyError) as exc:
+            print(f"error: {args.name!r} has no stored evaluation to write a card from: {exc}", file=sys.stderr)
+            return 2
+        (dest / "MODEL_CARD.md").write_text(card_text(args.name, info, nominal, randomized))
+        print(f"wrote {dest / 'MODEL_CARD.md'}")
+        return 0
     try:
-        dest = install(Path(args.run_dir), MODELS_DIR / args.name, use_final=args.final)
+        dest = install(Path(args.run_dir), dest, use_final=args.final)
     except (PolicyLoadError, OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

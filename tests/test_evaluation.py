@@ -219,8 +219,17 @@ def test_command_line_writes_the_table_and_files(tmp_path, capsys):
     assert "no model file" in capsys.readouterr().err
 
 
+def test_command_line_default_compares_both_cascades_and_the_shipped_policy(tmp_path, capsys):
+    assert evaluate_main(_short_run(tmp_path, "2.0", "--no-extra")) == 0
+    out = capsys.readouterr().out
+    for row in ("| paper cascade | 2.0 |", "| tuned cascade | 2.0 |", "| ppo_residual (shipped) | 2.0 |"):
+        assert row in out, out
+    assert "PIV-ready share against the paper's cascade" in out and "| 2.0 | ppo_residual (shipped) |" in out
+    assert (tmp_path / "traces_2.0.png").stat().st_size > 10_000
+
+
 def test_command_line_step_response_and_throttle_creep(tmp_path, capsys):
-    rc = evaluate_main(_short_run(tmp_path, "2.0"))
+    rc = evaluate_main(_short_run(tmp_path, "2.0", "-c", "baseline"))
     assert rc == 0
     out = capsys.readouterr().out
     # the paper's controller at 1.2 m/s: 3-6 s rise times, throttle creeping up as the battery sags
