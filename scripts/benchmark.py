@@ -1,12 +1,14 @@
 """Speed of the env on this machine, side by side in one run:
-``python scripts/benchmark.py [--steps N] [--json] [--no-hopper] [--quick]``.
+``python scripts/benchmark.py [--steps N] [--repeats R] [--json] [--no-hopper] [--quick]``.
 
 Rows (random actions, resets included, every disturbance on, each measured in its own fresh
 process so that its peak memory is its own): the single env, the native vector env at
 1/16/64/256 sub-envs, SB3's ``SubprocVecEnv`` with 2 workers, Gymnasium's Hopper-v5 as the
 reference, and the bare MuJoCo substep (``mj_step`` in a C loop) of the one-vehicle model and,
 per vehicle, of the 64-vehicle model. Steps/s count env steps (sub-env steps for vector envs);
-the real-time factor is simulated seconds per wall second.
+the real-time factor is simulated seconds per wall second. The rows run in ``--repeats`` (3)
+interleaved rounds and each keeps its fastest round: on a shared machine single runs of a row
+vary by 10-20 %.
 """
 
 from __future__ import annotations
@@ -136,6 +138,17 @@ def _child(queue: Any, fn: Any, args: tuple) -> None:
         queue.put({"error": f"{type(exc).__name__}: {exc}"})
 
 
+def _faster(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    """Whether row result ``a`` is faster than ``b`` (errors never are)."""
+    if "error" in a:
+        return False
+    if "error" in b:
+        return True
+    if "steps_per_s" in a:
+        return a["steps_per_s"] > b["steps_per_s"]
+    return a["substep_us_per_vehicle"] < b["substep_us_per_vehicle"]
+
+
 def _isolated(fn: Any, *args: Any) -> dict[str, Any]:
     """Run one row in a fresh (non-daemonic, so it may start workers) process."""
     ctx = mp.get_context("spawn")
@@ -153,7 +166,12 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--json", action="store_true", help="print JSON instead of the table")
     parser.add_argument("--no-hopper", action="store_true", help="skip the Hopper-v5 reference")
     parser.add_argument("--quick", action="store_true", help="a fifth of the steps")
+    parser.add_argument(
+        "--repeats", type=int, default=3, help="rounds over all rows (interleaved); each row keeps its fastest"
+    )
     args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
     steps = args.steps // 5 if args.quick else args.steps
     from tqdm.auto import tqdm
 
@@ -167,8 +185,13 @@ def main(argv: list[str] | None = None) -> dict:
     jobs.append(("bare mj_step, 1-vehicle model", _bare_mujoco, (1,)))
     jobs.append(("bare mj_step, 64-vehicle model", _bare_mujoco, (64,)))
     rows: dict[str, dict[str, Any]] = {}
-    for name, fn, fargs in tqdm(jobs, desc="benchmark", unit="row"):
-        rows[name] = _isolated(fn, *fargs)
+    with tqdm(total=len(jobs) * args.repeats, desc="benchmark", unit="row") as bar:
+        for _ in range(args.repeats):  # round after round, so slow spells of the machine hit every row
+            for name, fn, fargs in jobs:
+                r = _isolated(fn, *fargs)
+                if name not in rows or _faster(r, rows[name]):
+                    rows[name] = r
+                bar.update()
     n_sub = 16
     single = rows["DelFly-PositionHold-v0 (1 env)"]
     bare1 = rows["bare mj_step, 1-vehicle model"]["substep_us_per_vehicle"]
@@ -191,7 +214,10 @@ def main(argv: list[str] | None = None) -> dict:
     if args.json:
         print(json.dumps(result, indent=2))
         return result
-    print(f"machine: {result['machine']}; {steps} env steps per row, each row in a fresh process")
+    print(
+        f"machine: {result['machine']}; {steps} env steps per row, each row in a fresh process, "
+        f"best of {args.repeats} interleaved rounds"
+    )
     print(f"| {'row':38s} | {'steps/s':>9s} | {'real-time x':>11s} | {'us/step':>8s} | {'peak MiB':>8s} |")
     print(f"|{'-' * 40}|{'-' * 11}:|{'-' * 13}:|{'-' * 10}:|{'-' * 10}:|")
     for name, r in rows.items():

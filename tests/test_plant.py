@@ -119,3 +119,23 @@ def test_reset_state_from_its_drawn_numbers():
     att = initial_attitude_state(init.attitude_rad[1], init.attitude_rad[2], elev_cmd, c.gains())
     np.testing.assert_allclose(sim.state[0, S_ATT : S_ATT + N_ATT_STATE], att, rtol=1e-14)
     assert 0.0 <= u[0] < 1.0
+
+
+def test_per_substep_constants_follow_each_vehicles_lags():
+    """The kernel's precomputed decay factors are the step functions' own expressions, also for
+    domain-randomised vehicles whose lags differ (derive_plant after the randomisation)."""
+    import math
+
+    from delfly_gym.plant.dynamics import P
+
+    sim = TunnelSimulator(PlantConfig(wind_speed_mps=1.2, domain_randomization=1.0), num_vehicles=3)
+    for b in range(3):
+        sim.reset_vehicle(b, np.random.default_rng(b))
+    dt = sim.config.physics_dt_s
+    assert len({float(sim.plant[b, P["servo_lag_s"]]) for b in range(3)}) == 3
+    for b in range(3):
+        pp = sim.plant[b]
+        assert pp[P["servo_gain"]] == 1.0 - math.exp(-dt / pp[P["servo_lag_s"]])
+        assert pp[P["servo_max_step_rad"]] == pp[P["servo_rate_limit_rad_s"]] * dt
+        assert pp[P["motor_decay"]] == math.exp(-dt / pp[P["motor_lag_s"]])
+        assert pp[P["battery_decay"]] == math.exp(-dt / (pp[P["battery_r1_ohm"]] * pp[P["battery_c1_f"]]))

@@ -78,13 +78,25 @@ class AirframeParams:
 
 
 @njit(cache=True)
-def servo_step(position: float, target: float, dt: float, lag_s: float, rate_limit: float, limit: float) -> float:
-    """First-order lag towards ``target`` with a slew-rate limit and deflection limits (rad)."""
+def servo_gain(dt: float, lag_s: float) -> float:
+    """The share of the remaining deflection a first-order lag covers in ``dt``."""
+    return 1.0 - math.exp(-dt / lag_s)
+
+
+@njit(cache=True)
+def servo_advance(position: float, target: float, gain: float, max_step: float, limit: float) -> float:
+    """:func:`servo_step` with its per-step constants at hand (``gain`` = :func:`servo_gain`,
+    ``max_step`` = rate limit x dt)."""
     t = min(max(target, -limit), limit)
-    step = (t - position) * (1.0 - math.exp(-dt / lag_s))
-    max_step = rate_limit * dt
+    step = (t - position) * gain
     if step > max_step:
         step = max_step
     elif step < -max_step:
         step = -max_step
     return position + step
+
+
+@njit(cache=True)
+def servo_step(position: float, target: float, dt: float, lag_s: float, rate_limit: float, limit: float) -> float:
+    """First-order lag towards ``target`` with a slew-rate limit and deflection limits (rad)."""
+    return servo_advance(position, target, servo_gain(dt, lag_s), rate_limit * dt, limit)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .rotations import euler_rates_to_body, euler_to_quat, quat_error, wrap_angle
+from .rotations import euler_rates_to_body, quat_error, quat_of_half_angles, wrap_angle
 
 HIGH_SPEED_THRESHOLD_MPS = 1.6
 FF_UNIT = 1e-3
@@ -136,8 +136,12 @@ def attitude_step(
     s[A_TH], s[A_TH_RATE], s[A_TH_ACC] = th, th_rate, th_acc
     s[A_PS], s[A_PS_RATE], s[A_PS_ACC] = ps, ps_rate, ps_acc
 
-    q_est = euler_to_quat(est_roll, est_pitch, est_yaw)
-    q_ref = euler_to_quat(est_roll, th, ps)
+    # both quaternions share the roll: its half-angle cosine and sine are computed once
+    cr, sr = math.cos(0.5 * est_roll), math.sin(0.5 * est_roll)
+    q_est = quat_of_half_angles(
+        cr, sr, math.cos(0.5 * est_pitch), math.sin(0.5 * est_pitch), math.cos(0.5 * est_yaw), math.sin(0.5 * est_yaw)
+    )
+    q_ref = quat_of_half_angles(cr, sr, math.cos(0.5 * th), math.sin(0.5 * th), math.cos(0.5 * ps), math.sin(0.5 * ps))
     _, ey, ez = quat_error(q_est, q_ref)
     _, q_ref_rate, r_ref_rate = euler_rates_to_body(est_roll, th, 0.0, th_rate, ps_rate)
 

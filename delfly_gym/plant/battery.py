@@ -90,10 +90,23 @@ def battery_step(
 
     The RC pair is discretised exactly (zero-order hold on the current).
     """
+    return battery_advance(soc, v1, current_a, dt, capacity_mah, r0, r1, battery_decay(dt, r1, c1))
+
+
+@njit(cache=True)
+def battery_decay(dt: float, r1: float, c1: float) -> float:
+    """The RC pair's decay factor over ``dt``."""
+    return math.exp(-dt / (r1 * c1))
+
+
+@njit(cache=True)
+def battery_advance(
+    soc: float, v1: float, current_a: float, dt: float, capacity_mah: float, r0: float, r1: float, decay: float
+) -> tuple[float, float, float]:
+    """:func:`battery_step` with the RC decay factor (:func:`battery_decay`) at hand."""
     soc_new = soc - current_a * dt / (capacity_mah * 3.6)
     if soc_new < 0.0:
         soc_new = 0.0
-    decay = math.exp(-dt / (r1 * c1))
     v1_new = v1 * decay + r1 * current_a * (1.0 - decay)
     return soc_new, v1_new, open_circuit_voltage(soc_new) - v1_new - r0 * current_a
 

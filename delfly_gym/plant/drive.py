@@ -56,6 +56,18 @@ def throttle_for_frequency(flap_hz: float, voltage_v: float, params: DriveParams
 
 
 @njit(cache=True)
+def motor_decay(dt: float, lag_s: float) -> float:
+    """The first-order lag's decay factor over ``dt``."""
+    return math.exp(-dt / lag_s)
+
+
+@njit(cache=True)
+def motor_advance(flap_hz: float, target_hz: float, decay: float) -> float:
+    """:func:`motor_step` with the decay factor (:func:`motor_decay`) at hand."""
+    return target_hz + (flap_hz - target_hz) * decay
+
+
+@njit(cache=True)
 def motor_step(flap_hz: float, target_hz: float, dt: float, lag_s: float) -> float:
     """Exact discretisation of the first-order lag over ``dt``."""
-    return target_hz + (flap_hz - target_hz) * math.exp(-dt / lag_s)
+    return motor_advance(flap_hz, target_hz, motor_decay(dt, lag_s))

@@ -21,11 +21,11 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from .actuators import servo_step
+from .actuators import servo_advance, servo_gain
 from .aero import aero_wrench
 from .attitude import N_ATT_STATE, attitude_step
-from .battery import battery_current, battery_step
-from .drive import flap_frequency_command, motor_step
+from .battery import battery_advance, battery_current, battery_decay
+from .drive import flap_frequency_command, motor_advance, motor_decay
 from .rotations import euler_of_mujoco_matrix, quat_to_matrix
 from .sensors import K_NEXT_CAPTURE, link_update, ou_step, record_capture
 from .turbulence import N_TURB_STATE, turbulence_step
@@ -122,6 +122,11 @@ PLANT_FIELDS: tuple[str, ...] = (
     "gyro_noise_std_rad_s",
     "capture_period_s",
     "marker_noise_scale",
+    # derived from the entries above and the physics step by derive_plant (per-substep constants)
+    "servo_gain",
+    "servo_max_step_rad",
+    "motor_decay",
+    "battery_decay",
 )
 N_PLANT = len(PLANT_FIELDS)
 P = {name: i for i, name in enumerate(PLANT_FIELDS)}
@@ -140,6 +145,10 @@ P_RUDDER_TRIM = P["rudder_trim_rad"]
 P_BATT_CAP = P["battery_capacity_mah"]
 P_R0 = P["battery_r0_ohm"]
 P_R1 = P["battery_r1_ohm"]
+P_SERVO_GAIN = P["servo_gain"]
+P_SERVO_MAX_STEP = P["servo_max_step_rad"]
+P_MOTOR_DECAY = P["motor_decay"]
+P_BATT_DECAY = P["battery_decay"]
 P_C1 = P["battery_c1_f"]
 P_AVIONICS = P["avionics_power_w"]
 P_DRIVE_POWER = P["drive_power_w_per_hz3"]
@@ -180,6 +189,16 @@ W_BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
 W_BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
 W_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 HAVE_COMPILED_STEP = _MJ_STEP is not None and hasattr(mujoco.MjModel, "_address")
+
+
+def derive_plant(pp: np.ndarray, dt: float) -> None:
+    """Fill a plant vector's per-substep constants from its lags, rates and battery RC pair for
+    the physics step ``dt`` (the same expressions the step functions evaluate, so the numbers
+    are the same bit for bit). Call it whenever those entries change."""
+    pp[P_SERVO_GAIN] = servo_gain(dt, pp[P_SERVO_LAG])
+    pp[P_SERVO_MAX_STEP] = pp[P_SERVO_RATE] * dt
+    pp[P_MOTOR_DECAY] = motor_decay(dt, pp[P_MOTOR_LAG])
+    pp[P_BATT_DECAY] = battery_decay(dt, pp[P_R1], pp[P_C1])
 
 
 @njit(cache=True)
@@ -266,14 +285,13 @@ def substep_forces(
             rud_cmd = min(max(c[C_RUDDER], -1.0), 1.0)
         s[S_ELEV_CMD], s[S_RUDDER_CMD] = elev_cmd, rud_cmd
         lim = p[P_SERVO_LIMIT]
-        s[S_ELEV] = servo_step(s[S_ELEV], elev_cmd * lim + p[P_ELEV_TRIM], dt, p[P_SERVO_LAG], p[P_SERVO_RATE], lim)
-        s[S_RUDDER] = servo_step(
-            s[S_RUDDER], rud_cmd * lim + p[P_RUDDER_TRIM], dt, p[P_SERVO_LAG], p[P_SERVO_RATE], lim
-        )
+        gain, max_step = p[P_SERVO_GAIN], p[P_SERVO_MAX_STEP]
+        s[S_ELEV] = servo_advance(s[S_ELEV], elev_cmd * lim + p[P_ELEV_TRIM], gain, max_step, lim)
+        s[S_RUDDER] = servo_advance(s[S_RUDDER], rud_cmd * lim + p[P_RUDDER_TRIM], gain, max_step, lim)
 
         volt = s[S_VOLT] if p[P_BATT_ON] != 0.0 else p[P_FIXED_VOLT]
         f_cmd = flap_frequency_command(c[C_THROTTLE], volt, p[P_DRIVE_OFFSET], p[P_DRIVE_GAIN], p[P_DRIVE_MAX])
-        f = motor_step(s[S_FLAP_HZ], f_cmd, dt, p[P_MOTOR_LAG])
+        f = motor_advance(s[S_FLAP_HZ], f_cmd, p[P_MOTOR_DECAY])
         s[S_FLAP_HZ] = f
         s[S_FLAP_PHASE] = (s[S_FLAP_PHASE] + 2.0 * math.pi * f * dt) % (2.0 * math.pi)
 
@@ -286,7 +304,9 @@ def substep_forces(
 
         if p[P_BATT_ON] != 0.0:
             current = battery_current(f, volt, p[P_AVIONICS], p[P_DRIVE_POWER])
-            soc, v1, vt = battery_step(s[S_SOC], s[S_V1], current, dt, p[P_BATT_CAP], p[P_R0], p[P_R1], p[P_C1])
+            soc, v1, vt = battery_advance(
+                s[S_SOC], s[S_V1], current, dt, p[P_BATT_CAP], p[P_R0], p[P_R1], p[P_BATT_DECAY]
+            )
             s[S_SOC], s[S_V1], s[S_VOLT], s[S_CURRENT] = soc, v1, vt, current
         s[S_TIME] = t + dt
 

@@ -82,9 +82,22 @@ def quat_to_matrix(qw: float, qx: float, qy: float, qz: float) -> np.ndarray:
 @njit(cache=True)
 def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
     """Unit quaternion (scalar first) of 3-2-1 Euler angles."""
-    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
-    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
-    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return quat_of_half_angles(
+        math.cos(0.5 * roll),
+        math.sin(0.5 * roll),
+        math.cos(0.5 * pitch),
+        math.sin(0.5 * pitch),
+        math.cos(0.5 * yaw),
+        math.sin(0.5 * yaw),
+    )
+
+
+@njit(cache=True)
+def quat_of_half_angles(
+    cr: float, sr: float, cp: float, sp: float, cy: float, sy: float
+) -> tuple[float, float, float, float]:
+    """:func:`euler_to_quat` from the cosines and sines of the half angles (shared by callers
+    that need several quaternions with one angle in common)."""
     return (
         cr * cp * cy + sr * sp * sy,
         sr * cp * cy - cr * sp * sy,

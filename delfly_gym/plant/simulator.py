@@ -57,6 +57,7 @@ from .dynamics import (
     S_VOLT,
     P,
     control_period,
+    derive_plant,
     summarize,
 )
 from .rotations import euler_to_quat
@@ -505,6 +506,7 @@ class TunnelSimulator:
         }
         for k, v in values.items():
             pp[P[k]] = v
+        derive_plant(pp, c.physics_dt_s)
         return pp
 
     def _apply_inertia(self) -> None:
@@ -557,6 +559,7 @@ class TunnelSimulator:
         self.plant[b, P["rudder_trim_rad"]] += math.radians(1.5) * s * z[n_aero + 5]
         self.plant[b, P["servo_lag_s"]] *= float(np.clip(1.0 + 0.2 * s * z[n_aero + 6], 0.5, 1.5))
         self.plant[b, P["motor_lag_s"]] *= float(np.clip(1.0 + 0.2 * s * z[n_aero + 7], 0.5, 1.5))
+        derive_plant(self.plant[b], self.config.physics_dt_s)
 
     def reset_vehicle(
         self,
