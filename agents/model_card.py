@@ -34,7 +34,7 @@ from delfly_gym.evaluation import (
     format_table,
 )
 
-from .policy import MODELS_DIR, PolicyLoadError, load_policy
+from .policy import MODELS_DIR, PolicyLoadError, load_policy, normalisation_path
 
 RANDOMIZATION_SCALE = 1.0
 
@@ -47,8 +47,8 @@ def install(run_dir: Path, dest: Path, use_final: bool = False) -> Path:
         raise PolicyLoadError(f"{run_dir} has no {model.name}")
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(model, dest / "model.zip")
-    stats = run_dir / ("vecnormalize.pkl" if use_final else "best_model_vecnormalize.pkl")
-    if stats.exists():
+    stats = normalisation_path(model)
+    if stats is not None:
         shutil.copyfile(stats, dest / "vecnormalize.pkl")
     info = json.loads((run_dir / "config.json").read_text())
     info["shipped_from"] = {"run_dir": str(run_dir), "model": model.name}

@@ -111,6 +111,18 @@ def _algorithm_class(name: str) -> Any:
     return getattr(stable_baselines3, name)
 
 
+def normalisation_path(model_path: Path) -> Path | None:
+    """The ``VecNormalize`` statistics saved beside a model archive ``X.zip``:
+    ``X_vecnormalize.pkl``, else ``vecnormalize.pkl``, else None."""
+    for stats in (
+        model_path.with_name(f"{model_path.stem}_vecnormalize.pkl"),
+        model_path.with_name("vecnormalize.pkl"),
+    ):
+        if stats.exists():
+            return stats
+    return None
+
+
 def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None) -> SB3Policy | ResidualPolicy:
     """Load a saved SB3 model (``.zip``) as a controller for ``env``.
 
@@ -153,10 +165,8 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
         raise PolicyLoadError(f"could not load {str(p)!r} as an SB3 model ({'; '.join(errors)})")
     obs_mean = obs_var = None
     clip_obs, eps = 10.0, 1e-8
-    stats = p.parent / f"{p.stem}_vecnormalize.pkl"
-    if not stats.exists():
-        stats = p.parent / "vecnormalize.pkl"
-    if stats.exists():
+    stats = normalisation_path(p)
+    if stats is not None:
         import pickle
 
         try:

@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
+from delfly_gym.envs.position_hold import THROTTLE_CENTER_PCT, THROTTLE_HALF_RANGE_PCT
+
 OBS_THROTTLE = 16  # the observation's previous-throttle-action entry
-THROTTLE_CENTER_PCT = 50.0
-THROTTLE_HALF_RANGE_PCT = 50.0
 
 
 def throttle_pct(observation: np.ndarray) -> np.ndarray:

@@ -39,7 +39,7 @@ from delfly_gym.envs import DelFlyPositionHoldEnv
 from delfly_gym.evaluation import Evaluation, evaluate, format_table, save_results
 from delfly_gym.sb3 import make_sb3_vec_env
 
-from .policy import ResidualPolicy, SB3Policy
+from .policy import ResidualPolicy, SB3Policy, normalisation_path
 from .residual import DEFAULT_RESIDUAL_SCALE, ResidualVecEnv
 from .shaping import ThrottleSmoothingReward
 
@@ -429,11 +429,7 @@ def train(config: TrainConfig, command: str | None = None) -> tuple[Path, list[E
     model = _build_model(config, env, hp, run_dir)
     if config.init_from is not None:
         _warm_start(model, Path(config.init_from))
-    t0 = time.perf_counter()
-    evaluator = _learn(model, config, run_dir, total, reset=True)
-    evals = _finish(model, config, run_dir, evaluator)
-    _record_wall_clock(run_dir, time.perf_counter() - t0)
-    return run_dir, evals
+    return run_dir, _learn_and_finish(model, config, run_dir, total, reset=True)
 
 
 def _warm_start(model: Any, path: Path) -> None:
@@ -446,13 +442,12 @@ def _warm_start(model: Any, path: Path) -> None:
     except Exception as exc:
         raise ValueError(f"cannot start from {str(path)!r}: {type(exc).__name__}: {exc}") from exc
     venv = model.get_vec_normalize_env()
-    for stats in (path.with_name(f"{path.stem}_vecnormalize.pkl"), path.with_name("vecnormalize.pkl")):
-        if venv is not None and stats.exists():
-            with stats.open("rb") as f:
-                saved = pickle.load(f)
-            venv.obs_rms = saved.obs_rms
-            venv.ret_rms = saved.ret_rms
-            break
+    stats = normalisation_path(path)
+    if venv is not None and stats is not None:
+        with stats.open("rb") as f:
+            saved = pickle.load(f)
+        venv.obs_rms = saved.obs_rms
+        venv.ret_rms = saved.ret_rms
 
 
 def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
@@ -491,11 +486,16 @@ def resume(run_dir: str | Path, timesteps: int | None = None) -> tuple[Path, lis
     buffer = path.with_name(f"model_replay_buffer_{steps}_steps.pkl")
     if buffer.exists() and hasattr(model, "load_replay_buffer"):
         model.load_replay_buffer(buffer)
+    return run_dir, _learn_and_finish(model, config, run_dir, total, reset=False)
+
+
+def _learn_and_finish(model: Any, config: TrainConfig, run_dir: Path, total: int, reset: bool) -> list[Evaluation]:
+    """Train up to ``total`` steps, save and evaluate, and append the wall-clock time."""
     t0 = time.perf_counter()
-    evaluator = _learn(model, config, run_dir, total, reset=False)
+    evaluator = _learn(model, config, run_dir, total, reset=reset)
     evals = _finish(model, config, run_dir, evaluator)
     _record_wall_clock(run_dir, time.perf_counter() - t0)
-    return run_dir, evals
+    return evals
 
 
 def _record_wall_clock(run_dir: Path, seconds: float) -> None:

@@ -457,17 +457,18 @@ def format_comparison(evaluations: Sequence[Evaluation], reference: str = "paper
         raise ValueError(
             f"reference must name one of the evaluations {[ev.name for ev in evaluations]}, got {reference!r}"
         )
-    ref_by_speed = {s["wind_speed_mps"]: s for s in ref.summaries()}
+    by_speed = [{s["wind_speed_mps"]: s for s in ev.summaries()} for ev in evaluations]
+    ref_by_speed = by_speed[evaluations.index(ref)]
     head = (
         "| V_W m/s | controller | PIV-ready % | vs reference, points | x reference | crashes "
         "| throttle std % | x reference |"
     )
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
-    speeds = sorted({s["wind_speed_mps"] for ev in evaluations for s in ev.summaries()})
+    speeds = sorted({v for rows in by_speed for v in rows})
     for v in speeds:
         r = ref_by_speed.get(v)
-        for ev in evaluations:
-            s = next((x for x in ev.summaries() if x["wind_speed_mps"] == v), None)
+        for ev, rows in zip(evaluations, by_speed, strict=True):
+            s = rows.get(v)
             if s is None:
                 continue
             piv = 100 * s["piv_ready_share"]

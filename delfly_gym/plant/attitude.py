@@ -167,8 +167,17 @@ def initial_attitude_state(
     """Firmware state at rest at an attitude, the pitch integrator preloaded with the trim
     elevator command (as after a stabilised take-off)."""
     s = np.zeros(N_ATT_STATE)
+    preload_attitude_state(s, pitch_rad, heading_rad, elevator_trim_cmd, g.k_i_theta, g.integrator_limit)
+    return s
+
+
+@njit(cache=True)
+def preload_attitude_state(
+    s: np.ndarray, pitch_rad: float, heading_rad: float, elevator_trim_cmd: float, k_i_theta: float, limit: float
+) -> None:
+    """Write the at-rest references and the preloaded pitch integrator into a zeroed firmware
+    state ``s`` (see :func:`initial_attitude_state`)."""
     s[A_TH] = pitch_rad
     s[A_PS] = heading_rad
-    if g.k_i_theta > 0.0:
-        s[A_INT_TH] = min(max(elevator_trim_cmd / g.k_i_theta, -g.integrator_limit), g.integrator_limit)
-    return s
+    if k_i_theta > 0.0:
+        s[A_INT_TH] = min(max(elevator_trim_cmd / k_i_theta, -limit), limit)

@@ -21,7 +21,7 @@ from .aero import (
     YAW_BIAS,
     AeroParams,
 )
-from .attitude import A_INT_TH, A_PS, A_TH, N_GAINS, AttitudeGains
+from .attitude import N_ATT_STATE, N_GAINS, AttitudeGains, preload_attitude_state
 from .battery import BatteryParams, battery_current, open_circuit_voltage
 from .drive import DriveParams
 from .dynamics import (
@@ -81,6 +81,7 @@ from .turbulence import (
     N_TURB_COEF,
     N_TURB_STATE,
     discretise_dryden,
+    fill_stationary_state,
     tunnel_turbulence_intensity,
 )
 
@@ -289,12 +290,7 @@ def _write_reset(
     s[S_CURRENT] = battery_current(v[R_FLAP_HZ], v[R_VOLT], v[R_AVIONICS], v[R_DRIVE_POWER])
     s[S_V1] = 0.0
     # the turbulence filters drawn from their stationary distribution (no start-up transient)
-    t = 5
-    s[S_TURB] = v[R_SIGMA] * z[t]
-    for k in range(2):
-        n1, n2 = z[t + 1 + 2 * k], z[t + 2 + 2 * k]
-        s[S_TURB + 1 + 2 * k] = chol[0, 0] * n1 + chol[0, 1] * n2
-        s[S_TURB + 2 + 2 * k] = chol[1, 0] * n1 + chol[1, 1] * n2
+    fill_stationary_state(s[S_TURB : S_TURB + N_TURB_STATE], v[R_SIGMA], chol, z[5 : 5 + N_TURB_STATE])
     n = z[5 + N_TURB_STATE :]
     s[S_DRIFT] = pp[_P_DRIFT_STD] * n[0]
     s[S_AHRS_ERR] = pp[_P_AHRS_ATT_STD] * n[1]
@@ -306,11 +302,9 @@ def _write_reset(
         s[S_EST + i] = init[6 + i] + s[S_AHRS_ERR + i]
         s[S_GYRO + i] = s[S_GYRO_BIAS + i]
     # the attitude firmware at rest, its pitch integrator preloaded with the trim elevator
-    s[S_ATT + A_TH] = init[7]
-    s[S_ATT + A_PS] = init[8]
-    if v[R_K_I_THETA] > 0.0:
-        lim = v[R_INT_LIMIT]
-        s[S_ATT + A_INT_TH] = min(max(v[R_ELEV_TRIM_CMD] / v[R_K_I_THETA], -lim), lim)
+    preload_attitude_state(
+        s[S_ATT : S_ATT + N_ATT_STATE], init[7], init[8], v[R_ELEV_TRIM_CMD], v[R_K_I_THETA], v[R_INT_LIMIT]
+    )
     cmd[:] = 0.0
     cmd[C_PITCH] = v[R_PITCH]
     cmd[C_THROTTLE] = v[R_THROTTLE]

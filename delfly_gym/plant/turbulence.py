@@ -102,11 +102,19 @@ def stationary_turbulence_state(
     from five standard normals (or a generator to draw them from)."""
     n = normals.standard_normal(N_TURB_STATE) if isinstance(normals, np.random.Generator) else normals
     x = np.empty(N_TURB_STATE)
-    x[0] = sigma_mps * n[0]
-    chol = disc.stationary_chol_2nd
-    x[1:3] = chol @ n[1:3]
-    x[3:5] = chol @ n[3:5]
+    fill_stationary_state(x, sigma_mps, disc.stationary_chol_2nd, np.asarray(n, dtype=np.float64))
     return x
+
+
+@njit(cache=True)
+def fill_stationary_state(x: np.ndarray, sigma_mps: float, chol: np.ndarray, n: np.ndarray) -> None:
+    """Write the stationary draw of the five filter states from five standard normals into
+    ``x`` (``chol``: the second-order filters' stationary Cholesky factor)."""
+    x[0] = sigma_mps * n[0]
+    for k in range(2):
+        n1, n2 = n[1 + 2 * k], n[2 + 2 * k]
+        x[1 + 2 * k] = chol[0, 0] * n1 + chol[0, 1] * n2
+        x[2 + 2 * k] = chol[1, 0] * n1 + chol[1, 1] * n2
 
 
 @njit(cache=True)
