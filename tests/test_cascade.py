@@ -216,8 +216,10 @@ def test_semi_adaptation_removes_an_injected_trim_error():
 
 
 def test_closed_loop_precision_at_1p2_with_every_disturbance_on():
-    env = gym.make(ENV_ID, wind_speed_mps=1.2, episode_duration_s=120.0)
+    # scored as the evaluation scores (120 s after 30 s of settling): the lateral error wanders
+    # slowly, so one 30 s window's rms spreads over ~18-50 mm from seed to seed
+    env = gym.make(ENV_ID, wind_speed_mps=1.2, episode_duration_s=150.0)
     c = CascadeController(env)
-    errors, throttle = _fly(env, c, seed=11, seconds=60.0)
+    errors, throttle = _fly(env, c, seed=11, seconds=150.0)
     score = score_flight(errors[int(30 / DT) :], throttle[int(30 / DT) :], DT)
     assert max(score.rms_mm) < 40.0, score

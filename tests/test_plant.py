@@ -121,7 +121,7 @@ def test_reset_state_from_its_drawn_numbers():
     assert 0.0 <= u[0] < 1.0
 
 
-def test_per_substep_constants_follow_each_vehicles_lags():
+def test_precomputed_constants_follow_each_vehicles_lags():
     """The kernel's precomputed decay factors are the step functions' own expressions, also for
     domain-randomised vehicles whose lags differ (derive_plant after the randomisation)."""
     import math
@@ -138,4 +138,6 @@ def test_per_substep_constants_follow_each_vehicles_lags():
         assert pp[P["servo_gain"]] == 1.0 - math.exp(-dt / pp[P["servo_lag_s"]])
         assert pp[P["servo_max_step_rad"]] == pp[P["servo_rate_limit_rad_s"]] * dt
         assert pp[P["motor_decay"]] == math.exp(-dt / pp[P["motor_lag_s"]])
-        assert pp[P["battery_decay"]] == math.exp(-dt / (pp[P["battery_r1_ohm"]] * pp[P["battery_c1_f"]]))
+        # the battery steps once per control period
+        control_dt = sim.config.control_dt_s
+        assert pp[P["battery_decay"]] == math.exp(-control_dt / (pp[P["battery_r1_ohm"]] * pp[P["battery_c1_f"]]))

@@ -9,7 +9,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..plant.dynamics import Q_FINITE, Q_PITCH, Q_ROLL, Q_VX, Q_X, S_EST, S_GYRO, S_TIME, S_VOLT
+from ..plant.dynamics import Q_FINITE, Q_PITCH, Q_ROLL, Q_VX, Q_X, S_EST, S_FLAP_HZ, S_GYRO, S_TIME, S_VOLT
 from ..plant.sensors import K_T, K_VX, K_X
 
 N_OBS = 18
@@ -23,9 +23,149 @@ THROTTLE_STEP_SCALE = 0.1
 T_PIV, T_ALIVE, T_POSITION, T_THROTTLE = range(4)
 F_OUT_OF_BOUNDS, F_CRASHED, F_BATTERY_EMPTY, F_NUMERICAL = range(4)
 MAX_SPEED_MPS = 20.0
+# the action map (see the env's action table)
+PITCH_CENTER_DEG = 45.0
+PITCH_HALF_RANGE_DEG = 45.0
+HEADING_HALF_RANGE_DEG = 45.0
+THROTTLE_CENTER_PCT = 50.0
+THROTTLE_HALF_RANGE_PCT = 50.0
+# info columns (fill_info): floats, then flags
+(
+    I_POS_ERR,
+    I_VEL,
+    I_ATT_DEG,
+    I_THROTTLE,
+    I_FLAP_HZ,
+    I_VOLT,
+    I_TIME,
+    I_T_PIV,
+    I_T_ALIVE,
+    I_T_POSITION,
+    I_T_THROTTLE,
+) = (0, 3, 6, 9, 10, 11, 12, 13, 14, 15, 16)
+N_INFO = 17
+(IB_PIV, IB_OUT_OF_BOUNDS, IB_CRASHED, IB_BATTERY_EMPTY, IB_NUMERICAL) = range(5)
+N_INFO_FLAGS = 5
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def apply_actions(
+    actions: np.ndarray, clipped: np.ndarray, throttle_pct: np.ndarray, cmd: np.ndarray, attitude_mode: bool
+) -> int:
+    """Map a batch of actions (B, 3) to the simulator's commands ``cmd`` (B, 6): the clipped
+    actions into ``clipped``, the throttle (%) into ``throttle_pct``. Returns -1, or the first
+    row with a non-finite entry (then nothing is written)."""
+    n = actions.shape[0]
+    for b in range(n):
+        for i in range(3):
+            if not math.isfinite(actions[b, i]):
+                return b
+    for b in range(n):
+        a0 = min(max(np.float64(actions[b, 0]), -1.0), 1.0)
+        a1 = min(max(np.float64(actions[b, 1]), -1.0), 1.0)
+        a2 = min(max(np.float64(actions[b, 2]), -1.0), 1.0)
+        clipped[b, 0], clipped[b, 1], clipped[b, 2] = a0, a1, a2
+        throttle = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * a2
+        throttle_pct[b] = throttle
+        if attitude_mode:
+            cmd[b, 0] = math.radians(PITCH_CENTER_DEG + PITCH_HALF_RANGE_DEG * a0)
+            cmd[b, 1] = math.radians(HEADING_HALF_RANGE_DEG * a1)
+            cmd[b, 3] = cmd[b, 4] = cmd[b, 5] = 0.0
+        else:
+            cmd[b, 0] = cmd[b, 1] = 0.0
+            cmd[b, 3], cmd[b, 4], cmd[b, 5] = a0, a1, 1.0
+        cmd[b, 2] = throttle
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
+def trim_actions(
+    pitch_rad: np.ndarray,
+    flap_hz: np.ndarray,
+    voltage_v: np.ndarray,
+    drive_gain: np.ndarray,
+    drive_offset_hz: float,
+    attitude_mode: bool,
+    out: np.ndarray,
+) -> None:
+    """The actions (float32, clipped) that command each row's trim pitch and the throttle of
+    its trim flap frequency at its voltage (the inverse of the action map)."""
+    for j in range(pitch_rad.shape[0]):
+        throttle = (flap_hz[j] - drive_offset_hz) / (drive_gain[j] * voltage_v[j])
+        a0 = (math.degrees(pitch_rad[j]) - PITCH_CENTER_DEG) / PITCH_HALF_RANGE_DEG if attitude_mode else 0.0
+        a2 = (throttle - THROTTLE_CENTER_PCT) / THROTTLE_HALF_RANGE_PCT
+        out[j, 0] = min(max(a0, -1.0), 1.0)
+        out[j, 1] = 0.0
+        out[j, 2] = min(max(a2, -1.0), 1.0)
+
+
+@njit(cache=True, error_model="numpy")
+def begin_episodes(
+    rows: np.ndarray,
+    prev: np.ndarray,
+    errors: np.ndarray,
+    n_steps: np.ndarray,
+    prev_action: np.ndarray,
+    throttle_pct: np.ndarray,
+    terms: np.ndarray,
+    flags: np.ndarray,
+    piv: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+    reward: np.ndarray,
+) -> None:
+    """Clear the episode bookkeeping of ``rows`` at their reset; row ``rows[j]`` starts from
+    the action ``prev[j]`` (float32) and its throttle."""
+    for j in range(rows.shape[0]):
+        b = rows[j]
+        errors[b] = 0.0
+        n_steps[b] = 0
+        for i in range(3):
+            prev_action[b, i] = prev[j, i]
+        throttle_pct[b] = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * np.float64(prev[j, 2])
+        terms[b] = 0.0
+        flags[b] = False
+        piv[b] = False
+        terminated[b] = False
+        truncated[b] = False
+        reward[b] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def fill_info(
+    summary: np.ndarray,
+    state: np.ndarray,
+    set_point: np.ndarray,
+    throttle_pct: np.ndarray,
+    terms: np.ndarray,
+    flags: np.ndarray,
+    piv: np.ndarray,
+    battery_on: bool,
+    fixed_voltage_v: float,
+    rows: np.ndarray,
+    out: np.ndarray,
+    out_flags: np.ndarray,
+) -> None:
+    """The info of ``rows`` into row j of ``out`` (N_INFO floats, I_* columns) and ``out_flags``
+    (N_INFO_FLAGS, IB_* columns)."""
+    for j in range(rows.shape[0]):
+        b = rows[j]
+        for i in range(3):
+            out[j, I_POS_ERR + i] = summary[b, Q_X + i] - set_point[b, i]
+            out[j, I_VEL + i] = summary[b, Q_VX + i]
+            out[j, I_ATT_DEG + i] = summary[b, Q_ROLL + i] * (180.0 / math.pi)
+        out[j, I_THROTTLE] = throttle_pct[b]
+        out[j, I_FLAP_HZ] = state[b, S_FLAP_HZ]
+        out[j, I_VOLT] = state[b, S_VOLT] if battery_on else fixed_voltage_v
+        out[j, I_TIME] = state[b, S_TIME]
+        for i in range(4):
+            out[j, I_T_PIV + i] = terms[b, i]
+        out_flags[j, IB_PIV] = piv[b]
+        for i in range(4):
+            out_flags[j, IB_OUT_OF_BOUNDS + i] = flags[b, i]
+
+
+@njit(cache=True, error_model="numpy")
 def build_observation(
     link: np.ndarray,
     state: np.ndarray,
@@ -54,7 +194,7 @@ def build_observation(
         out[i] = min(max(v, OBS_LOW[i]), OBS_HIGH[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rms_below(errors: np.ndarray, threshold: float) -> bool:
     """Whether the rms over the window's rows is below ``threshold`` in every column (the
     causal form of the PIV-ready criterion, as :func:`delfly_gym.metrics.causal_piv_ready`)."""
@@ -68,7 +208,7 @@ def rms_below(errors: np.ndarray, threshold: float) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def observe(
     link: np.ndarray,
     state: np.ndarray,
@@ -86,7 +226,7 @@ def observe(
         build_observation(link[r], state[r], set_point[r], prev_action[r], volt, wind_speed_mps, obs[r])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def task_step(
     summary: np.ndarray,
     state: np.ndarray,
@@ -217,18 +357,23 @@ class TaskBatch:
             self.truncated,
         )
 
-    def begin_episode(self, row: int, prev_action: np.ndarray, throttle_pct: float) -> None:
-        """Clear one row's episode bookkeeping at its reset."""
-        self.errors[row] = 0.0
-        self.n_steps[row] = 0
-        self.prev_action[row] = prev_action
-        self.throttle_pct[row] = throttle_pct
-        self.terms[row] = 0.0
-        self.flags[row] = False
-        self.piv[row] = False
-        self.terminated[row] = False
-        self.truncated[row] = False
-        self.reward[row] = 0.0
+    def begin_episodes(self, rows: np.ndarray, prev_action: np.ndarray) -> None:
+        """Clear the episode bookkeeping of ``rows`` (int64) at their reset: row ``rows[j]``
+        starts from action ``prev_action[j]`` (its trim action) and that action's throttle."""
+        begin_episodes(
+            rows,
+            prev_action,
+            self.errors,
+            self.n_steps,
+            self.prev_action,
+            self.throttle_pct,
+            self.terms,
+            self.flags,
+            self.piv,
+            self.terminated,
+            self.truncated,
+            self.reward,
+        )
 
     def step(self, summary: np.ndarray, state: np.ndarray, link: np.ndarray) -> None:
         """Derive everything from the control period just simulated (see :func:`task_step`)."""

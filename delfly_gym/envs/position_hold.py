@@ -10,27 +10,28 @@ import numpy as np
 from gymnasium import spaces
 
 from ..metrics import PIV_THRESHOLD_M, PIV_WINDOW_S
-from ..plant.dynamics import Q_ROLL, Q_VX, Q_X, S_FLAP_HZ, S_TIME, S_VOLT
-from ..plant.simulator import PlantConfig, TunnelSimulator
+from ..plant.dynamics import Q_ROLL, Q_VX, Q_X, S_FLAP_HZ, S_TIME, S_VOLT, P
+from ..plant.simulator import INIT_DRIVE_GAIN, INIT_FLAP_HZ, INIT_PITCH, INIT_VOLT, PlantConfig, TunnelSimulator
 from .kernels import (
     F_BATTERY_EMPTY,
     F_CRASHED,
     F_NUMERICAL,
     F_OUT_OF_BOUNDS,
+    HEADING_HALF_RANGE_DEG,
     OBS_HIGH,
     OBS_LOW,
+    PITCH_CENTER_DEG,
+    PITCH_HALF_RANGE_DEG,
     T_ALIVE,
     T_PIV,
     T_POSITION,
     T_THROTTLE,
+    THROTTLE_CENTER_PCT,
+    THROTTLE_HALF_RANGE_PCT,
     TaskBatch,
+    trim_actions,
 )
 
-PITCH_CENTER_DEG = 45.0
-PITCH_HALF_RANGE_DEG = 45.0
-HEADING_HALF_RANGE_DEG = 45.0
-THROTTLE_CENTER_PCT = 50.0
-THROTTLE_HALF_RANGE_PCT = 50.0
 DEFAULT_REWARD_WEIGHTS = {"piv": 1.0, "alive": 0.5, "position": 1.0, "throttle": 0.1}
 OBS_NAMES = (
     "tracked_error_x_m",
@@ -274,15 +275,39 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         """The trim action of vehicle ``b`` of a simulator of this env's configuration (the
         arithmetic of :meth:`command_to_action`, without its argument checks: it runs at every
         reset)."""
-        trim = sim.trims[b]
-        throttle = sim.throttle_for(b, trim.flap_hz)
-        a0 = (
-            (math.degrees(trim.pitch_rad) - PITCH_CENTER_DEG) / PITCH_HALF_RANGE_DEG
-            if self.action_mode == "attitude"
-            else 0.0
+        return self.trim_actions_of(sim, np.array([b], dtype=np.int64))[0]
+
+    def trim_actions_from_init(self, init: np.ndarray) -> np.ndarray:
+        """The trim actions of the vehicles :meth:`TunnelSimulator.reset_vehicles` just reset,
+        from the array it returned (the same numbers as :meth:`trim_actions_of`)."""
+        out = np.empty((len(init), 3), dtype=np.float32)
+        trim_actions(
+            init[:, INIT_PITCH],
+            init[:, INIT_FLAP_HZ],
+            init[:, INIT_VOLT],
+            init[:, INIT_DRIVE_GAIN],
+            self.config.drive.offset_hz,
+            self.action_mode == "attitude",
+            out,
         )
-        a2 = (throttle - THROTTLE_CENTER_PCT) / THROTTLE_HALF_RANGE_PCT
-        return np.array([min(max(a0, -1.0), 1.0), 0.0, min(max(a2, -1.0), 1.0)], dtype=np.float32)
+        return out
+
+    def trim_actions_of(self, sim: TunnelSimulator, rows: np.ndarray) -> np.ndarray:
+        """:meth:`trim_action_of` for vehicles ``rows`` (int64) at once, (len(rows), 3) float32."""
+        trims = [sim.trims[b] for b in rows.tolist()]
+        c = sim.config
+        volt = sim.state[rows, S_VOLT] if c.battery else np.full(len(rows), c.fixed_voltage_v)
+        out = np.empty((len(rows), 3), dtype=np.float32)
+        trim_actions(
+            np.array([trim.pitch_rad for trim in trims]),
+            np.array([trim.flap_hz for trim in trims]),
+            volt,
+            sim.plant[rows, P["drive_gain_hz_per_pct_v"]],
+            c.drive.offset_hz,
+            self.action_mode == "attitude",
+            out,
+        )
+        return out
 
     def move_set_point(self, position_m: np.ndarray) -> np.ndarray:
         """Move the set-point (tunnel frame, m) in the middle of an episode, as in the paper's
@@ -311,8 +336,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
             position_offset_m=self.initial_offset_m,
             exact_trim=bool(options.get("exact_trim", False)),
         )
-        prev = self.trim_action()
-        self.task.begin_episode(0, prev, THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * float(prev[2]))
+        self.task.begin_episodes(_ROW0, self.trim_actions_of(self.sim, _ROW0))
         self.task.observe(self.sim.state, self.sim.link, _ROW0)
         obs = self.task.obs[0].copy()
         info = self._info()

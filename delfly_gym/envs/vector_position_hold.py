@@ -3,7 +3,6 @@ one MuJoCo model and the plant and task maths run once for the whole batch."""
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -11,19 +10,47 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ..plant.dynamics import Q_ROLL, Q_VX, Q_X, S_FLAP_HZ, S_TIME, S_VOLT
 from ..plant.simulator import TunnelSimulator
-from .kernels import F_BATTERY_EMPTY, F_CRASHED, F_NUMERICAL, F_OUT_OF_BOUNDS, T_ALIVE, T_PIV, T_POSITION, T_THROTTLE
-from .position_hold import (
-    HEADING_HALF_RANGE_DEG,
-    PITCH_CENTER_DEG,
-    PITCH_HALF_RANGE_DEG,
-    THROTTLE_CENTER_PCT,
-    THROTTLE_HALF_RANGE_PCT,
-    DelFlyPositionHoldEnv,
-    make_task_batch,
+from .kernels import (
+    I_ATT_DEG,
+    I_FLAP_HZ,
+    I_POS_ERR,
+    I_T_ALIVE,
+    I_T_PIV,
+    I_T_POSITION,
+    I_T_THROTTLE,
+    I_THROTTLE,
+    I_TIME,
+    I_VEL,
+    I_VOLT,
+    IB_BATTERY_EMPTY,
+    IB_CRASHED,
+    IB_NUMERICAL,
+    IB_OUT_OF_BOUNDS,
+    IB_PIV,
+    N_INFO,
+    N_INFO_FLAGS,
+    apply_actions,
+    fill_info,
 )
+from .position_hold import DelFlyPositionHoldEnv, make_task_batch
 
+_NO_ROWS = np.zeros(0, dtype=np.int64)
+_INFO_KEYS = (
+    "position_error_m",
+    "velocity_mps",
+    "attitude_deg",
+    "throttle_pct",
+    "flap_frequency_hz",
+    "battery_voltage_v",
+    "sim_time_s",
+    "piv_ready",
+    "reward_terms",
+    "out_of_bounds",
+    "crashed",
+    "battery_empty",
+    "numerical_error",
+)
 _AUTORESET_MODES = {m.value: m for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)}
 
 
@@ -83,6 +110,7 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._all = np.arange(self.num_envs, dtype=np.int64)
         self._trim_actions = np.zeros((self.num_envs, 3), dtype=np.float32)
+        self._throttle = np.zeros(self.num_envs)
 
     # -- seeding and resets -----------------------------------------------------------------------
     @property
@@ -94,25 +122,28 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         return self._rngs  # type: ignore[return-value]
 
     def _reset_rows(self, rows: np.ndarray, seeds: list[int | None], options: dict[str, Any]) -> None:
-        t = self.template
-        for i, seed in zip(rows.tolist(), seeds, strict=True):
-            if seed is not None or self._rngs[i] is None:
-                self._rngs[i], self._seeds[i] = seeding.np_random(seed)
+        """Reset sub-envs ``rows`` (int64): the plant in one compiled call, the task in two."""
+        row_list = rows.tolist()
+        rngs = self._rngs
+        for i, seed in zip(row_list, seeds, strict=True):
+            if seed is not None or rngs[i] is None:
+                rngs[i], self._seeds[i] = seeding.np_random(seed)
+        if options:
             if "set_point_m" in options:
                 sp = np.asarray(options["set_point_m"], dtype=np.float64)
                 if sp.shape not in ((3,), (self.num_envs, 3)) or not np.all(np.isfinite(sp)):
                     raise ValueError("options['set_point_m'] must be three finite numbers (or one row per env)")
-                self.task.set_point[i] = sp if sp.shape == (3,) else sp[i]
-            self.sim.reset_vehicle(
-                i,
-                self._rngs[i],
-                position_offset_m=t.initial_offset_m,
-                exact_trim=bool(options.get("exact_trim", False)),
-            )
-            prev = t.trim_action_of(self.sim, i)
-            self._trim_actions[i] = prev
-            self.task.begin_episode(i, prev, THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * float(prev[2]))
-        self.task.observe(self.sim.state, self.sim.link, rows.astype(np.int64))
+                self.task.set_point[rows] = sp if sp.shape == (3,) else sp[rows]
+            exact = bool(options.get("exact_trim", False))
+        else:
+            exact = False
+        init = self.sim.reset_vehicles(
+            rows, [rngs[i] for i in row_list], position_offset_m=self.template.initial_offset_m, exact_trim=exact
+        )
+        prev = self.template.trim_actions_from_init(init)
+        self._trim_actions[rows] = prev
+        self.task.begin_episodes(rows, prev)
+        self.task.observe(self.sim.state, self.sim.link, rows)
         self._needs_reset[rows] = False
 
     def reset(
@@ -136,41 +167,28 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        a = np.asarray(actions, dtype=np.float64)
+        a = (
+            actions
+            if isinstance(actions, np.ndarray) and actions.dtype.kind == "f"
+            else np.asarray(actions, np.float64)
+        )
         if a.shape != (self.num_envs, 3):
             raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {np.shape(actions)}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"actions must be finite, got non-finite rows {np.flatnonzero(~np.isfinite(a).all(1))}")
         task, sim = self.task, self.sim
-        np.clip(a, -1.0, 1.0, out=task.actions)
-        pending = (
-            self._needs_reset.copy() if self.autoreset_mode is AutoresetMode.NEXT_STEP else np.zeros(0, dtype=bool)
-        )
-        held = np.flatnonzero(pending)
+        # NEXT_STEP: sub-envs whose episode ended last step start over and ignore this action
+        pending = self._needs_reset if self.autoreset_mode is AutoresetMode.NEXT_STEP else None
+        held = np.flatnonzero(pending) if pending is not None and pending.any() else _NO_ROWS
+        bad = apply_actions(a, task.actions, self._throttle, sim.cmd, self.action_mode == "attitude")
+        if bad >= 0:
+            raise ValueError(f"actions must be finite, got {a[bad]} in row {bad}")
         if len(held):
-            # NEXT_STEP: sub-envs whose episode ended last step start over and ignore this action
+            pending = pending.copy()
             self._reset_rows(held, [None] * len(held), {})
-        act = task.actions
-        throttle = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * act[:, 2]
-        cmd = sim.cmd
-        if self.action_mode == "attitude":
-            cmd[:, 0] = np.radians(PITCH_CENTER_DEG + PITCH_HALF_RANGE_DEG * act[:, 0])
-            cmd[:, 1] = np.radians(HEADING_HALF_RANGE_DEG * act[:, 1])
-            cmd[:, 2] = throttle
-            cmd[:, 3:] = 0.0
-        else:
-            cmd[:, 0:2] = 0.0
-            cmd[:, 2] = throttle
-            cmd[:, 3] = act[:, 0]
-            cmd[:, 4] = act[:, 1]
-            cmd[:, 5] = 1.0
         sim.step(self.np_randoms, hold=pending if len(held) else None)
-        reset_throttle = task.throttle_pct[held].tolist()
-        task.throttle_pct[:] = throttle
+        task.throttle_pct[:] = self._throttle
         task.step(sim.summary(), sim.state, sim.link)
         if len(held):
-            for i, thr in zip(held.tolist(), reset_throttle, strict=True):
-                task.begin_episode(i, self._trim_actions[i], thr)
+            task.begin_episodes(held, self._trim_actions[held])
             task.observe(sim.state, sim.link, held)
         reward = task.reward.copy()
         terminated = task.terminated.copy()
@@ -195,37 +213,50 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
 
     def _info(self, rows: np.ndarray | None = None) -> dict[str, Any]:
         """The vector info (with its ``_key`` masks); with ``rows``, only those rows' values
-        (no masks), for :func:`_copy_rows`."""
-        r = slice(None) if rows is None else rows
-        q = self.sim.summary()[r]
-        s = self.sim.state[r]
+        (no masks), for :func:`_copy_rows`. The arrays are views of one fresh buffer per call."""
+        r = self._all if rows is None else rows
+        n = len(r)
         task = self.task
-        t, f = task.terms[r], task.flags[r]
         c = self.config
-        n = len(q)
+        buf = np.empty((n, N_INFO))
+        flags = np.empty((n, N_INFO_FLAGS), dtype=np.bool_)
+        fill_info(
+            self.sim.summary(),
+            self.sim.state,
+            task.set_point,
+            task.throttle_pct,
+            task.terms,
+            task.flags,
+            task.piv,
+            c.battery,
+            c.fixed_voltage_v,
+            r,
+            buf,
+            flags,
+        )
         info: dict[str, Any] = {
-            "position_error_m": q[:, Q_X : Q_X + 3] - task.set_point[r],
-            "velocity_mps": q[:, Q_VX : Q_VX + 3].copy(),
-            "attitude_deg": q[:, Q_ROLL : Q_ROLL + 3] * (180.0 / math.pi),
-            "throttle_pct": task.throttle_pct[r].copy(),
-            "flap_frequency_hz": s[:, S_FLAP_HZ].copy(),
-            "battery_voltage_v": s[:, S_VOLT].copy() if c.battery else np.full(n, c.fixed_voltage_v),
-            "sim_time_s": s[:, S_TIME].copy(),
-            "piv_ready": task.piv[r].copy(),
+            "position_error_m": buf[:, I_POS_ERR : I_POS_ERR + 3],
+            "velocity_mps": buf[:, I_VEL : I_VEL + 3],
+            "attitude_deg": buf[:, I_ATT_DEG : I_ATT_DEG + 3],
+            "throttle_pct": buf[:, I_THROTTLE],
+            "flap_frequency_hz": buf[:, I_FLAP_HZ],
+            "battery_voltage_v": buf[:, I_VOLT],
+            "sim_time_s": buf[:, I_TIME],
+            "piv_ready": flags[:, IB_PIV],
             "reward_terms": {
-                "piv": t[:, T_PIV].copy(),
-                "alive": t[:, T_ALIVE].copy(),
-                "position": t[:, T_POSITION].copy(),
-                "throttle": t[:, T_THROTTLE].copy(),
+                "piv": buf[:, I_T_PIV],
+                "alive": buf[:, I_T_ALIVE],
+                "position": buf[:, I_T_POSITION],
+                "throttle": buf[:, I_T_THROTTLE],
             },
-            "out_of_bounds": f[:, F_OUT_OF_BOUNDS].copy(),
-            "crashed": f[:, F_CRASHED].copy(),
-            "battery_empty": f[:, F_BATTERY_EMPTY].copy(),
-            "numerical_error": f[:, F_NUMERICAL].copy(),
+            "out_of_bounds": flags[:, IB_OUT_OF_BOUNDS],
+            "crashed": flags[:, IB_CRASHED],
+            "battery_empty": flags[:, IB_BATTERY_EMPTY],
+            "numerical_error": flags[:, IB_NUMERICAL],
         }
         if rows is None:
             mask = np.ones(n, dtype=bool)
-            for k in list(info):
+            for k in _INFO_KEYS:
                 info["_" + k] = mask
         return info
 

@@ -77,13 +77,13 @@ class AirframeParams:
                 raise ValueError(f"AirframeParams.{k} must be finite")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def servo_gain(dt: float, lag_s: float) -> float:
     """The share of the remaining deflection a first-order lag covers in ``dt``."""
     return 1.0 - math.exp(-dt / lag_s)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def servo_advance(position: float, target: float, gain: float, max_step: float, limit: float) -> float:
     """:func:`servo_step` with its per-step constants at hand (``gain`` = :func:`servo_gain`,
     ``max_step`` = rate limit x dt)."""
@@ -96,7 +96,7 @@ def servo_advance(position: float, target: float, gain: float, max_step: float, 
     return position + step
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def servo_step(position: float, target: float, dt: float, lag_s: float, rate_limit: float, limit: float) -> float:
     """First-order lag towards ``target`` with a slew-rate limit and deflection limits (rad)."""
     return servo_advance(position, target, servo_gain(dt, lag_s), rate_limit * dt, limit)

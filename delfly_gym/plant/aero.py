@@ -185,22 +185,90 @@ class AeroParams:
 _SIGNED_FIELDS = frozenset({"thrust_f1_n_per_hz", "pitch_offset_nm", "roll_moment_bias_nm", "yaw_moment_bias_nm"})
 
 
-@njit(cache=True)
-def flapping_thrust(u: float, flap_hz: float, ap: np.ndarray) -> float:
-    """Cycle-averaged flapping thrust along +x_f (N) at axial airspeed ``u`` (m/s)."""
-    t = ap[THRUST_F2] * flap_hz * flap_hz + ap[THRUST_F1] * flap_hz - ap[THRUST_INFLOW] * flap_hz * u
+@njit(cache=True, error_model="numpy", inline="always")
+def flapping_thrust_row(u: float, flap_hz: float, ap: np.ndarray, b: int) -> float:
+    """:func:`flapping_thrust` with the parameters in row ``b`` of a (B, N_AERO) array."""
+    t = ap[b, THRUST_F2] * flap_hz * flap_hz + ap[b, THRUST_F1] * flap_hz - ap[b, THRUST_INFLOW] * flap_hz * u
     return t if t > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def normal_force_coefficient_row(airspeed: float, flap_hz: float, ap: np.ndarray, b: int) -> float:
+    """:func:`normal_force_coefficient` with the parameters in row ``b``."""
+    x = airspeed / ap[b, NORMAL_SPEED_KNEE]
+    build_up = 1.0 - math.exp(-(x ** ap[b, NORMAL_SPEED_EXP])) if x > 0.0 else 0.0
+    return ap[b, NORMAL_FLAP] * flap_hz + ap[b, NORMAL_SPEED_MAX] * build_up
+
+
+@njit(cache=True, error_model="numpy")
+def aero_wrench_row(
+    u: float,
+    v: float,
+    w: float,
+    p: float,
+    q: float,
+    r: float,
+    flap_hz: float,
+    flap_phase_rad: float,
+    elevator_rad: float,
+    rudder_rad: float,
+    rocking: float,
+    ap: np.ndarray,
+    b: int,
+) -> tuple[float, float, float, float, float, float]:
+    """:func:`aero_wrench` with the parameters in row ``b`` of a (B, N_AERO) array (the
+    kernel's form: no per-vehicle array view)."""
+    airspeed = math.sqrt(u * u + v * v + w * w)
+    thrust = flapping_thrust_row(u, flap_hz, ap, b)
+    fx = thrust - ap[b, AXIAL_DRAG] * airspeed * u
+    fy = -(ap[b, SIDE_FLAP] * flap_hz + ap[b, SIDE_SPEED] * airspeed) * v
+    sin2_aoa = w * w / (airspeed * airspeed) if airspeed > 1e-9 else 0.0
+    fz = -normal_force_coefficient_row(airspeed, flap_hz, ap, b) * w * (1.0 - ap[b, NORMAL_AOA_SAT] * sin2_aoa)
+
+    u_pos = u if u > 0.0 else 0.0
+    v_tail = u_pos + ap[b, TAIL_INDUCED] * flap_hz
+    q_tail = v_tail * v_tail
+
+    mx = (
+        -(ap[b, ROLL_DIHEDRAL_FLAP] * flap_hz + ap[b, ROLL_DIHEDRAL_SPEED] * airspeed) * v
+        - (ap[b, ROLL_DAMP] + ap[b, ROLL_DAMP_FLAP] * flap_hz) * p
+        + ap[b, ROLL_BIAS]
+    )
+    my = (
+        ap[b, PITCH_ELEVATOR] * q_tail * elevator_rad
+        - (ap[b, PITCH_TAIL_STAB] * v_tail - ap[b, PITCH_WING_DESTAB] * airspeed) * w
+        - (ap[b, PITCH_DAMP] + ap[b, PITCH_DAMP_FLAP] * flap_hz) * q
+        + ap[b, PITCH_OFFSET]
+    )
+    mz = (
+        ap[b, YAW_RUDDER] * q_tail * rudder_rad
+        + ap[b, YAW_FIN_STAB] * airspeed * v
+        - (ap[b, YAW_DAMP] + ap[b, YAW_DAMP_FLAP] * flap_hz) * r
+        + ap[b, YAW_BIAS]
+    )
+    if rocking != 0.0:
+        s1 = math.sin(flap_phase_rad)
+        s2 = 2.0 * s1 * math.cos(flap_phase_rad)  # sin(2 phase)
+        amp = rocking * thrust
+        my += amp * ap[b, ROCK_PITCH_ARM] * (s1 + ap[b, ROCK_SECOND] * s2)
+        fx += amp * ap[b, ROCK_FORCE_X] * s2
+        fz += amp * ap[b, ROCK_FORCE_Z] * s1
+    return fx, fy, fz, mx, my, mz
+
+
+@njit(cache=True, error_model="numpy")
+def flapping_thrust(u: float, flap_hz: float, ap: np.ndarray) -> float:
+    """Cycle-averaged flapping thrust along +x_f (N) at axial airspeed ``u`` (m/s)."""
+    return flapping_thrust_row(u, flap_hz, np.ascontiguousarray(ap).reshape(1, -1), 0)
+
+
+@njit(cache=True, error_model="numpy")
 def normal_force_coefficient(airspeed: float, flap_hz: float, ap: np.ndarray) -> float:
     """``N`` in ``Z = -N w`` (N per m/s): flapping counter-force plus the speed-built normal force."""
-    x = airspeed / ap[NORMAL_SPEED_KNEE]
-    build_up = 1.0 - math.exp(-(x ** ap[NORMAL_SPEED_EXP])) if x > 0.0 else 0.0
-    return ap[NORMAL_FLAP] * flap_hz + ap[NORMAL_SPEED_MAX] * build_up
+    return normal_force_coefficient_row(airspeed, flap_hz, np.ascontiguousarray(ap).reshape(1, -1), 0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def aero_wrench(
     u: float,
     v: float,
@@ -220,45 +288,24 @@ def aero_wrench(
     ``(u, v, w)`` is the body velocity relative to the air and ``(p, q, r)`` the body rates, all
     in frame f. ``rocking`` scales the flapping harmonic (0 gives the cycle average).
     """
-    airspeed = math.sqrt(u * u + v * v + w * w)
-    thrust = flapping_thrust(u, flap_hz, ap)
-    fx = thrust - ap[AXIAL_DRAG] * airspeed * u
-    fy = -(ap[SIDE_FLAP] * flap_hz + ap[SIDE_SPEED] * airspeed) * v
-    sin2_aoa = w * w / (airspeed * airspeed) if airspeed > 1e-9 else 0.0
-    fz = -normal_force_coefficient(airspeed, flap_hz, ap) * w * (1.0 - ap[NORMAL_AOA_SAT] * sin2_aoa)
-
-    u_pos = u if u > 0.0 else 0.0
-    v_tail = u_pos + ap[TAIL_INDUCED] * flap_hz
-    q_tail = v_tail * v_tail
-
-    mx = (
-        -(ap[ROLL_DIHEDRAL_FLAP] * flap_hz + ap[ROLL_DIHEDRAL_SPEED] * airspeed) * v
-        - (ap[ROLL_DAMP] + ap[ROLL_DAMP_FLAP] * flap_hz) * p
-        + ap[ROLL_BIAS]
+    return aero_wrench_row(
+        u,
+        v,
+        w,
+        p,
+        q,
+        r,
+        flap_hz,
+        flap_phase_rad,
+        elevator_rad,
+        rudder_rad,
+        rocking,
+        np.ascontiguousarray(ap).reshape(1, -1),
+        0,
     )
-    my = (
-        ap[PITCH_ELEVATOR] * q_tail * elevator_rad
-        - (ap[PITCH_TAIL_STAB] * v_tail - ap[PITCH_WING_DESTAB] * airspeed) * w
-        - (ap[PITCH_DAMP] + ap[PITCH_DAMP_FLAP] * flap_hz) * q
-        + ap[PITCH_OFFSET]
-    )
-    mz = (
-        ap[YAW_RUDDER] * q_tail * rudder_rad
-        + ap[YAW_FIN_STAB] * airspeed * v
-        - (ap[YAW_DAMP] + ap[YAW_DAMP_FLAP] * flap_hz) * r
-        + ap[YAW_BIAS]
-    )
-    if rocking != 0.0:
-        s1 = math.sin(flap_phase_rad)
-        s2 = math.sin(2.0 * flap_phase_rad)
-        amp = rocking * thrust
-        my += amp * ap[ROCK_PITCH_ARM] * (s1 + ap[ROCK_SECOND] * s2)
-        fx += amp * ap[ROCK_FORCE_X] * s2
-        fz += amp * ap[ROCK_FORCE_Z] * s1
-    return fx, fy, fz, mx, my, mz
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def longitudinal_forces(airspeed: float, pitch_rad: float, flap_hz: float, ap: np.ndarray) -> tuple[float, float]:
     """Cycle-averaged forward force F_F (along x_w, against the wind) and lift F_L (up), in N.
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .rotations import euler_rates_to_body, quat_error, quat_of_half_angles, wrap_angle
+from .rotations import euler_rates_to_body_trig, quat_error, quat_of_half_angles, wrap_angle
 
 HIGH_SPEED_THRESHOLD_MPS = 1.6
 FF_UNIT = 1e-3
@@ -91,32 +91,54 @@ class AttitudeGains:
 (G_KP_TH, G_KI_TH, G_KD_TH, G_KP_PS, G_KI_PS, G_KD_PS, G_KFF_PS, G_WN, G_ZETA, G_RATE_LIM, G_ILIM) = range(11)
 N_GAINS = 11
 
-# Firmware state layout: reference angle/rate/acceleration per axis and the two integrators.
+# Firmware state layout: reference angle/rate/acceleration per axis, the two integrators, and
+# the cosine and sine of half of each reference angle (kept with the angles, see _half_angle_after).
 (A_TH, A_TH_RATE, A_TH_ACC, A_PS, A_PS_RATE, A_PS_ACC, A_INT_TH, A_INT_PS) = range(8)
-N_ATT_STATE = 8
+(A_TH_HALF_COS, A_TH_HALF_SIN, A_PS_HALF_COS, A_PS_HALF_SIN) = range(8, 12)
+N_ATT_STATE = 12
+SMALL_HALF_TURN_RAD = 0.1
+"""Largest half-angle increment per tick that :func:`_half_angle_after` takes by its series."""
 
 
-@njit(cache=True)
-def _reference_axis(angle: float, rate: float, target: float, dt: float, g: np.ndarray, wrap: bool):
+@njit(cache=True, error_model="numpy", inline="always")
+def _half_angle_after(c: float, s: float, h: float, angle: float, exact: bool) -> tuple[float, float]:
+    """``(cos, sin)`` of half of ``angle``, which is the angle whose half-angle cosine and sine
+    were ``(c, s)`` advanced by ``2 h``: the pair rotated by ``h``, with the cosine and sine of
+    the small ``h`` from their Taylor series (exact to rounding for ``|h| <= 0.1``: the first
+    omitted terms are below 1e-17). With ``exact``, or a larger ``h``, from the angle itself."""
+    if exact or not abs(h) <= SMALL_HALF_TURN_RAD:
+        return math.cos(0.5 * angle), math.sin(0.5 * angle)
+    h2 = h * h
+    sin_h = h * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0 * (1.0 - h2 / 72.0))))
+    cos_h = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0 * (1.0 - h2 / 30.0 * (1.0 - h2 / 56.0)))
+    return c * cos_h - s * sin_h, s * cos_h + c * sin_h
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _reference_axis(
+    angle: float, rate: float, target: float, dt: float, wn: float, zeta: float, rate_limit: float, wrap: bool
+):
     err = target - angle
     if wrap:
         err = wrap_angle(err)
-    wn = g[G_WN]
-    acc = wn * wn * err - 2.0 * g[G_ZETA] * wn * rate
+    acc = wn * wn * err - 2.0 * zeta * wn * rate
     new_rate = rate + acc * dt
-    lim = g[G_RATE_LIM]
-    if new_rate > lim:
-        new_rate = lim
-    elif new_rate < -lim:
-        new_rate = -lim
+    if new_rate > rate_limit:
+        new_rate = rate_limit
+    elif new_rate < -rate_limit:
+        new_rate = -rate_limit
     acc = (new_rate - rate) / dt
-    new_angle = angle + new_rate * dt
+    step = new_rate * dt
+    new_angle = angle + step
+    wrapped = False
     if wrap:
-        new_angle = wrap_angle(new_angle)
-    return new_angle, new_rate, acc
+        w = wrap_angle(new_angle)
+        wrapped = w != new_angle
+        new_angle = w
+    return new_angle, new_rate, acc, step, wrapped
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def attitude_step(
     s: np.ndarray,
     pitch_cmd: float,
@@ -131,32 +153,126 @@ def attitude_step(
 ) -> tuple[float, float]:
     """One firmware tick; updates the state ``s`` in place and returns the (elevator, rudder)
     commands in [-1, 1]."""
-    th, th_rate, th_acc = _reference_axis(s[A_TH], s[A_TH_RATE], pitch_cmd, dt, g, False)
-    ps, ps_rate, ps_acc = _reference_axis(s[A_PS], s[A_PS_RATE], heading_cmd, dt, g, True)
-    s[A_TH], s[A_TH_RATE], s[A_TH_ACC] = th, th_rate, th_acc
-    s[A_PS], s[A_PS_RATE], s[A_PS_ACC] = ps, ps_rate, ps_acc
-
-    # both quaternions share the roll: its half-angle cosine and sine are computed once
-    cr, sr = math.cos(0.5 * est_roll), math.sin(0.5 * est_roll)
-    q_est = quat_of_half_angles(
-        cr, sr, math.cos(0.5 * est_pitch), math.sin(0.5 * est_pitch), math.cos(0.5 * est_yaw), math.sin(0.5 * est_yaw)
+    return attitude_step_half_angles(
+        s,
+        pitch_cmd,
+        heading_cmd,
+        math.cos(0.5 * est_roll),
+        math.sin(0.5 * est_roll),
+        math.cos(0.5 * est_pitch),
+        math.sin(0.5 * est_pitch),
+        math.cos(0.5 * est_yaw),
+        math.sin(0.5 * est_yaw),
+        gyro_q,
+        gyro_r,
+        dt,
+        g,
     )
-    q_ref = quat_of_half_angles(cr, sr, math.cos(0.5 * th), math.sin(0.5 * th), math.cos(0.5 * ps), math.sin(0.5 * ps))
+
+
+@njit(cache=True, error_model="numpy")
+def attitude_step_half_angles(
+    s: np.ndarray,
+    pitch_cmd: float,
+    heading_cmd: float,
+    cr: float,
+    sr: float,
+    cp: float,
+    sp: float,
+    cy: float,
+    sy: float,
+    gyro_q: float,
+    gyro_r: float,
+    dt: float,
+    g: np.ndarray,
+) -> tuple[float, float]:
+    """:func:`attitude_step` with the estimated attitude given as the cosines and sines of its
+    half angles (roll ``cr, sr``, pitch ``cp, sp``, yaw ``cy, sy``), as the plant kernel has
+    them: the firmware's quaternion maths needs no other trigonometry of the estimate."""
+    return attitude_step_row(
+        s.reshape(1, -1),
+        0,
+        0,
+        pitch_cmd,
+        heading_cmd,
+        cr,
+        sr,
+        cp,
+        sp,
+        cy,
+        sy,
+        gyro_q,
+        gyro_r,
+        dt,
+        np.ascontiguousarray(g).reshape(1, -1),
+        True,
+    )
+
+
+@njit(cache=True, error_model="numpy")
+def attitude_step_row(
+    x: np.ndarray,
+    b: int,
+    i0: int,
+    pitch_cmd: float,
+    heading_cmd: float,
+    cr: float,
+    sr: float,
+    cp: float,
+    sp: float,
+    cy: float,
+    sy: float,
+    gyro_q: float,
+    gyro_r: float,
+    dt: float,
+    gains: np.ndarray,
+    exact: bool,
+) -> tuple[float, float]:
+    """:func:`attitude_step_half_angles` on row ``b`` of batch arrays: the firmware state
+    ``x[b, i0:i0 + N_ATT_STATE]`` and the gains ``gains[b]`` (the kernel's form: no
+    per-vehicle array view). ``exact``: take the references' half-angle trigonometry from the
+    angles rather than advancing it (the kernel does so once a control period)."""
+    wn, zeta, rate_limit = gains[b, G_WN], gains[b, G_ZETA], gains[b, G_RATE_LIM]
+    th, th_rate, th_acc, th_step, _ = _reference_axis(
+        x[b, i0 + A_TH], x[b, i0 + A_TH_RATE], pitch_cmd, dt, wn, zeta, rate_limit, False
+    )
+    ps, ps_rate, ps_acc, ps_step, ps_wrapped = _reference_axis(
+        x[b, i0 + A_PS], x[b, i0 + A_PS_RATE], heading_cmd, dt, wn, zeta, rate_limit, True
+    )
+    # the half-angle cosines and sines of the references, advanced with them (trigonometry of
+    # the angles themselves when ``exact``, and where the heading wrapped)
+    c_th, s_th = _half_angle_after(x[b, i0 + A_TH_HALF_COS], x[b, i0 + A_TH_HALF_SIN], 0.5 * th_step, th, exact)
+    c_ps, s_ps = _half_angle_after(
+        x[b, i0 + A_PS_HALF_COS], x[b, i0 + A_PS_HALF_SIN], 0.5 * ps_step, ps, exact or ps_wrapped
+    )
+    x[b, i0 + A_TH], x[b, i0 + A_TH_RATE], x[b, i0 + A_TH_ACC] = th, th_rate, th_acc
+    x[b, i0 + A_PS], x[b, i0 + A_PS_RATE], x[b, i0 + A_PS_ACC] = ps, ps_rate, ps_acc
+    x[b, i0 + A_TH_HALF_COS], x[b, i0 + A_TH_HALF_SIN] = c_th, s_th
+    x[b, i0 + A_PS_HALF_COS], x[b, i0 + A_PS_HALF_SIN] = c_ps, s_ps
+
+    # the reference keeps the estimated roll
+    q_est = quat_of_half_angles(cr, sr, cp, sp, cy, sy)
+    q_ref = quat_of_half_angles(cr, sr, c_th, s_th, c_ps, s_ps)
     _, ey, ez = quat_error(q_est, q_ref)
-    _, q_ref_rate, r_ref_rate = euler_rates_to_body(est_roll, th, 0.0, th_rate, ps_rate)
+    # double-angle identities: sin and cos of the estimated roll and of the reference pitch
+    _, q_ref_rate, r_ref_rate = euler_rates_to_body_trig(
+        2.0 * sr * cr, cr * cr - sr * sr, 2.0 * s_th * c_th, c_th * c_th - s_th * s_th, 0.0, th_rate, ps_rate
+    )
 
-    lim = g[G_ILIM]
-    i_th = s[A_INT_TH] + 4.0 * ey * dt
-    i_ps = s[A_INT_PS] + 4.0 * ez * dt
-    s[A_INT_TH] = min(max(i_th, -lim), lim)
-    s[A_INT_PS] = min(max(i_ps, -lim), lim)
+    lim = gains[b, G_ILIM]
+    i_th = x[b, i0 + A_INT_TH] + 4.0 * ey * dt
+    i_ps = x[b, i0 + A_INT_PS] + 4.0 * ez * dt
+    i_th = min(max(i_th, -lim), lim)
+    i_ps = min(max(i_ps, -lim), lim)
+    x[b, i0 + A_INT_TH] = i_th
+    x[b, i0 + A_INT_PS] = i_ps
 
-    elev = g[G_KP_TH] * ey + g[G_KD_TH] * (q_ref_rate - gyro_q) + g[G_KI_TH] * s[A_INT_TH]
+    elev = gains[b, G_KP_TH] * ey + gains[b, G_KD_TH] * (q_ref_rate - gyro_q) + gains[b, G_KI_TH] * i_th
     rud = (
-        g[G_KP_PS] * ez
-        + g[G_KD_PS] * (r_ref_rate - gyro_r)
-        + g[G_KI_PS] * s[A_INT_PS]
-        + g[G_KFF_PS] * FF_UNIT * ps_acc * math.cos(est_pitch)
+        gains[b, G_KP_PS] * ez
+        + gains[b, G_KD_PS] * (r_ref_rate - gyro_r)
+        + gains[b, G_KI_PS] * i_ps
+        + gains[b, G_KFF_PS] * FF_UNIT * ps_acc * (cp * cp - sp * sp)  # cos(estimated pitch)
     )
     return min(max(elev, -1.0), 1.0), min(max(rud, -1.0), 1.0)
 
@@ -171,7 +287,7 @@ def initial_attitude_state(
     return s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def preload_attitude_state(
     s: np.ndarray, pitch_rad: float, heading_rad: float, elevator_trim_cmd: float, k_i_theta: float, limit: float
 ) -> None:
@@ -179,5 +295,7 @@ def preload_attitude_state(
     state ``s`` (see :func:`initial_attitude_state`)."""
     s[A_TH] = pitch_rad
     s[A_PS] = heading_rad
+    s[A_TH_HALF_COS], s[A_TH_HALF_SIN] = math.cos(0.5 * pitch_rad), math.sin(0.5 * pitch_rad)
+    s[A_PS_HALF_COS], s[A_PS_HALF_SIN] = math.cos(0.5 * heading_rad), math.sin(0.5 * heading_rad)
     if k_i_theta > 0.0:
         s[A_INT_TH] = min(max(elevator_trim_cmd / k_i_theta, -limit), limit)

@@ -51,7 +51,7 @@ class BatteryParams:
                 raise ValueError(f"BatteryParams.{name} must be >= 0, got {getattr(self, name)}")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def open_circuit_voltage(soc: float) -> float:
     """OCV (V) at state of charge ``soc`` in [0, 1] (clamped), piecewise linear (the same
     arithmetic as ``np.interp``, without its allocation: tested equal bit for bit)."""
@@ -68,14 +68,22 @@ def open_circuit_voltage(soc: float) -> float:
     return slope * (s - OCV_SOC[j]) + OCV_VOLT[j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def battery_current(flap_hz: float, voltage_v: float, avionics_w: float, drive_w_per_hz3: float) -> float:
     """Current (A) drawn at flap frequency ``flap_hz`` from a terminal voltage ``voltage_v``."""
+    return battery_current_of_power(flap_hz * flap_hz * flap_hz, voltage_v, avionics_w, drive_w_per_hz3)
+
+
+@njit(cache=True, error_model="numpy")
+def battery_current_of_power(
+    flap_hz_cubed: float, voltage_v: float, avionics_w: float, drive_w_per_hz3: float
+) -> float:
+    """:func:`battery_current` from the cubed flap frequency (Hz^3), e.g. a mean over a period."""
     v = voltage_v if voltage_v > 2.5 else 2.5
-    return (avionics_w + drive_w_per_hz3 * flap_hz * flap_hz * flap_hz) / v
+    return (avionics_w + drive_w_per_hz3 * flap_hz_cubed) / v
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def battery_step(
     soc: float,
     v1: float,
@@ -93,13 +101,13 @@ def battery_step(
     return battery_advance(soc, v1, current_a, dt, capacity_mah, r0, r1, battery_decay(dt, r1, c1))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def battery_decay(dt: float, r1: float, c1: float) -> float:
     """The RC pair's decay factor over ``dt``."""
     return math.exp(-dt / (r1 * c1))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def battery_advance(
     soc: float, v1: float, current_a: float, dt: float, capacity_mah: float, r0: float, r1: float, decay: float
 ) -> tuple[float, float, float]:

@@ -39,7 +39,7 @@ class DriveParams:
             raise ValueError(f"max_flap_hz must be > 0, got {self.max_flap_hz}")
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def flap_frequency_command(
     throttle_pct: float, voltage_v: float, offset_hz: float, gain: float, max_hz: float
 ) -> float:
@@ -55,19 +55,19 @@ def throttle_for_frequency(flap_hz: float, voltage_v: float, params: DriveParams
     return (flap_hz - params.offset_hz) / (params.gain_hz_per_pct_v * voltage_v)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def motor_decay(dt: float, lag_s: float) -> float:
     """The first-order lag's decay factor over ``dt``."""
     return math.exp(-dt / lag_s)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def motor_advance(flap_hz: float, target_hz: float, decay: float) -> float:
     """:func:`motor_step` with the decay factor (:func:`motor_decay`) at hand."""
     return target_hz + (flap_hz - target_hz) * decay
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def motor_step(flap_hz: float, target_hz: float, dt: float, lag_s: float) -> float:
     """Exact discretisation of the first-order lag over ``dt``."""
     return motor_advance(flap_hz, target_hz, motor_decay(dt, lag_s))

@@ -19,16 +19,22 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from numba import njit
+from numba import carray, njit, types
+from numba.extending import intrinsic
 
 from .actuators import servo_advance, servo_gain
-from .aero import aero_wrench
-from .attitude import N_ATT_STATE, attitude_step
-from .battery import battery_advance, battery_current, battery_decay
+from .aero import aero_wrench_row
+from .attitude import N_ATT_STATE, attitude_step_row
+from .battery import battery_advance, battery_current_of_power, battery_decay
 from .drive import flap_frequency_command, motor_advance, motor_decay
-from .rotations import euler_of_mujoco_matrix, quat_to_matrix
-from .sensors import K_NEXT_CAPTURE, link_update, ou_step, record_capture
-from .turbulence import N_TURB_STATE, turbulence_step
+from .rotations import (
+    add_half_angles,
+    euler_of_mujoco_entries,
+    half_angles_of_mujoco_entries,
+    quat_to_matrix_entries,
+)
+from .sensors import K_NEXT_CAPTURE, link_update, ou_advance, ou_coefficients, record_capture_row
+from .turbulence import N_TURB_STATE, turbulence_step_row
 
 # ---- per-vehicle state -------------------------------------------------------------------------
 STATE_FIELDS: tuple[str, ...] = (
@@ -127,6 +133,15 @@ PLANT_FIELDS: tuple[str, ...] = (
     "servo_max_step_rad",
     "motor_decay",
     "battery_decay",
+    # per control period: decay and noise gain of the slow Ornstein-Uhlenbeck processes
+    "drift_decay",
+    "drift_gain",
+    "ahrs_attitude_decay",
+    "ahrs_attitude_gain",
+    "ahrs_heading_decay",
+    "ahrs_heading_gain",
+    "gyro_bias_decay",
+    "gyro_bias_gain",
 )
 N_PLANT = len(PLANT_FIELDS)
 P = {name: i for i, name in enumerate(PLANT_FIELDS)}
@@ -149,6 +164,10 @@ P_SERVO_GAIN = P["servo_gain"]
 P_SERVO_MAX_STEP = P["servo_max_step_rad"]
 P_MOTOR_DECAY = P["motor_decay"]
 P_BATT_DECAY = P["battery_decay"]
+P_DRIFT_DECAY, P_DRIFT_GAIN = P["drift_decay"], P["drift_gain"]
+P_AHRS_ATT_DECAY, P_AHRS_ATT_GAIN = P["ahrs_attitude_decay"], P["ahrs_attitude_gain"]
+P_AHRS_HDG_DECAY, P_AHRS_HDG_GAIN = P["ahrs_heading_decay"], P["ahrs_heading_gain"]
+P_GYRO_BIAS_DECAY, P_GYRO_BIAS_GAIN = P["gyro_bias_decay"], P["gyro_bias_gain"]
 P_C1 = P["battery_c1_f"]
 P_AVIONICS = P["avionics_power_w"]
 P_DRIVE_POWER = P["drive_power_w_per_hz3"]
@@ -165,8 +184,29 @@ P_GYRO_NOISE = P["gyro_noise_std_rad_s"]
 P_CAPTURE_PERIOD = P["capture_period_s"]
 P_MARKER_SCALE = P["marker_noise_scale"]
 
-N_SUB_NOISE = N_TURB_STATE + 3  # turbulence filters, gyro noise
-N_SLOW_NOISE = 7  # wind drift, AHRS errors (3), gyro biases (3)
+N_GYRO_NOISE = 2  # per substep: gyro q and r (the attitude loop's rates)
+N_SLOW_NOISE = 7  # per period: wind drift, AHRS errors (3), gyro biases (3)
+TURBULENCE_SUBSTEPS_MAX = 4
+"""The tunnel turbulence is sampled every ``turbulence_substeps(n_sub)`` physics substeps (120 Hz
+at the default 30 Hz x 16) and held in between: its spectrum ends below ~5 Hz, far under that
+rate, and its random numbers were most of a period's."""
+
+# per-vehicle scratch of one control period (see control_period)
+(X_ERR_HALF, X_F3_SUM, X_QPOS, X_QVEL) = (0, 6, 7, 14)
+N_SCRATCH = 20
+
+
+def turbulence_substeps(n_sub: int) -> int:
+    """Physics substeps per turbulence sample: the largest divisor of ``n_sub`` up to 4."""
+    return math.gcd(n_sub, TURBULENCE_SUBSTEPS_MAX)
+
+
+def period_normals(n_sub: int, max_sends: int) -> int:
+    """Standard normals a vehicle uses in one control period: turbulence samples (five each),
+    gyro q and r per substep, gyro p once (only the observation reads it), the slow processes,
+    and five per possible uplink send; see :func:`control_period` for the layout."""
+    n_turb = n_sub // turbulence_substeps(n_sub)
+    return n_turb * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1 + N_SLOW_NOISE + 5 * max_sends
 
 
 def _load_mj_step():
@@ -191,127 +231,224 @@ W_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
 HAVE_COMPILED_STEP = _MJ_STEP is not None and hasattr(mujoco.MjModel, "_address")
 
 
-def derive_plant(pp: np.ndarray, dt: float) -> None:
-    """Fill a plant vector's per-substep constants from its lags, rates and battery RC pair for
-    the physics step ``dt`` (the same expressions the step functions evaluate, so the numbers
-    are the same bit for bit). Call it whenever those entries change."""
+def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
+    """Fill a plant vector's precomputed constants from its lags, rates, battery RC pair and
+    slow processes: per physics step ``dt`` for the servos and the motor, per control period
+    ``control_dt`` for the battery (stepped once a period) and the Ornstein-Uhlenbeck
+    processes; the same expressions the step functions evaluate, so the numbers are the same
+    bit for bit. Call it whenever those entries change."""
     pp[P_SERVO_GAIN] = servo_gain(dt, pp[P_SERVO_LAG])
     pp[P_SERVO_MAX_STEP] = pp[P_SERVO_RATE] * dt
     pp[P_MOTOR_DECAY] = motor_decay(dt, pp[P_MOTOR_LAG])
-    pp[P_BATT_DECAY] = battery_decay(dt, pp[P_R1], pp[P_C1])
+    pp[P_BATT_DECAY] = battery_decay(control_dt, pp[P_R1], pp[P_C1])
+    pp[P_DRIFT_DECAY], pp[P_DRIFT_GAIN] = ou_coefficients(pp[P_DRIFT_STD], pp[P_DRIFT_TIME], control_dt)
+    pp[P_AHRS_ATT_DECAY], pp[P_AHRS_ATT_GAIN] = ou_coefficients(pp[P_AHRS_ATT_STD], pp[P_AHRS_ATT_TIME], control_dt)
+    pp[P_AHRS_HDG_DECAY], pp[P_AHRS_HDG_GAIN] = ou_coefficients(pp[P_AHRS_HDG_STD], pp[P_AHRS_HDG_TIME], control_dt)
+    pp[P_GYRO_BIAS_DECAY], pp[P_GYRO_BIAS_GAIN] = ou_coefficients(pp[P_GYRO_BIAS_STD], pp[P_GYRO_BIAS_TIME], control_dt)
 
 
-@njit(cache=True)
-def slow_processes(state: np.ndarray, pp: np.ndarray, noise: np.ndarray, dt: float) -> None:
-    """Once per control period: tunnel mean-speed drift, AHRS errors and gyro biases (OU)."""
+@njit(cache=True, error_model="numpy")
+def slow_processes(
+    state: np.ndarray, pp: np.ndarray, noise: np.ndarray, dt: float, held: np.ndarray, scratch: np.ndarray
+) -> None:
+    """Once per control period: tunnel mean-speed drift, AHRS errors and gyro biases (OU); the
+    cosines and sines of half the AHRS errors into ``scratch`` for the substeps."""
     for b in range(state.shape[0]):
+        if held[b] != 0.0:
+            continue
         s, p, n = state[b], pp[b], noise[b]
-        s[S_DRIFT] = ou_step(s[S_DRIFT], p[P_DRIFT_STD], p[P_DRIFT_TIME], dt, n[0])
-        s[S_AHRS_ERR] = ou_step(s[S_AHRS_ERR], p[P_AHRS_ATT_STD], p[P_AHRS_ATT_TIME], dt, n[1])
-        s[S_AHRS_ERR + 1] = ou_step(s[S_AHRS_ERR + 1], p[P_AHRS_ATT_STD], p[P_AHRS_ATT_TIME], dt, n[2])
-        s[S_AHRS_ERR + 2] = ou_step(s[S_AHRS_ERR + 2], p[P_AHRS_HDG_STD], p[P_AHRS_HDG_TIME], dt, n[3])
+        s[S_DRIFT] = ou_advance(s[S_DRIFT], p[P_DRIFT_DECAY], p[P_DRIFT_GAIN], n[0])
+        s[S_AHRS_ERR] = ou_advance(s[S_AHRS_ERR], p[P_AHRS_ATT_DECAY], p[P_AHRS_ATT_GAIN], n[1])
+        s[S_AHRS_ERR + 1] = ou_advance(s[S_AHRS_ERR + 1], p[P_AHRS_ATT_DECAY], p[P_AHRS_ATT_GAIN], n[2])
+        s[S_AHRS_ERR + 2] = ou_advance(s[S_AHRS_ERR + 2], p[P_AHRS_HDG_DECAY], p[P_AHRS_HDG_GAIN], n[3])
         for i in range(3):
-            s[S_GYRO_BIAS + i] = ou_step(s[S_GYRO_BIAS + i], p[P_GYRO_BIAS_STD], p[P_GYRO_BIAS_TIME], dt, n[4 + i])
+            s[S_GYRO_BIAS + i] = ou_advance(s[S_GYRO_BIAS + i], p[P_GYRO_BIAS_DECAY], p[P_GYRO_BIAS_GAIN], n[4 + i])
+            e = 0.5 * s[S_AHRS_ERR + i]
+            scratch[b, X_ERR_HALF + 2 * i] = math.cos(e)
+            scratch[b, X_ERR_HALF + 2 * i + 1] = math.sin(e)
+        scratch[b, X_F3_SUM] = 0.0
 
 
-@njit(cache=True)
+@intrinsic
+def _address_as_pointer(typingctx, addr):
+    """An integer address as a float64 pointer (for :func:`_borrowed`)."""
+    sig = types.CPointer(types.float64)(types.uintp)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+
+    return sig, codegen
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _borrowed(a: np.ndarray) -> np.ndarray:
+    """A view of the C-contiguous float64 array ``a`` without a reference count: passing it to
+    a function costs no atomic increment and decrement, as passing ``a`` does. Valid only while
+    ``a`` is alive (within the call that made it)."""
+    return carray(_address_as_pointer(a.ctypes.data), a.shape)
+
+
+@njit(cache=True, error_model="numpy")
 def substep_forces(
     qpos: np.ndarray,
     qvel: np.ndarray,
-    xfrc: np.ndarray,
+    qfrc: np.ndarray,
     state: np.ndarray,
     cmd: np.ndarray,
     pp: np.ndarray,
     ap: np.ndarray,
     gains: np.ndarray,
     turb: np.ndarray,
-    noise: np.ndarray,
+    normals: np.ndarray,
     ring: np.ndarray,
     link: np.ndarray,
+    held: np.ndarray,
+    scratch: np.ndarray,
+    k: int,
+    n_sub: int,
     dt: float,
 ) -> None:
-    """Everything but the rigid-body integration, for one substep of every vehicle.
+    """Everything but the rigid-body integration, for substep ``k`` of ``n_sub`` of every
+    vehicle not ``held``.
 
     ``qpos`` (B, 7) and ``qvel`` (B, 6) are the free joints (MuJoCo world, body-frame rates);
-    ``xfrc`` (B, 6) receives the world-frame force and torque at each CG; ``noise`` is (B, 8).
+    ``qfrc`` (B, 6) receives the applied generalised force of each free joint: the world-frame
+    force at the CG (the body origin) and the body-frame moment. ``normals``: each vehicle's
+    normals of the period (layout in :func:`control_period`); ``scratch``: see
+    :data:`N_SCRATCH`.
     """
+    every = turbulence_substeps_compiled(n_sub)
+    turb_sample = k % every == 0
+    i_turb = (k // every) * N_TURB_STATE
+    i_gyro = (n_sub // every) * N_TURB_STATE + N_GYRO_NOISE * k
+    last = k == n_sub - 1
+    two_pi = 2.0 * math.pi
+    # the arrays handed to the firmware and aerodynamics functions once per vehicle
+    state_v, gains_v, ap_v = _borrowed(state), _borrowed(gains), _borrowed(ap)
     for b in range(state.shape[0]):
-        s, p, c = state[b], pp[b], cmd[b]
-        rm = quat_to_matrix(qpos[b, 3], qpos[b, 4], qpos[b, 5], qpos[b, 6])  # f -> MuJoCo world
-        # tunnel frame = D * MuJoCo world, D = diag(1, -1, -1)
-        roll, pitch, yaw = euler_of_mujoco_matrix(rm)
-        t = s[S_TIME]
+        if held[b] != 0.0:
+            for i in range(6):
+                qfrc[b, i] = 0.0
+            continue
+        # rows are indexed in place, never sliced into per-vehicle views: in this loop (B x n_sub
+        # times a period) each view would cost two atomic reference-count updates
+        # rotation f -> MuJoCo world, entry by entry (no array)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = quat_to_matrix_entries(
+            qpos[b, 3], qpos[b, 4], qpos[b, 5], qpos[b, 6]
+        )
+        t = state[b, S_TIME]
         if t >= link[b, K_NEXT_CAPTURE] - 1e-9:
-            record_capture(ring[b], link[b], t, qpos[b, 0], -qpos[b, 1], -qpos[b, 2])
-            link[b, K_NEXT_CAPTURE] += p[P_CAPTURE_PERIOD]
+            record_capture_row(ring, link, b, t, qpos[b, 0], -qpos[b, 1], -qpos[b, 2])
+            link[b, K_NEXT_CAPTURE] += pp[b, P_CAPTURE_PERIOD]
 
-        gu, gv, gw = turbulence_step(s[S_TURB : S_TURB + N_TURB_STATE], turb[b], noise[b, 0:5], 1.0)
-        s[S_GUST_U], s[S_GUST_U + 1], s[S_GUST_U + 2] = gu, gv, gw
+        if turb_sample:
+            gu, gv, gw = turbulence_step_row(state, b, S_TURB, turb, normals, i_turb, 1.0)
+            state[b, S_GUST_U], state[b, S_GUST_U + 1], state[b, S_GUST_U + 2] = gu, gv, gw
+        else:
+            gu, gv, gw = state[b, S_GUST_U], state[b, S_GUST_U + 1], state[b, S_GUST_U + 2]
         # air velocity in the tunnel frame (the wind blows towards -x_w), then relative velocity
-        wx = -(p[P_WIND] * (1.0 + s[S_DRIFT]) + gu)
+        # (tunnel frame = D * MuJoCo world, D = diag(1, -1, -1))
+        wx = -(pp[b, P_WIND] * (1.0 + state[b, S_DRIFT]) + gu)
         rel_m0 = qvel[b, 0] - wx
         rel_m1 = qvel[b, 1] + gv  # MuJoCo y = -y_w
         rel_m2 = qvel[b, 2] + gw  # MuJoCo z = -z_w
-        u = rm[0, 0] * rel_m0 + rm[1, 0] * rel_m1 + rm[2, 0] * rel_m2
-        v = rm[0, 1] * rel_m0 + rm[1, 1] * rel_m1 + rm[2, 1] * rel_m2
-        w = rm[0, 2] * rel_m0 + rm[1, 2] * rel_m1 + rm[2, 2] * rel_m2
+        u = r00 * rel_m0 + r10 * rel_m1 + r20 * rel_m2
+        v = r01 * rel_m0 + r11 * rel_m1 + r21 * rel_m2
+        w = r02 * rel_m0 + r12 * rel_m1 + r22 * rel_m2
         pr, qr, rr = qvel[b, 3], qvel[b, 4], qvel[b, 5]
 
-        est_roll = roll + s[S_AHRS_ERR]
-        est_pitch = pitch + s[S_AHRS_ERR + 1]
-        est_yaw = yaw + s[S_AHRS_ERR + 2]
-        gn = p[P_GYRO_NOISE]
-        gyro_p = pr + s[S_GYRO_BIAS] + gn * noise[b, 5]
-        gyro_q = qr + s[S_GYRO_BIAS + 1] + gn * noise[b, 6]
-        gyro_r = rr + s[S_GYRO_BIAS + 2] + gn * noise[b, 7]
-        s[S_EST], s[S_EST + 1], s[S_EST + 2] = est_roll, est_pitch, est_yaw
-        s[S_GYRO], s[S_GYRO + 1], s[S_GYRO + 2] = gyro_p, gyro_q, gyro_r
+        # AHRS: true 3-2-1 attitude plus its errors, as half-angle cosines and sines (what the
+        # firmware's quaternions need); the angles themselves only for the observation
+        cr, sr, cp, sp, cy, sy = half_angles_of_mujoco_entries(r00, r10, r20, r21, r22)
+        cr, sr = add_half_angles(cr, sr, scratch[b, X_ERR_HALF], scratch[b, X_ERR_HALF + 1])
+        cp, sp = add_half_angles(cp, sp, scratch[b, X_ERR_HALF + 2], scratch[b, X_ERR_HALF + 3])
+        cy, sy = add_half_angles(cy, sy, scratch[b, X_ERR_HALF + 4], scratch[b, X_ERR_HALF + 5])
+        gn = pp[b, P_GYRO_NOISE]
+        gyro_q = qr + state[b, S_GYRO_BIAS + 1] + gn * normals[b, i_gyro]
+        gyro_r = rr + state[b, S_GYRO_BIAS + 2] + gn * normals[b, i_gyro + 1]
+        if last:
+            roll, pitch, yaw = euler_of_mujoco_entries(r00, r10, r20, r21, r22)
+            state[b, S_EST] = roll + state[b, S_AHRS_ERR]
+            state[b, S_EST + 1] = pitch + state[b, S_AHRS_ERR + 1]
+            state[b, S_EST + 2] = yaw + state[b, S_AHRS_ERR + 2]
+            state[b, S_GYRO] = pr + state[b, S_GYRO_BIAS] + gn * normals[b, i_gyro + 2]
+            state[b, S_GYRO + 1], state[b, S_GYRO + 2] = gyro_q, gyro_r
 
-        if c[C_MODE] == 0.0:
-            elev_cmd, rud_cmd = attitude_step(
-                s[S_ATT : S_ATT + N_ATT_STATE],
-                c[C_PITCH],
-                c[C_HEADING],
-                est_roll,
-                est_pitch,
-                est_yaw,
+        if cmd[b, C_MODE] == 0.0:
+            elev_cmd, rud_cmd = attitude_step_row(
+                state_v,
+                b,
+                S_ATT,
+                cmd[b, C_PITCH],
+                cmd[b, C_HEADING],
+                cr,
+                sr,
+                cp,
+                sp,
+                cy,
+                sy,
                 gyro_q,
                 gyro_r,
                 dt,
-                gains[b],
+                gains_v,
+                k == 0,
             )
         else:
-            elev_cmd = min(max(c[C_ELEV], -1.0), 1.0)
-            rud_cmd = min(max(c[C_RUDDER], -1.0), 1.0)
-        s[S_ELEV_CMD], s[S_RUDDER_CMD] = elev_cmd, rud_cmd
-        lim = p[P_SERVO_LIMIT]
-        gain, max_step = p[P_SERVO_GAIN], p[P_SERVO_MAX_STEP]
-        s[S_ELEV] = servo_advance(s[S_ELEV], elev_cmd * lim + p[P_ELEV_TRIM], gain, max_step, lim)
-        s[S_RUDDER] = servo_advance(s[S_RUDDER], rud_cmd * lim + p[P_RUDDER_TRIM], gain, max_step, lim)
+            elev_cmd = min(max(cmd[b, C_ELEV], -1.0), 1.0)
+            rud_cmd = min(max(cmd[b, C_RUDDER], -1.0), 1.0)
+        state[b, S_ELEV_CMD], state[b, S_RUDDER_CMD] = elev_cmd, rud_cmd
+        lim = pp[b, P_SERVO_LIMIT]
+        gain, max_step = pp[b, P_SERVO_GAIN], pp[b, P_SERVO_MAX_STEP]
+        elev = servo_advance(state[b, S_ELEV], elev_cmd * lim + pp[b, P_ELEV_TRIM], gain, max_step, lim)
+        rudder = servo_advance(state[b, S_RUDDER], rud_cmd * lim + pp[b, P_RUDDER_TRIM], gain, max_step, lim)
+        state[b, S_ELEV], state[b, S_RUDDER] = elev, rudder
 
-        volt = s[S_VOLT] if p[P_BATT_ON] != 0.0 else p[P_FIXED_VOLT]
-        f_cmd = flap_frequency_command(c[C_THROTTLE], volt, p[P_DRIVE_OFFSET], p[P_DRIVE_GAIN], p[P_DRIVE_MAX])
-        f = motor_advance(s[S_FLAP_HZ], f_cmd, p[P_MOTOR_DECAY])
-        s[S_FLAP_HZ] = f
-        s[S_FLAP_PHASE] = (s[S_FLAP_PHASE] + 2.0 * math.pi * f * dt) % (2.0 * math.pi)
-
-        fx, fy, fz, mx, my, mz = aero_wrench(
-            u, v, w, pr, qr, rr, f, s[S_FLAP_PHASE], s[S_ELEV], s[S_RUDDER], p[P_ROCKING], ap[b]
+        # the battery voltage is held over the control period (the battery steps at its end)
+        volt = state[b, S_VOLT] if pp[b, P_BATT_ON] != 0.0 else pp[b, P_FIXED_VOLT]
+        f_cmd = flap_frequency_command(
+            cmd[b, C_THROTTLE], volt, pp[b, P_DRIVE_OFFSET], pp[b, P_DRIVE_GAIN], pp[b, P_DRIVE_MAX]
         )
-        for i in range(3):
-            xfrc[b, i] = rm[i, 0] * fx + rm[i, 1] * fy + rm[i, 2] * fz
-            xfrc[b, 3 + i] = rm[i, 0] * mx + rm[i, 1] * my + rm[i, 2] * mz
+        f = motor_advance(state[b, S_FLAP_HZ], f_cmd, pp[b, P_MOTOR_DECAY])
+        state[b, S_FLAP_HZ] = f
+        phase = state[b, S_FLAP_PHASE] + two_pi * f * dt  # < 1/16 cycle per substep (PlantConfig)
+        phase = phase - two_pi if phase >= two_pi else phase
+        state[b, S_FLAP_PHASE] = phase
+        scratch[b, X_F3_SUM] += f * f * f
 
-        if p[P_BATT_ON] != 0.0:
-            current = battery_current(f, volt, p[P_AVIONICS], p[P_DRIVE_POWER])
-            soc, v1, vt = battery_advance(
-                s[S_SOC], s[S_V1], current, dt, p[P_BATT_CAP], p[P_R0], p[P_R1], p[P_BATT_DECAY]
-            )
-            s[S_SOC], s[S_V1], s[S_VOLT], s[S_CURRENT] = soc, v1, vt, current
-        s[S_TIME] = t + dt
+        fx, fy, fz, mx, my, mz = aero_wrench_row(u, v, w, pr, qr, rr, f, phase, elev, rudder, pp[b, P_ROCKING], ap_v, b)
+        qfrc[b, 0] = r00 * fx + r01 * fy + r02 * fz
+        qfrc[b, 1] = r10 * fx + r11 * fy + r12 * fz
+        qfrc[b, 2] = r20 * fx + r21 * fy + r22 * fz
+        qfrc[b, 3], qfrc[b, 4], qfrc[b, 5] = mx, my, mz
+        state[b, S_TIME] = t + dt
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def turbulence_substeps_compiled(n_sub: int) -> int:
+    """:func:`turbulence_substeps` in compiled code."""
+    a, b = n_sub, TURBULENCE_SUBSTEPS_MAX
+    while b:
+        a, b = b, a % b
+    return a
+
+
+@njit(cache=True, error_model="numpy")
+def battery_period(
+    state: np.ndarray, pp: np.ndarray, held: np.ndarray, scratch: np.ndarray, n_sub: int, dt: float
+) -> None:
+    """The battery of every vehicle over the control period ``dt`` just flown, at the mean
+    current of its substeps (the voltage was held over them, so the mean current is that of
+    the mean cubed flap frequency)."""
+    for b in range(state.shape[0]):
+        s, p = state[b], pp[b]
+        if held[b] != 0.0 or p[P_BATT_ON] == 0.0:
+            continue
+        current = battery_current_of_power(scratch[b, X_F3_SUM] / n_sub, s[S_VOLT], p[P_AVIONICS], p[P_DRIVE_POWER])
+        soc, v1, vt = battery_advance(s[S_SOC], s[S_V1], current, dt, p[P_BATT_CAP], p[P_R0], p[P_R1], p[P_BATT_DECAY])
+        s[S_SOC], s[S_V1], s[S_VOLT], s[S_CURRENT] = soc, v1, vt, current
+
+
+@njit(cache=True, error_model="numpy")
 def uplink(
     state: np.ndarray,
     ring: np.ndarray,
@@ -320,26 +457,30 @@ def uplink(
     lp: np.ndarray,
     noise: np.ndarray,
     pp: np.ndarray,
+    held: np.ndarray,
 ) -> None:
-    """The tracking uplink of every vehicle up to its current time."""
+    """The tracking uplink of every vehicle not ``held`` up to its current time."""
     for b in range(state.shape[0]):
-        link_update(link[b], ring[b], pending[b], state[b, S_TIME], lp[b], noise[b], pp[b, P_MARKER_SCALE])
+        if held[b] == 0.0:
+            link_update(link[b], ring[b], pending[b], state[b, S_TIME], lp[b], noise[b], pp[b, P_MARKER_SCALE])
 
 
-@njit(cache=True)
-def park_blown(qpos: np.ndarray, qvel: np.ndarray, xfrc: np.ndarray, blown: np.ndarray) -> None:
+@njit(cache=True, error_model="numpy")
+def park_blown(qpos: np.ndarray, qvel: np.ndarray, qfrc: np.ndarray, blown: np.ndarray, held: np.ndarray) -> None:
     """Per-vehicle blow-up guard before each ``mj_step``: a vehicle whose free joint or applied
-    wrench is not finite (or absurdly large) is flagged in ``blown`` and parked at rest, so that
+    force is not finite (or absurdly large) is flagged in ``blown`` and parked at rest, so that
     MuJoCo, which resets the *whole* MjData on a bad value, never sees it; the other vehicles of
-    the batch fly on."""
+    the batch fly on. ``held`` vehicles are left alone."""
     for b in range(qpos.shape[0]):
+        if held[b] != 0.0:
+            continue
         if blown[b] == 0.0:
             ok = True
             for i in range(7):
                 if not (abs(qpos[b, i]) < 1e6):
                     ok = False
             for i in range(6):
-                if not (abs(qvel[b, i]) < 1e6 and abs(xfrc[b, i]) < 1e6):
+                if not (abs(qvel[b, i]) < 1e6 and abs(qfrc[b, i]) < 1e6):
                     ok = False
             if ok:
                 continue
@@ -348,10 +489,10 @@ def park_blown(qpos: np.ndarray, qvel: np.ndarray, xfrc: np.ndarray, blown: np.n
         qpos[b, 3], qpos[b, 4], qpos[b, 5], qpos[b, 6] = 1.0, 0.0, 0.0, 0.0
         for i in range(6):
             qvel[b, i] = 0.0
-            xfrc[b, i] = 0.0
+            qfrc[b, i] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fill_link_noise(normals: np.ndarray, uniforms: np.ndarray, offset: int, out: np.ndarray) -> None:
     """Per-send link noise (B, sends, 8): five normals from ``normals[:, offset:]``, three
     uniforms from ``uniforms``."""
@@ -363,6 +504,45 @@ def fill_link_noise(normals: np.ndarray, uniforms: np.ndarray, offset: int, out:
                 out[b, j, 5 + i] = uniforms[b, 3 * j + i]
 
 
+@njit(cache=True, error_model="numpy")
+def hold_joints(qpos: np.ndarray, qvel: np.ndarray, held: np.ndarray, scratch: np.ndarray, restore: bool) -> None:
+    """Save (``restore`` False) or put back the free joints of the ``held`` vehicles."""
+    for b in range(qpos.shape[0]):
+        if held[b] != 0.0:
+            for i in range(7):
+                if restore:
+                    qpos[b, i] = scratch[b, X_QPOS + i]
+                else:
+                    scratch[b, X_QPOS + i] = qpos[b, i]
+            for i in range(6):
+                if restore:
+                    qvel[b, i] = scratch[b, X_QVEL + i]
+                else:
+                    scratch[b, X_QVEL + i] = qvel[b, i]
+
+
+@njit(cache=True, error_model="numpy")
+def gather_noise(
+    normal_block: np.ndarray,
+    uniform_block: np.ndarray,
+    block_row: np.ndarray,
+    held: np.ndarray,
+    normals: np.ndarray,
+    uniforms: np.ndarray,
+) -> None:
+    """Each vehicle's random numbers of this period (row ``block_row[b]`` of its blocks) into
+    ``normals`` and ``uniforms``; the row advances. Held vehicles use none."""
+    for b in range(normals.shape[0]):
+        if held[b] != 0.0:
+            continue
+        k = block_row[b]
+        for i in range(normals.shape[1]):
+            normals[b, i] = normal_block[b, k, i]
+        for i in range(uniforms.shape[1]):
+            uniforms[b, i] = uniform_block[b, k, i]
+        block_row[b] = k + 1
+
+
 def _control_period_body(mj_step_fn):
     """The fused control period, with ``mj_step_fn(model_addr, data_addr)`` as the integrator."""
 
@@ -371,7 +551,7 @@ def _control_period_body(mj_step_fn):
         data_addr,
         qpos,
         qvel,
-        xfrc,
+        qfrc,
         state,
         cmd,
         pp,
@@ -387,25 +567,36 @@ def _control_period_body(mj_step_fn):
         link_noise,
         blown,
         summary,
+        held,
+        scratch,
+        normal_block,
+        uniform_block,
+        block_row,
         warnings,
         n_sub,
         dt,
         control_dt,
     ):
-        n_sub_noise = n_sub * N_SUB_NOISE
-        slow_processes(state, pp, normals[:, n_sub_noise : n_sub_noise + N_SLOW_NOISE], control_dt)
+        gather_noise(normal_block, uniform_block, block_row, held, normals, uniforms)
+        n_used = (n_sub // turbulence_substeps_compiled(n_sub)) * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1
+        slow_processes(state, pp, normals[:, n_used : n_used + N_SLOW_NOISE], control_dt, held, scratch)
+        hold_joints(qpos, qvel, held, scratch, False)
         bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
         for k in range(n_sub):
             substep_forces(
-                qpos, qvel, xfrc, state, cmd, pp, ap, gains, turb, normals[:, k * N_SUB_NOISE :], ring, link, dt
+                qpos, qvel, qfrc, state, cmd, pp, ap, gains, turb, normals, ring, link, held, scratch, k, n_sub, dt
             )
-            park_blown(qpos, qvel, xfrc, blown)
+            park_blown(qpos, qvel, qfrc, blown, held)
             mj_step_fn(model_addr, data_addr)
-        fill_link_noise(normals, uniforms, n_sub_noise + N_SLOW_NOISE, link_noise)
-        uplink(state, ring, link, pending, lp, link_noise, pp)
+        hold_joints(qpos, qvel, held, scratch, True)
+        battery_period(state, pp, held, scratch, n_sub, control_dt)
+        fill_link_noise(normals, uniforms, n_used + N_SLOW_NOISE, link_noise)
+        uplink(state, ring, link, pending, lp, link_noise, pp, held)
         summarize(qpos, qvel, state, summary)
         whole_batch_bad = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC] != bad_before
         for b in range(state.shape[0]):
+            if held[b] != 0.0:
+                continue  # put back as it was
             if blown[b] != 0.0 or whole_batch_bad:
                 blown[b] = 1.0
                 summary[b, Q_FINITE] = 0.0
@@ -418,11 +609,11 @@ if HAVE_COMPILED_STEP:
     _mj_step_c = _MJ_STEP
 
     # a ctypes function pointer cannot be cached: both are compiled once per process (~1 s)
-    @njit(cache=False)
+    @njit(cache=False, error_model="numpy")
     def _mj_step_compiled(model_addr, data_addr):
         _mj_step_c(model_addr, data_addr)
 
-    _control_period_compiled = njit(cache=False)(_control_period_body(_mj_step_compiled))
+    _control_period_compiled = njit(cache=False, error_model="numpy")(_control_period_body(_mj_step_compiled))
 else:  # pragma: no cover - exercised only where MuJoCo's library cannot be loaded
     _control_period_compiled = None
 
@@ -438,20 +629,27 @@ def control_period(
     addresses: tuple | None = None,
 ) -> bool:
     """Advance every vehicle by one control period: slow processes, ``n_sub`` substeps of every
-    component plus ``mj_step``, the tracking uplink, then the true-state summary (B, 13).
+    component plus ``mj_step``, the battery, the tracking uplink, then the true-state summary
+    (B, 13).
 
-    ``arrays`` = (qpos, qvel, xfrc views; state, cmd, plant, aero, gains, turbulence
+    ``arrays`` = (qpos, qvel, qfrc views; state, cmd, plant, aero, gains, turbulence
     coefficients; normals, uniforms; ring, link, pending, link parameters, link-noise scratch;
-    blown flags; summary). ``normals`` (B, n) holds each vehicle's standard normals (its
-    substeps' ``N_SUB_NOISE`` each, then ``N_SLOW_NOISE``, then five per possible uplink send)
-    and ``uniforms`` (B, 3 x sends) its uniforms, so that every vehicle's randomness can come
-    from its own generator. ``blown`` (B,) flags vehicles parked after a blow-up.
+    blown flags; summary; held flags; scratch; normal and uniform blocks, block rows).
+    ``normals`` (B, n) receives each vehicle's standard normals of the period, row
+    ``block_row[b]`` of its block (B, P, n), and ``uniforms`` (B, 3 x sends) its uniforms
+    likewise; the rows advance. A period's normals (:func:`period_normals`): five per
+    turbulence sample (one every :func:`turbulence_substeps`), gyro q and r per substep, gyro p,
+    then ``N_SLOW_NOISE``, then five per possible uplink send; so every vehicle's randomness can
+    come from its own generator. ``blown`` (B,) flags vehicles parked after a blow-up. ``held``
+    (B,) flags vehicles that are put back exactly as they were (no component runs for them and
+    they use no random numbers; their joints are restored after the substeps). ``scratch``
+    (B, N_SCRATCH) is working memory.
 
     With ``compiled`` (and MuJoCo's library loadable) the whole period, ``mj_step`` included,
     is one compiled call (``addresses``: the model and data addresses and the live warning
     counters, if already at hand); otherwise Python calls ``mujoco.mj_step`` between the same
     compiled pieces. Both give the same numbers. Returns whether MuJoCo itself flagged bad
-    values (then the whole batch is marked blown).
+    values (then every vehicle not held is marked blown).
     """
     if compiled and HAVE_COMPILED_STEP:
         m_addr, d_addr, warnings = addresses or (model._address, data._address, data.warning.number)
@@ -469,7 +667,7 @@ def control_period(
 N_SUMMARY = 13
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def summarize(qpos: np.ndarray, qvel: np.ndarray, state: np.ndarray, out: np.ndarray) -> None:
     """Fill ``out`` (B, 13) with each vehicle's tunnel-frame position, velocity, 3-2-1 attitude,
     body rates and a finiteness flag (1.0 when every simulated quantity is finite)."""
@@ -495,7 +693,7 @@ def summarize(qpos: np.ndarray, qvel: np.ndarray, state: np.ndarray, out: np.nda
         out[b, Q_Q] = qvel[b, 4]
         out[b, Q_R] = qvel[b, 5]
         if ok:
-            rm = quat_to_matrix(qpos[b, 3], qpos[b, 4], qpos[b, 5], qpos[b, 6])
-            out[b, Q_ROLL], out[b, Q_PITCH], out[b, Q_YAW] = euler_of_mujoco_matrix(rm)
+            r00, _, _, r10, _, _, r20, r21, r22 = quat_to_matrix_entries(qpos[b, 3], qpos[b, 4], qpos[b, 5], qpos[b, 6])
+            out[b, Q_ROLL], out[b, Q_PITCH], out[b, Q_YAW] = euler_of_mujoco_entries(r00, r10, r20, r21, r22)
         else:
             out[b, Q_ROLL] = out[b, Q_PITCH] = out[b, Q_YAW] = math.nan

@@ -27,7 +27,7 @@ def tunnel_to_mujoco(vec_w: np.ndarray) -> np.ndarray:
 mujoco_to_tunnel = tunnel_to_mujoco
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def euler_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """``R_wf`` for 3-2-1 Euler angles (rad)."""
     cr, sr = math.cos(roll), math.sin(roll)
@@ -46,7 +46,7 @@ def euler_to_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     return r
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def matrix_to_euler(r: np.ndarray) -> tuple[float, float, float]:
     """3-2-1 Euler angles (roll, pitch, yaw) in rad of ``R_wf``."""
     s = -r[2, 0]
@@ -54,32 +54,50 @@ def matrix_to_euler(r: np.ndarray) -> tuple[float, float, float]:
     return math.atan2(r[2, 1], r[2, 2]), math.asin(s), math.atan2(r[1, 0], r[0, 0])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def euler_of_mujoco_matrix(rm: np.ndarray) -> tuple[float, float, float]:
     """3-2-1 Euler angles in the tunnel frame of a body whose MuJoCo orientation is ``rm``
     (f axes to MuJoCo world): ``R_wf = D rm``."""
-    s = rm[2, 0]
-    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-    return math.atan2(-rm[2, 1], -rm[2, 2]), math.asin(s), math.atan2(-rm[1, 0], rm[0, 0])
+    return euler_of_mujoco_entries(rm[0, 0], rm[1, 0], rm[2, 0], rm[2, 1], rm[2, 2])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def euler_of_mujoco_entries(r00: float, r10: float, r20: float, r21: float, r22: float) -> tuple[float, float, float]:
+    """:func:`euler_of_mujoco_matrix` from the five entries of ``rm`` it reads (compiled
+    callers keep the matrix in registers: no array, no allocation)."""
+    s = 1.0 if r20 > 1.0 else (-1.0 if r20 < -1.0 else r20)
+    return math.atan2(-r21, -r22), math.asin(s), math.atan2(-r10, r00)
+
+
+@njit(cache=True, error_model="numpy")
 def quat_to_matrix(qw: float, qx: float, qy: float, qz: float) -> np.ndarray:
     """Rotation matrix of a unit quaternion (scalar first)."""
     r = np.empty((3, 3))
-    r[0, 0] = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r[0, 1] = 2.0 * (qx * qy - qw * qz)
-    r[0, 2] = 2.0 * (qx * qz + qw * qy)
-    r[1, 0] = 2.0 * (qx * qy + qw * qz)
-    r[1, 1] = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r[1, 2] = 2.0 * (qy * qz - qw * qx)
-    r[2, 0] = 2.0 * (qx * qz - qw * qy)
-    r[2, 1] = 2.0 * (qy * qz + qw * qx)
-    r[2, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
+    (r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2]) = quat_to_matrix_entries(
+        qw, qx, qy, qz
+    )
     return r
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def quat_to_matrix_entries(
+    qw: float, qx: float, qy: float, qz: float
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """:func:`quat_to_matrix` as nine numbers, row after row."""
+    return (
+        1.0 - 2.0 * (qy * qy + qz * qz),
+        2.0 * (qx * qy - qw * qz),
+        2.0 * (qx * qz + qw * qy),
+        2.0 * (qx * qy + qw * qz),
+        1.0 - 2.0 * (qx * qx + qz * qz),
+        2.0 * (qy * qz - qw * qx),
+        2.0 * (qx * qz - qw * qy),
+        2.0 * (qy * qz + qw * qx),
+        1.0 - 2.0 * (qx * qx + qy * qy),
+    )
+
+
+@njit(cache=True, error_model="numpy")
 def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
     """Unit quaternion (scalar first) of 3-2-1 Euler angles."""
     return quat_of_half_angles(
@@ -92,7 +110,7 @@ def euler_to_quat(roll: float, pitch: float, yaw: float) -> tuple[float, float, 
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def quat_of_half_angles(
     cr: float, sr: float, cp: float, sp: float, cy: float, sy: float
 ) -> tuple[float, float, float, float]:
@@ -106,7 +124,7 @@ def quat_of_half_angles(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def quat_error(
     est: tuple[float, float, float, float], ref: tuple[float, float, float, float]
 ) -> tuple[float, float, float]:
@@ -123,13 +141,21 @@ def quat_error(
     return x, y, z
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def euler_rates_to_body(
     roll: float, pitch: float, roll_rate: float, pitch_rate: float, yaw_rate: float
 ) -> tuple[float, float, float]:
     """Body rates (p, q, r) of 3-2-1 Euler-angle rates."""
-    sr, cr = math.sin(roll), math.cos(roll)
-    sp, cp = math.sin(pitch), math.cos(pitch)
+    return euler_rates_to_body_trig(
+        math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch), roll_rate, pitch_rate, yaw_rate
+    )
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def euler_rates_to_body_trig(
+    sr: float, cr: float, sp: float, cp: float, roll_rate: float, pitch_rate: float, yaw_rate: float
+) -> tuple[float, float, float]:
+    """:func:`euler_rates_to_body` from the sines and cosines of roll and pitch."""
     return (
         roll_rate - yaw_rate * sp,
         pitch_rate * cr + yaw_rate * sr * cp,
@@ -137,7 +163,53 @@ def euler_rates_to_body(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def half_angle_of_direction(x: float, y: float) -> tuple[float, float]:
+    """``(cos(a / 2), sin(a / 2))`` of ``a = atan2(y, x)`` without inverse trigonometry (the
+    half-angle identities on the normalised direction; the cosine is never negative)."""
+    r = math.sqrt(x * x + y * y)
+    if not r > 1e-300:  # no direction (or not finite): the angle atan2 gives
+        a = 0.5 * math.atan2(y, x)
+        return math.cos(a), math.sin(a)
+    c, s = x / r, y / r
+    if c >= 0.0:  # half angle within +-45 deg: the cosine is well conditioned
+        ch = math.sqrt(0.5 * (1.0 + c))
+        return ch, s / (2.0 * ch)
+    sh = math.copysign(math.sqrt(0.5 * (1.0 - c)), y)
+    return s / (2.0 * sh), sh
+
+
+@njit(cache=True, error_model="numpy")
+def half_angles_of_mujoco_matrix(rm: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """Cosines and sines of half the tunnel-frame roll, pitch and yaw of a body whose MuJoCo
+    orientation is ``rm`` (those of :func:`euler_of_mujoco_matrix`'s angles, within rounding),
+    as ``(cr, sr, cp, sp, cy, sy)`` for :func:`quat_of_half_angles`."""
+    return half_angles_of_mujoco_entries(rm[0, 0], rm[1, 0], rm[2, 0], rm[2, 1], rm[2, 2])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def half_angles_of_mujoco_entries(
+    r00: float, r10: float, r20: float, r21: float, r22: float
+) -> tuple[float, float, float, float, float, float]:
+    """:func:`half_angles_of_mujoco_matrix` from the five entries of ``rm`` it reads."""
+    cr, sr = half_angle_of_direction(-r22, -r21)
+    cy, sy = half_angle_of_direction(r00, -r10)
+    # pitch = asin(rm[2, 0]) in [-90, 90] deg: cos(pitch) >= 0 from the other two entries of the row
+    sin_p = min(max(r20, -1.0), 1.0)
+    cos_p = math.sqrt(r21 * r21 + r22 * r22)
+    cp, sp = half_angle_of_direction(cos_p, sin_p)
+    return cr, sr, cp, sp, cy, sy
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def add_half_angles(c: float, s: float, ce: float, se: float) -> tuple[float, float]:
+    """``(cos, sin)`` of ``(a + e) / 2`` from those of ``a / 2`` and ``e / 2``."""
+    return c * ce - s * se, s * ce + c * se
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def wrap_angle(a: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
+    """Angle wrapped to [-pi, pi) (angles already in range are returned as they are)."""
+    if -math.pi <= a < math.pi:
+        return a
     return (a + math.pi) % (2.0 * math.pi) - math.pi

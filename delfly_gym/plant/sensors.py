@@ -139,20 +139,26 @@ PENDING_SIZE = 8  # packets in flight
 NOISE_PER_SEND = 8  # normals per packet: 3 marker, delay, jitter, and 3 uniforms (loss, outage, duration)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def record_capture(ring: np.ndarray, link: np.ndarray, t: float, x: float, y: float, z: float) -> None:
     """Store one true capture (time, tunnel-frame position) in the ring buffer."""
-    h = int(link[K_RING_HEAD])
-    ring[h, 0] = t
-    ring[h, 1] = x
-    ring[h, 2] = y
-    ring[h, 3] = z
-    link[K_RING_HEAD] = (h + 1) % RING_SIZE
-    if link[K_RING_COUNT] < RING_SIZE:
-        link[K_RING_COUNT] += 1
+    record_capture_row(ring.reshape(1, RING_SIZE, 4), link.reshape(1, -1), 0, t, x, y, z)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
+def record_capture_row(ring: np.ndarray, link: np.ndarray, b: int, t: float, x: float, y: float, z: float) -> None:
+    """:func:`record_capture` on row ``b`` of the batch's ring buffers and link states."""
+    h = int(link[b, K_RING_HEAD])
+    ring[b, h, 0] = t
+    ring[b, h, 1] = x
+    ring[b, h, 2] = y
+    ring[b, h, 3] = z
+    link[b, K_RING_HEAD] = (h + 1) % RING_SIZE
+    if link[b, K_RING_COUNT] < RING_SIZE:
+        link[b, K_RING_COUNT] += 1
+
+
+@njit(cache=True, error_model="numpy")
 def _newest_capture_before(ring: np.ndarray, link: np.ndarray, t: float) -> int:
     n = int(link[K_RING_COUNT])
     h = int(link[K_RING_HEAD])
@@ -163,7 +169,7 @@ def _newest_capture_before(ring: np.ndarray, link: np.ndarray, t: float) -> int:
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _deliver(link: np.ndarray, t_c: float, x: float, y: float, z: float, p: np.ndarray) -> None:
     if t_c <= link[K_T]:
         return  # out of order: the autopilot keeps the newest sample
@@ -185,7 +191,7 @@ def _deliver(link: np.ndarray, t_c: float, x: float, y: float, z: float, p: np.n
     link[K_RECEIVED] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def link_update(
     link: np.ndarray,
     ring: np.ndarray,
@@ -249,8 +255,21 @@ def link_update(
         pending[best, 0] = np.inf
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def ou_step(x: float, std: float, time_s: float, dt: float, n: float) -> float:
     """Exact step of a stationary Ornstein-Uhlenbeck process with std ``std`` and time ``time_s``."""
+    a, g = ou_coefficients(std, time_s, dt)
+    return ou_advance(x, a, g, n)
+
+
+@njit(cache=True, error_model="numpy")
+def ou_coefficients(std: float, time_s: float, dt: float) -> tuple[float, float]:
+    """The decay ``a`` and noise gain ``g`` of :func:`ou_step` over ``dt``."""
     a = math.exp(-dt / time_s)
-    return a * x + std * math.sqrt(1.0 - a * a) * n
+    return a, std * math.sqrt(1.0 - a * a)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def ou_advance(x: float, a: float, g: float, n: float) -> float:
+    """:func:`ou_step` with its coefficients (:func:`ou_coefficients`) at hand."""
+    return a * x + g * n

@@ -34,9 +34,8 @@ from .dynamics import (
     HAVE_COMPILED_STEP,
     N_CMD,
     N_PLANT,
-    N_SLOW_NOISE,
+    N_SCRATCH,
     N_STATE,
-    N_SUB_NOISE,
     N_SUMMARY,
     Q_FINITE,
     S_AHRS_ERR,
@@ -58,7 +57,9 @@ from .dynamics import (
     P,
     control_period,
     derive_plant,
+    period_normals,
     summarize,
+    turbulence_substeps,
 )
 from .rotations import euler_to_quat
 from .sensors import (
@@ -88,9 +89,23 @@ from .turbulence import (
 _P_DRIVE_GAIN = P["drive_gain_hz_per_pct_v"]
 _P_ELEV_TRIM = P["elevator_trim_rad"]
 _NO_ROWS = np.zeros(0, dtype=np.int64)
-NOISE_BLOCK_PERIODS = 8
+NOISE_BLOCK_PERIODS = 16
 """Control periods of random numbers a vehicle draws from its generator at a time (two
 generator calls per block instead of two per period; a reset discards the rest of a block)."""
+
+
+@njit(cache=True, error_model="numpy")
+def _due_blocks(block_row: np.ndarray, held: np.ndarray, out: np.ndarray) -> int:
+    """The vehicles (not held) whose block of random numbers is used up, into ``out``; returns
+    how many."""
+    k = 0
+    for b in range(block_row.shape[0]):
+        if block_row[b] == NOISE_BLOCK_PERIODS and held[b] == 0.0:
+            out[k] = b
+            k += 1
+    return k
+
+
 _NO_SKIP: frozenset[int] = frozenset()
 _P_DRIFT_STD = P["drift_std"]
 _P_AHRS_ATT_STD = P["ahrs_attitude_std_rad"]
@@ -254,7 +269,83 @@ N_RESET_UNIFORMS = 5  # position offsets (3), flap phase, first uplink send
 N_RESET_NORMALS = 5 + N_TURB_STATE + 7  # velocity (3), pitch, yaw; turbulence; drift, AHRS, gyro biases
 
 
-@njit(cache=True)
+# columns of the array reset_vehicles returns
+INIT_POSITION, INIT_VELOCITY, INIT_ATTITUDE, INIT_FLAP_HZ, INIT_PITCH, INIT_VOLT, INIT_DRIVE_GAIN = (
+    0,
+    3,
+    6,
+    9,
+    10,
+    11,
+    12,
+)
+N_INIT = 13
+# the per-row trim numbers reset_vehicles gathers: flap frequency, elevator, voltage, pitch, throttle
+N_TRIM_NUMBERS = 5
+
+
+@njit(cache=True, error_model="numpy")
+def _write_resets(
+    rows,
+    qpos_all,
+    qvel_all,
+    xfrc_all,
+    state,
+    cmd_all,
+    link_all,
+    ring_all,
+    pending_all,
+    plant,
+    blown,
+    block_row,
+    chol,
+    u,
+    z,
+    trims,
+    base,
+    servo_limit,
+    init,
+):
+    """:func:`_write_reset` for each vehicle ``rows[j]`` with row ``j`` of ``u``, ``z``, its trim
+    numbers ``trims[j]`` (N_TRIM_NUMBERS) over the shared reset scalars ``base`` (N_RESET);
+    ``init[j]`` receives the N_INIT columns. Clears the blow-up flag and the noise block."""
+    v = base.copy()
+    for j in range(rows.shape[0]):
+        b = rows[j]
+        blown[b] = 0.0
+        block_row[b] = NOISE_BLOCK_PERIODS  # the next period draws a fresh block
+        v[R_FLAP_HZ], v[R_ELEV], v[R_VOLT], v[R_PITCH], v[R_THROTTLE] = (
+            trims[j, 0],
+            trims[j, 1],
+            trims[j, 2],
+            trims[j, 3],
+            trims[j, 4],
+        )
+        v[R_ELEV_TRIM_CMD] = (trims[j, 1] - plant[b, _P_ELEV_TRIM]) / servo_limit
+        _write_reset(
+            b,
+            qpos_all,
+            qvel_all,
+            xfrc_all,
+            state,
+            cmd_all,
+            link_all,
+            ring_all,
+            pending_all,
+            plant,
+            chol,
+            u[j],
+            z[j],
+            v,
+            init[j],
+        )
+        init[j, INIT_FLAP_HZ] = v[R_FLAP_HZ]
+        init[j, INIT_PITCH] = v[R_PITCH]
+        init[j, INIT_VOLT] = v[R_VOLT]
+        init[j, INIT_DRIVE_GAIN] = plant[b, _P_DRIVE_GAIN]
+
+
+@njit(cache=True, error_model="numpy")
 def _write_reset(
     b, qpos_all, qvel_all, xfrc_all, state, cmd_all, link_all, ring_all, pending_all, plant, chol, u, z, v, init
 ):
@@ -347,7 +438,7 @@ class TunnelSimulator:
         b = self.num_vehicles
         qpos = self.data.qpos.reshape(b, 7)
         qvel = self.data.qvel.reshape(b, 6)
-        xfrc = self.data.xfrc_applied[1 : b + 1]
+        xfrc = self.data.qfrc_applied.reshape(b, 6)
         self._views = (qpos, qvel, xfrc)
 
         self.state = np.zeros((b, N_STATE))
@@ -361,7 +452,10 @@ class TunnelSimulator:
         assert self.gains.shape[1] == N_GAINS
         v_w = config.wind_speed_mps
         self._dryden = discretise_dryden(
-            config.turbulence_intensity * v_w, config.turbulence_length_scale_m, v_w, config.physics_dt_s
+            config.turbulence_intensity * v_w,
+            config.turbulence_length_scale_m,
+            v_w,
+            config.physics_dt_s * turbulence_substeps(config.physics_substeps),
         )
         self.turb = np.tile(self._dryden.coefficients, (b, 1))
         assert self.turb.shape[1] == N_TURB_COEF
@@ -383,13 +477,13 @@ class TunnelSimulator:
         # each vehicle's random numbers for one control period (see dynamics.control_period),
         # taken from blocks of NOISE_BLOCK_PERIODS periods drawn at once; _block_row[b] is the
         # next unused period of vehicle b's block (NOISE_BLOCK_PERIODS: none left)
-        n_normals = config.physics_substeps * N_SUB_NOISE + N_SLOW_NOISE + self.max_sends * 5
+        n_normals = period_normals(config.physics_substeps, self.max_sends)
         self._normals = np.empty((b, n_normals))
         self._uniforms = np.empty((b, self.max_sends * 3))
         self._normal_block = np.zeros((b, NOISE_BLOCK_PERIODS, n_normals))
         self._uniform_block = np.zeros((b, NOISE_BLOCK_PERIODS, self.max_sends * 3))
         self._block_row = np.full(b, NOISE_BLOCK_PERIODS, dtype=np.int64)
-        self._rows = np.arange(b)
+        self._due = np.zeros(b, dtype=np.int64)
         self._link_noise = np.empty((b, self.max_sends, NOISE_PER_SEND))
         self.mass_kg = np.full(b, config.airframe.mass_kg)
         self._trim_by_voltage: dict[float, Trim] = {}
@@ -398,6 +492,9 @@ class TunnelSimulator:
         # 1.0 for a vehicle parked after a numerical blow-up (until its reset); see
         # dynamics.park_blown. The true-state summary is cached until the state changes.
         self._blown = np.zeros(b)
+        # 1.0 for a vehicle put back as it was after the next period (see step's hold)
+        self._held = np.zeros(b)
+        self._scratch = np.zeros((b, N_SCRATCH))
         self._summary_fresh = False
         self._reset_scalars = np.zeros(N_RESET)
         bp = config.battery_params
@@ -407,6 +504,8 @@ class TunnelSimulator:
         self._reset_scalars[R_LAST_SAMPLE_T] = -lp.camera_latency_s - 1.0 / lp.capture_rate_hz
         self._reset_scalars[R_SIGMA] = config.turbulence_intensity * config.wind_speed_mps
         self._reset_scalars[R_SEND_PERIOD] = 1.0 / lp.uplink_rate_hz
+        self._reset_scalars[R_K_I_THETA] = self._attitude_gains.k_i_theta
+        self._reset_scalars[R_INT_LIMIT] = self._attitude_gains.integrator_limit
         self._bind_compiled()
         self.trims: list[Trim] = [self.nominal_trim()] * b
         self._apply_inertia()
@@ -434,6 +533,11 @@ class TunnelSimulator:
             self._link_noise,
             self._blown,
             self._summary,
+            self._held,
+            self._scratch,
+            self._normal_block,
+            self._uniform_block,
+            self._block_row,
         )
 
     def __getstate__(self) -> dict:
@@ -450,7 +554,7 @@ class TunnelSimulator:
         self._views = (
             self.data.qpos.reshape(b, 7),
             self.data.qvel.reshape(b, 6),
-            self.data.xfrc_applied[1 : b + 1],
+            self.data.qfrc_applied.reshape(b, 6),
         )
         self._bind_compiled()
 
@@ -500,7 +604,7 @@ class TunnelSimulator:
         }
         for k, v in values.items():
             pp[P[k]] = v
-        derive_plant(pp, c.physics_dt_s)
+        derive_plant(pp, c.physics_dt_s, c.control_dt_s)
         return pp
 
     def _apply_inertia(self) -> None:
@@ -553,7 +657,7 @@ class TunnelSimulator:
         self.plant[b, P["rudder_trim_rad"]] += math.radians(1.5) * s * z[n_aero + 5]
         self.plant[b, P["servo_lag_s"]] *= float(np.clip(1.0 + 0.2 * s * z[n_aero + 6], 0.5, 1.5))
         self.plant[b, P["motor_lag_s"]] *= float(np.clip(1.0 + 0.2 * s * z[n_aero + 7], 0.5, 1.5))
-        derive_plant(self.plant[b], self.config.physics_dt_s)
+        derive_plant(self.plant[b], self.config.physics_dt_s, self.config.control_dt_s)
 
     def reset_vehicle(
         self,
@@ -569,45 +673,66 @@ class TunnelSimulator:
 
         With ``exact_trim`` the vehicle starts exactly at the trim (no offsets), for tests.
         """
-        c = self.config
-        self._blown[b] = 0.0
-        self._summary_fresh = False
-        self._block_row[b] = NOISE_BLOCK_PERIODS  # the next period draws a fresh block
-        self._randomise(b, rng)
-        if c.domain_randomization > 0.0:
-            self._apply_inertia()
-        volt = self.initial_voltage(self.trims[b].flap_hz if self.trims else 13.0)
-        if c.domain_randomization > 0.0:
-            drive = dataclasses.replace(c.drive, gain_hz_per_pct_v=self.plant[b, P["drive_gain_hz_per_pct_v"]])
-            trim = solve_trim(c.wind_speed_mps, self.aero[b], self.mass_kg[b], volt, drive)
-        else:
-            trim = self._trim_cache(volt)
-        self.trims[b] = trim
+        init = self.reset_vehicles(
+            np.array([b], dtype=np.int64),
+            [rng],
+            position_offset_m=position_offset_m,
+            velocity_std_mps=velocity_std_mps,
+            pitch_std_rad=pitch_std_rad,
+            yaw_std_rad=yaw_std_rad,
+            exact_trim=exact_trim,
+        )[0]
+        return VehicleInit(position_m=init[0:3], velocity_mps=init[3:6], attitude_rad=init[6:9], trim=self.trims[b])
 
-        # the reset's random numbers in two calls: uniforms, then normals (drawn also with
-        # exact_trim, which ignores the offsets, so that the streams do not depend on it)
-        u = rng.random(N_RESET_UNIFORMS)
-        z = rng.standard_normal(N_RESET_NORMALS)
-        pp = self.plant[b]
-        gains = self._attitude_gains
-        v = self._reset_scalars
-        v[R_FLAP_HZ] = trim.flap_hz
-        v[R_ELEV] = trim.elevator_rad
-        v[R_VOLT] = volt
-        v[R_PITCH] = trim.pitch_rad
-        v[R_THROTTLE] = trim.throttle_pct
-        v[R_OFFSET] = position_offset_m
-        v[R_VEL_STD] = velocity_std_mps
-        v[R_PITCH_STD] = pitch_std_rad
-        v[R_YAW_STD] = yaw_std_rad
-        v[R_EXACT] = 1.0 if exact_trim else 0.0
-        v[R_ELEV_TRIM_CMD] = (trim.elevator_rad - pp[_P_ELEV_TRIM]) / c.servo.limit_rad
-        v[R_K_I_THETA] = gains.k_i_theta
-        v[R_INT_LIMIT] = gains.integrator_limit
+    def reset_vehicles(
+        self,
+        rows: np.ndarray,
+        rngs: Sequence[np.random.Generator],
+        position_offset_m: float = 0.05,
+        velocity_std_mps: float = 0.02,
+        pitch_std_rad: float = math.radians(1.0),
+        yaw_std_rad: float = math.radians(2.0),
+        exact_trim: bool = False,
+    ) -> np.ndarray:
+        """:meth:`reset_vehicle` for vehicles ``rows`` (int64), vehicle ``rows[j]`` with
+        generator ``rngs[j]``, in one compiled call. Vehicle ``rows[j]`` draws exactly the
+        numbers a lone :meth:`reset_vehicle` with ``rngs[j]`` draws. Returns (len(rows),
+        N_INIT): tunnel-frame position, velocity and attitude (INIT_POSITION, INIT_VELOCITY,
+        INIT_ATTITUDE, 3 each), the trim's flap frequency and pitch, the battery voltage and the
+        drive gain (INIT_FLAP_HZ, INIT_PITCH, INIT_VOLT, INIT_DRIVE_GAIN)."""
+        c = self.config
+        n = len(rows)
+        base = self._reset_scalars
+        base[R_OFFSET] = position_offset_m
+        base[R_VEL_STD] = velocity_std_mps
+        base[R_PITCH_STD] = pitch_std_rad
+        base[R_YAW_STD] = yaw_std_rad
+        base[R_EXACT] = 1.0 if exact_trim else 0.0
+        u = np.empty((n, N_RESET_UNIFORMS))
+        z = np.empty((n, N_RESET_NORMALS))
+        trims: list[tuple[float, ...]] = []
+        randomised = c.domain_randomization > 0.0
+        self._summary_fresh = False
+        for j, b in enumerate(rows.tolist()):
+            rng = rngs[j]
+            volt = self.initial_voltage(self.trims[b].flap_hz)
+            if randomised:
+                self._randomise(b, rng)
+                self._apply_inertia()
+                drive = dataclasses.replace(c.drive, gain_hz_per_pct_v=self.plant[b, P["drive_gain_hz_per_pct_v"]])
+                trim = solve_trim(c.wind_speed_mps, self.aero[b], self.mass_kg[b], volt, drive)
+            else:  # the vehicle keeps the nominal airframe of construction
+                trim = self._trim_cache(volt)
+            self.trims[b] = trim
+            # the reset's random numbers in two calls: uniforms, then normals (drawn also with
+            # exact_trim, which ignores the offsets, so that the streams do not depend on it)
+            rng.random(out=u[j])
+            rng.standard_normal(out=z[j])
+            trims.append((trim.flap_hz, trim.elevator_rad, volt, trim.pitch_rad, trim.throttle_pct))
         qpos, qvel, xfrc = self._views
-        init = np.empty(9)
-        _write_reset(
-            b,
+        init = np.empty((n, N_INIT))
+        _write_resets(
+            rows,
             qpos,
             qvel,
             xfrc,
@@ -617,14 +742,17 @@ class TunnelSimulator:
             self.ring,
             self.pending,
             self.plant,
+            self._blown,
+            self._block_row,
             self._dryden.stationary_chol_2nd,
             u,
             z,
-            v,
+            np.array(trims),
+            base,
+            c.servo.limit_rad,
             init,
         )
-        pos, vel, att = init[0:3], init[3:6], init[6:9]
-        return VehicleInit(position_m=pos, velocity_mps=vel, attitude_rad=att, trim=trim)
+        return init
 
     def _trim_cache(self, voltage_v: float) -> Trim:
         key = round(voltage_v, 9)
@@ -648,70 +776,40 @@ class TunnelSimulator:
         whether MuJoCo flagged bad values for the whole batch.
         """
         c = self.config
-        held = np.flatnonzero(hold) if hold is not None else _NO_ROWS
         single = isinstance(rng, np.random.Generator)
         if not single and len(rng) != self.num_vehicles:
             raise ValueError(f"rng must be one generator or {self.num_vehicles}, got {len(rng)}")
-        row = self._block_row
-        if self.num_vehicles == 1:  # the single env's path, in scalars
-            if not len(held):
-                k = int(row[0])
-                if k == NOISE_BLOCK_PERIODS:
-                    r = rng if single else rng[0]
-                    r.standard_normal(out=self._normal_block[0])
-                    r.random(out=self._uniform_block[0])
-                    k = 0
-                self._normals[0] = self._normal_block[0, k]
-                self._uniforms[0] = self._uniform_block[0, k]
-                row[0] = k + 1
+        held = np.flatnonzero(hold) if hold is not None else _NO_ROWS
+        if len(held):
+            self._held[held] = 1.0  # the kernel runs nothing for them and puts their joints back
+        try:
+            # vehicles whose block of random numbers is used up draw the next one (held vehicles
+            # draw nothing); the kernel takes each vehicle's period from its block
+            if self.num_vehicles == 1:
+                due = [0] if self._block_row[0] == NOISE_BLOCK_PERIODS and self._held[0] == 0.0 else []
             else:
-                self._normals[0] = 0.0
-                self._uniforms[0] = 0.5
-        else:
-            skip = set(held.tolist()) if len(held) else _NO_SKIP
-            for b in np.flatnonzero(row == NOISE_BLOCK_PERIODS).tolist():
-                if b in skip:  # a held vehicle draws nothing from its generator
-                    continue
+                due = self._due[: _due_blocks(self._block_row, self._held, self._due)].tolist()
+            for b in due:
                 r = rng if single else rng[b]
                 n_block, u_block = self._noise_blocks[b]
                 r.standard_normal(out=n_block)
                 r.random(out=u_block)
-                row[b] = 0
-            index = self._rows * NOISE_BLOCK_PERIODS + np.minimum(row, NOISE_BLOCK_PERIODS - 1)
-            np.take(self._normal_block.reshape(-1, self._normals.shape[1]), index, axis=0, out=self._normals)
-            np.take(self._uniform_block.reshape(-1, self._uniforms.shape[1]), index, axis=0, out=self._uniforms)
+                self._block_row[b] = 0
+            bad = control_period(
+                self.model,
+                self.data,
+                self._period_arrays,
+                c.physics_substeps,
+                c.physics_dt_s,
+                c.control_dt_s,
+                compiled,
+                self._compiled_args,
+            )
+        finally:
             if len(held):
-                self._normals[held] = 0.0
-                self._uniforms[held] = 0.5
-                row[held] -= 1  # undone by the increment below: held vehicles use nothing
-            row += 1
-        saved = self._snapshot(held) if len(held) else None
-        bad = control_period(
-            self.model,
-            self.data,
-            self._period_arrays,
-            c.physics_substeps,
-            c.physics_dt_s,
-            c.control_dt_s,
-            compiled,
-            self._compiled_args,
-        )
+                self._held[held] = 0.0
         self._summary_fresh = True
-        if saved is not None:
-            self._restore(held, saved)
         return bad
-
-    def _vehicle_arrays(self) -> tuple[np.ndarray, ...]:
-        """Every array that holds a vehicle's evolving state (one row per vehicle)."""
-        return (*self._views, self.state, self.cmd, self.ring, self.link, self.pending, self._blown)
-
-    def _snapshot(self, rows: np.ndarray) -> tuple[np.ndarray, ...]:
-        return tuple(a[rows].copy() for a in self._vehicle_arrays())
-
-    def _restore(self, rows: np.ndarray, saved: tuple[np.ndarray, ...]) -> None:
-        for a, v in zip(self._vehicle_arrays(), saved, strict=True):
-            a[rows] = v
-        self._summary_fresh = False
 
     # -- true state (tunnel frame) ---------------------------------------------------------------
     def summary(self) -> np.ndarray:

@@ -106,7 +106,7 @@ def stationary_turbulence_state(
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def fill_stationary_state(x: np.ndarray, sigma_mps: float, chol: np.ndarray, n: np.ndarray) -> None:
     """Write the stationary draw of the five filter states from five standard normals into
     ``x`` (``chol``: the second-order filters' stationary Cholesky factor)."""
@@ -117,17 +117,35 @@ def fill_stationary_state(x: np.ndarray, sigma_mps: float, chol: np.ndarray, n: 
         x[2 + 2 * k] = chol[1, 0] * n1 + chol[1, 1] * n2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def turbulence_step(x: np.ndarray, coef: np.ndarray, noise: np.ndarray, scale: float) -> tuple[float, float, float]:
     """Advance the five filter states in place with five standard normals; returns the gust
     velocities (u along the wind, v, w) in m/s, times ``scale``."""
-    x[0] = coef[TU_A] * x[0] + coef[TU_S] * noise[0]
+    return turbulence_step_row(
+        x.reshape(1, -1),
+        0,
+        0,
+        np.ascontiguousarray(coef).reshape(1, -1),
+        np.ascontiguousarray(noise).reshape(1, -1),
+        0,
+        scale,
+    )
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def turbulence_step_row(
+    x: np.ndarray, b: int, i0: int, coef: np.ndarray, noise: np.ndarray, j0: int, scale: float
+) -> tuple[float, float, float]:
+    """:func:`turbulence_step` on row ``b`` of batch arrays: the states ``x[b, i0:i0 + 5]``,
+    the coefficients ``coef[b]``, the normals ``noise[b, j0:j0 + 5]`` (the kernel's form: no
+    per-vehicle array view)."""
+    x[b, i0] = coef[b, TU_A] * x[b, i0] + coef[b, TU_S] * noise[b, j0]
     for k in range(2):
-        i = 1 + 2 * k
-        x1, x2 = x[i], x[i + 1]
-        n1, n2 = noise[1 + 2 * k], noise[2 + 2 * k]
-        x[i] = coef[T_PHI00] * x1 + coef[T_PHI01] * x2 + coef[T_L00] * n1
-        x[i + 1] = coef[T_PHI10] * x1 + coef[T_PHI11] * x2 + coef[T_L10] * n1 + coef[T_L11] * n2
-    v = coef[T_C0] * x[1] + coef[T_C1] * x[2]
-    w = coef[T_C0] * x[3] + coef[T_C1] * x[4]
-    return scale * x[0], scale * v, scale * w
+        i = i0 + 1 + 2 * k
+        x1, x2 = x[b, i], x[b, i + 1]
+        n1, n2 = noise[b, j0 + 1 + 2 * k], noise[b, j0 + 2 + 2 * k]
+        x[b, i] = coef[b, T_PHI00] * x1 + coef[b, T_PHI01] * x2 + coef[b, T_L00] * n1
+        x[b, i + 1] = coef[b, T_PHI10] * x1 + coef[b, T_PHI11] * x2 + coef[b, T_L10] * n1 + coef[b, T_L11] * n2
+    v = coef[b, T_C0] * x[b, i0 + 1] + coef[b, T_C1] * x[b, i0 + 2]
+    w = coef[b, T_C0] * x[b, i0 + 3] + coef[b, T_C1] * x[b, i0 + 4]
+    return scale * x[b, i0], scale * v, scale * w
