@@ -66,7 +66,7 @@ def rocking_amplitude_deg(wind_speed_mps: float, duration_s: float = 4.0, seed: 
     pitch = np.empty(n)
     rate = np.empty(n)
     for k in range(n):
-        sim.step(rng)
+        sim.step()
         q = sim.summary()[0]
         t[k] = sim.sim_time_s()
         pitch[k] = q[7]

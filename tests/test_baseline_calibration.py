@@ -12,7 +12,7 @@ from delfly_gym.plant.turbulence import TUNNEL_TURBULENCE_INTENSITY, tunnel_turb
 def test_calibrated_turbulence_table_is_the_default():
     for v, ti in TUNNEL_TURBULENCE_INTENSITY:
         assert PlantConfig(wind_speed_mps=v).turbulence_intensity == ti
-    assert tunnel_turbulence_intensity(1.6) == pytest.approx(0.5 * (0.008 + 0.025))
+    assert tunnel_turbulence_intensity(1.6) == pytest.approx(0.5 * (0.010 + 0.025))
     assert tunnel_turbulence_intensity(0.4) == TUNNEL_TURBULENCE_INTENSITY[0][1]
     assert PlantConfig(wind_speed_mps=1.2, turbulence_intensity=0.05).turbulence_intensity == 0.05
 

@@ -7,7 +7,6 @@ from delfly_gym.plant.sensors import (
     K_RECEIVED,
     K_T,
     N_LINK_STATE,
-    NOISE_PER_SEND,
     PENDING_SIZE,
     RING_SIZE,
     LinkParams,
@@ -19,7 +18,7 @@ from delfly_gym.plant.sensors import (
 def _run_link(params: LinkParams, duration_s: float, seed: int = 0, tick_s: float = 1 / 480):
     """Drive the link with a still target; returns arrival times and the sample age at each
     30 Hz control instant."""
-    rng = np.random.default_rng(seed)
+    stream = np.random.default_rng(seed).bit_generator.random_raw(4).reshape(1, 4)
     p = params.to_array()
     link = np.zeros(N_LINK_STATE)
     link[K_NEXT_SEND] = 0.01
@@ -37,10 +36,7 @@ def _run_link(params: LinkParams, duration_s: float, seed: int = 0, tick_s: floa
         if t >= next_capture - 1e-12:
             record_capture(ring, link, t, 0.0, 0.0, 0.0)
             next_capture += 1 / 120
-        noise = np.empty((3, NOISE_PER_SEND))
-        noise[:, :5] = rng.standard_normal((3, 5))
-        noise[:, 5:] = rng.random((3, 3))
-        link_update(link, ring, pending, t, p, noise, 1.0)
+        link_update(link, ring, pending, t, p, stream, 0, 1.0, 3)
         if link[K_RECEIVED] > received:
             received = link[K_RECEIVED]
             arrivals.append(t)

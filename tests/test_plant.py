@@ -29,7 +29,7 @@ def test_battery_sags_over_a_three_minute_flight_and_the_flap_frequency_with_it(
     sim.reset_vehicle(0, rng, exact_trim=True)  # then a constant throttle, as an open loop
     volts, freqs = [], []
     for k in range(180 * 30):
-        sim.step(rng)
+        sim.step()
         if k % 30 == 29:
             volts.append(sim.state[0, S_VOLT])
             freqs.append(sim.state[0, S_FLAP_HZ])
@@ -56,7 +56,7 @@ def test_compiled_and_python_stepping_agree_bit_for_bit():
         rng = np.random.default_rng(5)
         sim.reset_vehicle(0, rng)
         for _ in range(20):
-            sim.step(rng, compiled=compiled)
+            sim.step(compiled=compiled)
     np.testing.assert_array_equal(sims[0].data.qpos, sims[1].data.qpos)
     np.testing.assert_array_equal(sims[0].state, sims[1].state)
 
@@ -73,7 +73,7 @@ def test_disturbance_switches_are_effective():
     sim.reset_vehicle(0, rng, exact_trim=True)
     f0, soc0 = sim.state[0, S_FLAP_HZ], sim.state[0, S_SOC]
     for _ in range(30):
-        sim.step(rng)
+        sim.step()
     assert sim.state[0, S_FLAP_HZ] == pytest.approx(f0, abs=1e-12)
     assert sim.state[0, S_SOC] == soc0  # battery off
 
@@ -87,27 +87,29 @@ def test_open_circuit_voltage_equals_numpy_interp_bit_for_bit():
 
 
 def test_reset_state_from_its_drawn_numbers():
-    """A reset takes five uniforms then N_RESET_NORMALS normals from the generator; the
-    turbulence filters start at the stationary draw of turbulence.stationary_turbulence_state
-    and the attitude firmware at attitude.initial_attitude_state, the position offsets as
-    Generator.uniform(-0.05, 0.05) would give them."""
+    """A reset takes four words from the generator to seed the vehicle's stream, then draws
+    five uniforms and N_RESET_NORMALS normals from that stream; the turbulence filters start at
+    the stationary draw of turbulence.stationary_turbulence_state and the attitude firmware at
+    attitude.initial_attitude_state, the position offsets uniform in +-0.05 m."""
     import copy
 
     from delfly_gym.plant.attitude import N_ATT_STATE, initial_attitude_state
     from delfly_gym.plant.dynamics import S_ATT, S_TURB, P
     from delfly_gym.plant.simulator import N_RESET_NORMALS, N_RESET_UNIFORMS
+    from delfly_gym.plant.streams import next_normal, next_uniform
     from delfly_gym.plant.turbulence import N_TURB_STATE, stationary_turbulence_state
 
     sim = TunnelSimulator(PlantConfig(wind_speed_mps=2.0))
     rng = np.random.default_rng(11)
     twin = copy.deepcopy(rng)
     init = sim.reset_vehicle(0, rng, position_offset_m=0.05)
-    twin_offsets = twin.uniform(-0.05, 0.05, 3)
-    u = twin.random(N_RESET_UNIFORMS - 3)
-    z = twin.standard_normal(N_RESET_NORMALS)
-    assert rng.random() == twin.random()  # the reset used exactly these numbers
-    np.testing.assert_array_equal(init.position_m, twin_offsets)
-    np.testing.assert_allclose(sim.position_m()[0], twin_offsets, atol=1e-15)
+    stream = twin.bit_generator.random_raw(4).reshape(1, 4)
+    assert rng.random() == twin.random()  # the reset took exactly these words from the generator
+    u = np.array([next_uniform(stream, 0) for _ in range(N_RESET_UNIFORMS)])
+    z = np.array([next_normal(stream, 0) for _ in range(N_RESET_NORMALS)])
+    np.testing.assert_array_equal(sim.stream[0], stream[0])  # the kernel goes on from here
+    np.testing.assert_array_equal(init.position_m, -0.05 + 0.1 * u[:3])
+    np.testing.assert_allclose(sim.position_m()[0], init.position_m, atol=1e-15)
     np.testing.assert_array_equal(init.velocity_mps, 0.02 * z[:3])
     c = sim.config
     expected = stationary_turbulence_state(
@@ -118,7 +120,6 @@ def test_reset_state_from_its_drawn_numbers():
     elev_cmd = (trim.elevator_rad - sim.plant[0, P["elevator_trim_rad"]]) / c.servo.limit_rad
     att = initial_attitude_state(init.attitude_rad[1], init.attitude_rad[2], elev_cmd, c.gains())
     np.testing.assert_allclose(sim.state[0, S_ATT : S_ATT + N_ATT_STATE], att, rtol=1e-14)
-    assert 0.0 <= u[0] < 1.0
 
 
 def test_precomputed_constants_follow_each_vehicles_lags():

@@ -19,9 +19,9 @@ def _actions(n_steps, n_envs, seed=0):
     return (np.random.default_rng(seed).uniform(-1, 1, (n_steps, n_envs, 3)) * 0.2).astype(np.float32)
 
 
-def _single_env_run(seed, actions, trim, mode):
+def _single_env_run(seed, actions, trim, mode, kw=KW):
     """The single env under the vector env's auto-reset convention."""
-    env = gym.make(ENV_ID, **KW)
+    env = gym.make(ENV_ID, **kw)
     obs, _ = env.reset(seed=seed)
     out, rew = [obs], []
     done = False
@@ -60,6 +60,30 @@ def test_env_i_with_seed_s_flies_like_the_single_env_with_seed_s(mode):
         np.testing.assert_array_equal(v_obs[:, i], s_obs)
         np.testing.assert_array_equal(v_rew[:, i], s_rew)
         assert s_rew[:, 2].sum() >= 3  # the comparison spans several auto-resets
+
+
+def test_staggered_resets_of_randomised_airframes_match_the_single_env():
+    """Sub-envs whose episodes end at different steps (a tight box, so they leave it at
+    different times) restart from their own trims (domain randomisation: every airframe trims
+    differently), as the single env does."""
+    kw = {**KW, "episode_duration_s": 3.0, "domain_randomization": 1.0, "safety_box_m": (0.06, 0.06, 0.06)}
+    n, steps = 4, 150
+    venv = DelFlyPositionHoldVectorEnv(num_envs=n, **kw)
+    acts = _actions(steps, n, seed=3) * 3.0
+    obs, _ = venv.reset(seed=40)
+    trims = venv.trim_actions()
+    v_obs, v_rew, ends = [obs], [], []
+    for a in acts:
+        obs, r, te, tr, _ = venv.step(a + trims)
+        v_obs.append(obs)
+        v_rew.append(np.stack([r, te, tr], axis=1))
+        ends.append(te | tr)
+    v_obs, v_rew, ends = np.array(v_obs), np.array(v_rew, dtype=float), np.array(ends)
+    assert len({tuple(np.flatnonzero(e)) for e in ends if e.any()}) > 1  # not all at once
+    for i in range(n):
+        s_obs, s_rew = _single_env_run(40 + i, acts[:, i], trims[i], AutoresetMode.NEXT_STEP, kw)
+        np.testing.assert_array_equal(v_obs[:, i], s_obs)
+        np.testing.assert_array_equal(v_rew[:, i], s_rew)
 
 
 def test_spaces_registration_and_default_vectorization():

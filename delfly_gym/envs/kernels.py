@@ -11,6 +11,7 @@ from numba import njit
 
 from ..plant.dynamics import Q_FINITE, Q_PITCH, Q_ROLL, Q_VX, Q_X, S_EST, S_FLAP_HZ, S_GYRO, S_TIME, S_VOLT
 from ..plant.sensors import K_T, K_VX, K_X
+from ..plant.simulator import INIT_DRIVE_GAIN, INIT_FLAP_HZ, INIT_PITCH, INIT_VOLT
 
 N_OBS = 18
 OBS_LOW = np.array(
@@ -310,6 +311,161 @@ def task_step(
         truncated[b] = (not term) and n * dt >= duration - 1e-9
 
 
+@njit(cache=True, error_model="numpy")
+def start_episodes(
+    rows: np.ndarray,
+    init: np.ndarray,
+    drive_offset_hz: float,
+    attitude_mode: bool,
+    trim_action_out: np.ndarray,
+    needs_reset: np.ndarray,
+    state: np.ndarray,
+    link: np.ndarray,
+    set_point: np.ndarray,
+    scalars: np.ndarray,
+    obs: np.ndarray,
+    errors: np.ndarray,
+    n_steps: np.ndarray,
+    prev_action: np.ndarray,
+    throttle_pct: np.ndarray,
+    terms: np.ndarray,
+    flags: np.ndarray,
+    piv: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+    reward: np.ndarray,
+) -> None:
+    """The task's side of resetting ``rows`` in one call, from the array the simulator's
+    ``reset_vehicles`` returned (``init``): each row's trim action (:func:`trim_actions`) into
+    ``trim_action_out``, its episode bookkeeping (:func:`begin_episodes`), its first
+    observation (:func:`observe`); ``needs_reset`` cleared."""
+    prev = np.empty((rows.shape[0], 3), dtype=np.float32)
+    trim_actions(
+        init[:, INIT_PITCH],
+        init[:, INIT_FLAP_HZ],
+        init[:, INIT_VOLT],
+        init[:, INIT_DRIVE_GAIN],
+        drive_offset_hz,
+        attitude_mode,
+        prev,
+    )
+    for j in range(rows.shape[0]):
+        for i in range(3):
+            trim_action_out[rows[j], i] = prev[j, i]
+        needs_reset[rows[j]] = False
+    begin_episodes(
+        rows, prev, errors, n_steps, prev_action, throttle_pct, terms, flags, piv, terminated, truncated, reward
+    )
+    observe(link, state, set_point, prev_action, scalars[2] != 0.0, scalars[3], scalars[4], rows, obs)
+
+
+@njit(cache=True, error_model="numpy")
+def finish_vector_step(
+    summary: np.ndarray,
+    state: np.ndarray,
+    link: np.ndarray,
+    throttle_in: np.ndarray,
+    held: np.ndarray,
+    trim_action: np.ndarray,
+    actions: np.ndarray,
+    prev_action: np.ndarray,
+    set_point: np.ndarray,
+    errors: np.ndarray,
+    n_steps: np.ndarray,
+    box: np.ndarray,
+    weights: np.ndarray,
+    scalars: np.ndarray,
+    obs: np.ndarray,
+    reward: np.ndarray,
+    terms: np.ndarray,
+    flags: np.ndarray,
+    piv: np.ndarray,
+    terminated: np.ndarray,
+    truncated: np.ndarray,
+    throttle_pct: np.ndarray,
+    obs_out: np.ndarray,
+    reward_out: np.ndarray,
+    terminated_out: np.ndarray,
+    truncated_out: np.ndarray,
+    done_out: np.ndarray,
+    info_out: np.ndarray,
+    info_flags_out: np.ndarray,
+) -> int:
+    """The task's side of a vector-env step in one call: the throttle flown, :func:`task_step`,
+    the fresh start of the ``held`` rows (sub-envs reset at the start of this step, from their
+    trim actions, rows of ``trim_action``), then copies of the observations, rewards, terminations and
+    truncations into the ``*_out`` arrays, ``done_out``, and the info of every row
+    (:func:`fill_info`). Returns the number of rows done."""
+    for b in range(throttle_pct.shape[0]):
+        throttle_pct[b] = throttle_in[b]
+    task_step(
+        summary,
+        state,
+        link,
+        actions,
+        prev_action,
+        set_point,
+        errors,
+        n_steps,
+        box,
+        weights,
+        scalars,
+        obs,
+        reward,
+        terms,
+        flags,
+        piv,
+        terminated,
+        truncated,
+    )
+    if held.shape[0]:
+        held_actions = np.empty((held.shape[0], 3), dtype=np.float32)
+        for j in range(held.shape[0]):
+            for i in range(3):
+                held_actions[j, i] = trim_action[held[j], i]
+        begin_episodes(
+            held,
+            held_actions,
+            errors,
+            n_steps,
+            prev_action,
+            throttle_pct,
+            terms,
+            flags,
+            piv,
+            terminated,
+            truncated,
+            reward,
+        )
+        observe(link, state, set_point, prev_action, scalars[2] != 0.0, scalars[3], scalars[4], held, obs)
+    n_done = 0
+    for b in range(obs.shape[0]):
+        for i in range(obs.shape[1]):
+            obs_out[b, i] = obs[b, i]
+        reward_out[b] = reward[b]
+        terminated_out[b] = terminated[b]
+        truncated_out[b] = truncated[b]
+        done_out[b] = terminated[b] or truncated[b]
+        if done_out[b]:
+            n_done += 1
+    rows = np.arange(obs.shape[0])
+    fill_info(
+        summary,
+        state,
+        set_point,
+        throttle_pct,
+        terms,
+        flags,
+        piv,
+        scalars[2] != 0.0,
+        scalars[3],
+        rows,
+        info_out,
+        info_flags_out,
+    )
+    return n_done
+
+
 class TaskBatch:
     """The task's per-vehicle arrays for a batch of ``n`` episodes (one row each).
 
@@ -374,6 +530,10 @@ class TaskBatch:
             self.truncated,
             self.reward,
         )
+
+    def step_arrays(self) -> tuple[np.ndarray, ...]:
+        """The arrays :func:`task_step` takes after the simulator's, in its order."""
+        return self._step_arrays
 
     def step(self, summary: np.ndarray, state: np.ndarray, link: np.ndarray) -> None:
         """Derive everything from the control period just simulated (see :func:`task_step`)."""

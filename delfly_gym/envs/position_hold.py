@@ -368,7 +368,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         else:
             self.sim.set_commands(0, 0.0, 0.0, throttle, elevator=a0, rudder=a1, actuator_mode=True)
-        self.sim.step(self.np_random)
+        self.sim.step()
         task.throttle_pct[0] = throttle
         task.step(self.sim.summary(), self.sim.state, self.sim.link)
         info = self._info()

@@ -32,6 +32,8 @@ from .kernels import (
     N_INFO_FLAGS,
     apply_actions,
     fill_info,
+    finish_vector_step,
+    start_episodes,
 )
 from .position_hold import DelFlyPositionHoldEnv, make_task_batch
 
@@ -51,6 +53,7 @@ _INFO_KEYS = (
     "battery_empty",
     "numerical_error",
 )
+_INFO_MASK_KEYS = tuple("_" + k for k in _INFO_KEYS)
 _AUTORESET_MODES = {m.value: m for m in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)}
 
 
@@ -140,11 +143,30 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         init = self.sim.reset_vehicles(
             rows, [rngs[i] for i in row_list], position_offset_m=self.template.initial_offset_m, exact_trim=exact
         )
-        prev = self.template.trim_actions_from_init(init)
-        self._trim_actions[rows] = prev
-        self.task.begin_episodes(rows, prev)
-        self.task.observe(self.sim.state, self.sim.link, rows)
-        self._needs_reset[rows] = False
+        task = self.task
+        start_episodes(
+            rows,
+            init,
+            self.config.drive.offset_hz,
+            self.action_mode == "attitude",
+            self._trim_actions,
+            self._needs_reset,
+            self.sim.state,
+            self.sim.link,
+            task.set_point,
+            task.scalars,
+            task.obs,
+            task.errors,
+            task.n_steps,
+            task.prev_action,
+            task.throttle_pct,
+            task.terms,
+            task.flags,
+            task.piv,
+            task.terminated,
+            task.truncated,
+            task.reward,
+        )
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -177,26 +199,41 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         task, sim = self.task, self.sim
         # NEXT_STEP: sub-envs whose episode ended last step start over and ignore this action
         pending = self._needs_reset if self.autoreset_mode is AutoresetMode.NEXT_STEP else None
-        held = np.flatnonzero(pending) if pending is not None and pending.any() else _NO_ROWS
+        held = np.flatnonzero(pending) if pending is not None else _NO_ROWS
         bad = apply_actions(a, task.actions, self._throttle, sim.cmd, self.action_mode == "attitude")
         if bad >= 0:
             raise ValueError(f"actions must be finite, got {a[bad]} in row {bad}")
         if len(held):
             pending = pending.copy()
             self._reset_rows(held, [None] * len(held), {})
-        sim.step(self.np_randoms, hold=pending if len(held) else None)
-        task.throttle_pct[:] = self._throttle
-        task.step(sim.summary(), sim.state, sim.link)
-        if len(held):
-            task.begin_episodes(held, self._trim_actions[held])
-            task.observe(sim.state, sim.link, held)
-        reward = task.reward.copy()
-        terminated = task.terminated.copy()
-        truncated = task.truncated.copy()
-        info = self._info()
-        done = terminated | truncated
-        obs = task.obs.copy()
-        if self.autoreset_mode is AutoresetMode.SAME_STEP and done.any():
+        sim.step(hold=pending if len(held) else None)
+        n = self.num_envs
+        obs = np.empty((n, task.obs.shape[1]), dtype=np.float32)
+        reward = np.empty(n)
+        terminated = np.empty(n, dtype=bool)
+        truncated = np.empty(n, dtype=bool)
+        done = np.empty(n, dtype=bool)
+        buf = np.empty((n, N_INFO))
+        flags = np.empty((n, N_INFO_FLAGS), dtype=np.bool_)
+        n_done = finish_vector_step(
+            sim.summary(),
+            sim.state,
+            sim.link,
+            self._throttle,
+            held,
+            self._trim_actions,
+            *task.step_arrays(),
+            task.throttle_pct,
+            obs,
+            reward,
+            terminated,
+            truncated,
+            done,
+            buf,
+            flags,
+        )
+        info = _info_dict(buf, flags, masks=True)
+        if self.autoreset_mode is AutoresetMode.SAME_STEP and n_done:
             rows = np.flatnonzero(done)
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in rows.tolist():
@@ -215,11 +252,10 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         """The vector info (with its ``_key`` masks); with ``rows``, only those rows' values
         (no masks), for :func:`_copy_rows`. The arrays are views of one fresh buffer per call."""
         r = self._all if rows is None else rows
-        n = len(r)
         task = self.task
         c = self.config
-        buf = np.empty((n, N_INFO))
-        flags = np.empty((n, N_INFO_FLAGS), dtype=np.bool_)
+        buf = np.empty((len(r), N_INFO))
+        flags = np.empty((len(r), N_INFO_FLAGS), dtype=np.bool_)
         fill_info(
             self.sim.summary(),
             self.sim.state,
@@ -234,31 +270,7 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
             buf,
             flags,
         )
-        info: dict[str, Any] = {
-            "position_error_m": buf[:, I_POS_ERR : I_POS_ERR + 3],
-            "velocity_mps": buf[:, I_VEL : I_VEL + 3],
-            "attitude_deg": buf[:, I_ATT_DEG : I_ATT_DEG + 3],
-            "throttle_pct": buf[:, I_THROTTLE],
-            "flap_frequency_hz": buf[:, I_FLAP_HZ],
-            "battery_voltage_v": buf[:, I_VOLT],
-            "sim_time_s": buf[:, I_TIME],
-            "piv_ready": flags[:, IB_PIV],
-            "reward_terms": {
-                "piv": buf[:, I_T_PIV],
-                "alive": buf[:, I_T_ALIVE],
-                "position": buf[:, I_T_POSITION],
-                "throttle": buf[:, I_T_THROTTLE],
-            },
-            "out_of_bounds": flags[:, IB_OUT_OF_BOUNDS],
-            "crashed": flags[:, IB_CRASHED],
-            "battery_empty": flags[:, IB_BATTERY_EMPTY],
-            "numerical_error": flags[:, IB_NUMERICAL],
-        }
-        if rows is None:
-            mask = np.ones(n, dtype=bool)
-            for k in _INFO_KEYS:
-                info["_" + k] = mask
-        return info
+        return _info_dict(buf, flags, masks=rows is None)
 
     # -- conversions shared with the single env ---------------------------------------------------
     def command_to_action(self, **command: float) -> np.ndarray:
@@ -274,6 +286,49 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         self.template.close()
+
+
+def _info_dict(buf: np.ndarray, flags: np.ndarray, masks: bool) -> dict[str, Any]:
+    """The vector info as views of the buffers :func:`~delfly_gym.envs.kernels.fill_info`
+    fills, with Gymnasium's ``_key`` masks (all rows) if ``masks``."""
+    info: dict[str, Any] = {
+        "position_error_m": buf[:, I_POS_ERR : I_POS_ERR + 3],
+        "velocity_mps": buf[:, I_VEL : I_VEL + 3],
+        "attitude_deg": buf[:, I_ATT_DEG : I_ATT_DEG + 3],
+        "throttle_pct": buf[:, I_THROTTLE],
+        "flap_frequency_hz": buf[:, I_FLAP_HZ],
+        "battery_voltage_v": buf[:, I_VOLT],
+        "sim_time_s": buf[:, I_TIME],
+        "piv_ready": flags[:, IB_PIV],
+        "reward_terms": {
+            "piv": buf[:, I_T_PIV],
+            "alive": buf[:, I_T_ALIVE],
+            "position": buf[:, I_T_POSITION],
+            "throttle": buf[:, I_T_THROTTLE],
+        },
+        "out_of_bounds": flags[:, IB_OUT_OF_BOUNDS],
+        "crashed": flags[:, IB_CRASHED],
+        "battery_empty": flags[:, IB_BATTERY_EMPTY],
+        "numerical_error": flags[:, IB_NUMERICAL],
+    }
+    if masks:
+        mask = _all_rows_mask(len(buf))
+        for k in _INFO_MASK_KEYS:
+            info[k] = mask
+    return info
+
+
+_MASKS: dict[int, np.ndarray] = {}
+
+
+def _all_rows_mask(n: int) -> np.ndarray:
+    """A read-only all-True mask of ``n`` rows, shared by every info (it never changes)."""
+    mask = _MASKS.get(n)
+    if mask is None:
+        mask = np.ones(n, dtype=bool)
+        mask.flags.writeable = False
+        _MASKS[n] = mask
+    return mask
 
 
 def _masked(info: dict[str, Any], rows: np.ndarray) -> dict[str, Any]:

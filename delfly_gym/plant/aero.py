@@ -200,7 +200,7 @@ def normal_force_coefficient_row(airspeed: float, flap_hz: float, ap: np.ndarray
     return ap[b, NORMAL_FLAP] * flap_hz + ap[b, NORMAL_SPEED_MAX] * build_up
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def aero_wrench_row(
     u: float,
     v: float,

@@ -127,7 +127,7 @@ def _reference_axis(
         new_rate = rate_limit
     elif new_rate < -rate_limit:
         new_rate = -rate_limit
-    acc = (new_rate - rate) / dt
+    acc = (new_rate - rate) * (1.0 / dt)  # the reciprocal is the same for every vehicle
     step = new_rate * dt
     new_angle = angle + step
     wrapped = False
@@ -209,7 +209,7 @@ def attitude_step_half_angles(
     )
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def attitude_step_row(
     x: np.ndarray,
     b: int,

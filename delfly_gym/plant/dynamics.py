@@ -34,6 +34,7 @@ from .rotations import (
     quat_to_matrix_entries,
 )
 from .sensors import K_NEXT_CAPTURE, link_update, ou_advance, ou_coefficients, record_capture_row
+from .streams import fill_row
 from .turbulence import N_TURB_STATE, turbulence_step_row
 
 # ---- per-vehicle state -------------------------------------------------------------------------
@@ -201,12 +202,13 @@ def turbulence_substeps(n_sub: int) -> int:
     return math.gcd(n_sub, TURBULENCE_SUBSTEPS_MAX)
 
 
-def period_normals(n_sub: int, max_sends: int) -> int:
-    """Standard normals a vehicle uses in one control period: turbulence samples (five each),
-    gyro q and r per substep, gyro p once (only the observation reads it), the slow processes,
-    and five per possible uplink send; see :func:`control_period` for the layout."""
+def period_normals(n_sub: int) -> int:
+    """Standard normals a vehicle draws at the start of a control period: turbulence samples
+    (five each), gyro q and r per substep, gyro p once (only the observation reads it), and the
+    slow processes; see :func:`control_period` for the layout. (The uplink draws its own, as it
+    sends.)"""
     n_turb = n_sub // turbulence_substeps(n_sub)
-    return n_turb * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1 + N_SLOW_NOISE + 5 * max_sends
+    return n_turb * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1 + N_SLOW_NOISE
 
 
 def _load_mj_step():
@@ -304,6 +306,7 @@ def substep_forces(
     link: np.ndarray,
     held: np.ndarray,
     scratch: np.ndarray,
+    blown: np.ndarray,
     k: int,
     n_sub: int,
     dt: float,
@@ -316,6 +319,11 @@ def substep_forces(
     force at the CG (the body origin) and the body-frame moment. ``normals``: each vehicle's
     normals of the period (layout in :func:`control_period`); ``scratch``: see
     :data:`N_SCRATCH`.
+
+    The blow-up guard: a vehicle whose free joint or applied force is not finite (or absurdly
+    large) before ``mj_step`` is flagged in ``blown`` and parked at rest until its reset, so
+    that MuJoCo, which resets the *whole* MjData on a bad value, never sees it; the other
+    vehicles of the batch fly on.
     """
     every = turbulence_substeps_compiled(n_sub)
     turb_sample = k % every == 0
@@ -329,6 +337,9 @@ def substep_forces(
         if held[b] != 0.0:
             for i in range(6):
                 qfrc[b, i] = 0.0
+            continue
+        if blown[b] != 0.0:  # parked until its reset (the blow-up guard below)
+            _park(qpos, qvel, qfrc, b)
             continue
         # rows are indexed in place, never sliced into per-vehicle views: in this loop (B x n_sub
         # times a period) each view would cost two atomic reference-count updates
@@ -421,6 +432,9 @@ def substep_forces(
         qfrc[b, 2] = r20 * fx + r21 * fy + r22 * fz
         qfrc[b, 3], qfrc[b, 4], qfrc[b, 5] = mx, my, mz
         state[b, S_TIME] = t + dt
+        if not _sane_row(qpos, qvel, qfrc, b):  # the blow-up guard
+            blown[b] = 1.0
+            _park(qpos, qvel, qfrc, b)
 
 
 @njit(cache=True, error_model="numpy")
@@ -455,53 +469,41 @@ def uplink(
     link: np.ndarray,
     pending: np.ndarray,
     lp: np.ndarray,
-    noise: np.ndarray,
+    stream: np.ndarray,
     pp: np.ndarray,
     held: np.ndarray,
+    max_sends: int,
 ) -> None:
-    """The tracking uplink of every vehicle not ``held`` up to its current time."""
+    """The tracking uplink of every vehicle not ``held`` up to its current time (its random
+    numbers from its stream, as each packet is sent)."""
     for b in range(state.shape[0]):
         if held[b] == 0.0:
-            link_update(link[b], ring[b], pending[b], state[b, S_TIME], lp[b], noise[b], pp[b, P_MARKER_SCALE])
+            link_update(
+                link[b], ring[b], pending[b], state[b, S_TIME], lp[b], stream, b, pp[b, P_MARKER_SCALE], max_sends
+            )
 
 
-@njit(cache=True, error_model="numpy")
-def park_blown(qpos: np.ndarray, qvel: np.ndarray, qfrc: np.ndarray, blown: np.ndarray, held: np.ndarray) -> None:
-    """Per-vehicle blow-up guard before each ``mj_step``: a vehicle whose free joint or applied
-    force is not finite (or absurdly large) is flagged in ``blown`` and parked at rest, so that
-    MuJoCo, which resets the *whole* MjData on a bad value, never sees it; the other vehicles of
-    the batch fly on. ``held`` vehicles are left alone."""
-    for b in range(qpos.shape[0]):
-        if held[b] != 0.0:
-            continue
-        if blown[b] == 0.0:
-            ok = True
-            for i in range(7):
-                if not (abs(qpos[b, i]) < 1e6):
-                    ok = False
-            for i in range(6):
-                if not (abs(qvel[b, i]) < 1e6 and abs(qfrc[b, i]) < 1e6):
-                    ok = False
-            if ok:
-                continue
-            blown[b] = 1.0
-        qpos[b, 0] = qpos[b, 1] = qpos[b, 2] = 0.0
-        qpos[b, 3], qpos[b, 4], qpos[b, 5], qpos[b, 6] = 1.0, 0.0, 0.0, 0.0
-        for i in range(6):
-            qvel[b, i] = 0.0
-            qfrc[b, i] = 0.0
+@njit(cache=True, error_model="numpy", inline="always")
+def _sane_row(qpos: np.ndarray, qvel: np.ndarray, qfrc: np.ndarray, b: int) -> bool:
+    """Whether vehicle ``b``'s free joint and applied force are finite and not absurdly large."""
+    ok = True
+    for i in range(7):
+        if not (abs(qpos[b, i]) < 1e6):
+            ok = False
+    for i in range(6):
+        if not (abs(qvel[b, i]) < 1e6 and abs(qfrc[b, i]) < 1e6):
+            ok = False
+    return ok
 
 
-@njit(cache=True, error_model="numpy")
-def fill_link_noise(normals: np.ndarray, uniforms: np.ndarray, offset: int, out: np.ndarray) -> None:
-    """Per-send link noise (B, sends, 8): five normals from ``normals[:, offset:]``, three
-    uniforms from ``uniforms``."""
-    for b in range(out.shape[0]):
-        for j in range(out.shape[1]):
-            for i in range(5):
-                out[b, j, i] = normals[b, offset + 5 * j + i]
-            for i in range(3):
-                out[b, j, 5 + i] = uniforms[b, 3 * j + i]
+@njit(cache=True, error_model="numpy", inline="always")
+def _park(qpos: np.ndarray, qvel: np.ndarray, qfrc: np.ndarray, b: int) -> None:
+    """Vehicle ``b`` at rest at the origin, no force applied."""
+    qpos[b, 0] = qpos[b, 1] = qpos[b, 2] = 0.0
+    qpos[b, 3], qpos[b, 4], qpos[b, 5], qpos[b, 6] = 1.0, 0.0, 0.0, 0.0
+    for i in range(6):
+        qvel[b, i] = 0.0
+        qfrc[b, i] = 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -522,25 +524,12 @@ def hold_joints(qpos: np.ndarray, qvel: np.ndarray, held: np.ndarray, scratch: n
 
 
 @njit(cache=True, error_model="numpy")
-def gather_noise(
-    normal_block: np.ndarray,
-    uniform_block: np.ndarray,
-    block_row: np.ndarray,
-    held: np.ndarray,
-    normals: np.ndarray,
-    uniforms: np.ndarray,
-) -> None:
-    """Each vehicle's random numbers of this period (row ``block_row[b]`` of its blocks) into
-    ``normals`` and ``uniforms``; the row advances. Held vehicles use none."""
+def draw_noise(stream: np.ndarray, held: np.ndarray, normals: np.ndarray) -> None:
+    """Each vehicle's normals of this period from its own stream (``stream`` (B, 4), see
+    :mod:`~delfly_gym.plant.streams`) into ``normals``. Held vehicles draw none."""
     for b in range(normals.shape[0]):
-        if held[b] != 0.0:
-            continue
-        k = block_row[b]
-        for i in range(normals.shape[1]):
-            normals[b, i] = normal_block[b, k, i]
-        for i in range(uniforms.shape[1]):
-            uniforms[b, i] = uniform_block[b, k, i]
-        block_row[b] = k + 1
+        if held[b] == 0.0:
+            fill_row(stream, b, normals)
 
 
 def _control_period_body(mj_step_fn):
@@ -559,39 +548,51 @@ def _control_period_body(mj_step_fn):
         gains,
         turb,
         normals,
-        uniforms,
         ring,
         link,
         pending,
         lp,
-        link_noise,
         blown,
         summary,
         held,
         scratch,
-        normal_block,
-        uniform_block,
-        block_row,
+        stream,
         warnings,
         n_sub,
         dt,
         control_dt,
+        max_sends,
     ):
-        gather_noise(normal_block, uniform_block, block_row, held, normals, uniforms)
+        draw_noise(stream, held, normals)
         n_used = (n_sub // turbulence_substeps_compiled(n_sub)) * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1
         slow_processes(state, pp, normals[:, n_used : n_used + N_SLOW_NOISE], control_dt, held, scratch)
         hold_joints(qpos, qvel, held, scratch, False)
         bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
         for k in range(n_sub):
             substep_forces(
-                qpos, qvel, qfrc, state, cmd, pp, ap, gains, turb, normals, ring, link, held, scratch, k, n_sub, dt
+                qpos,
+                qvel,
+                qfrc,
+                state,
+                cmd,
+                pp,
+                ap,
+                gains,
+                turb,
+                normals,
+                ring,
+                link,
+                held,
+                scratch,
+                blown,
+                k,
+                n_sub,
+                dt,
             )
-            park_blown(qpos, qvel, qfrc, blown, held)
             mj_step_fn(model_addr, data_addr)
         hold_joints(qpos, qvel, held, scratch, True)
         battery_period(state, pp, held, scratch, n_sub, control_dt)
-        fill_link_noise(normals, uniforms, n_used + N_SLOW_NOISE, link_noise)
-        uplink(state, ring, link, pending, lp, link_noise, pp, held)
+        uplink(state, ring, link, pending, lp, stream, pp, held, max_sends)
         summarize(qpos, qvel, state, summary)
         whole_batch_bad = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC] != bad_before
         for b in range(state.shape[0]):
@@ -625,6 +626,7 @@ def control_period(
     n_sub: int,
     dt: float,
     control_dt: float,
+    max_sends: int,
     compiled: bool = True,
     addresses: tuple | None = None,
 ) -> bool:
@@ -633,16 +635,15 @@ def control_period(
     (B, 13).
 
     ``arrays`` = (qpos, qvel, qfrc views; state, cmd, plant, aero, gains, turbulence
-    coefficients; normals, uniforms; ring, link, pending, link parameters, link-noise scratch;
-    blown flags; summary; held flags; scratch; normal and uniform blocks, block rows).
-    ``normals`` (B, n) receives each vehicle's standard normals of the period, row
-    ``block_row[b]`` of its block (B, P, n), and ``uniforms`` (B, 3 x sends) its uniforms
-    likewise; the rows advance. A period's normals (:func:`period_normals`): five per
-    turbulence sample (one every :func:`turbulence_substeps`), gyro q and r per substep, gyro p,
-    then ``N_SLOW_NOISE``, then five per possible uplink send; so every vehicle's randomness can
-    come from its own generator. ``blown`` (B,) flags vehicles parked after a blow-up. ``held``
+    coefficients; normals; ring, link, pending, link parameters; blown flags; summary; held
+    flags; scratch; random streams). ``normals`` (B, n) receives each vehicle's standard
+    normals of the period, drawn from its own stream (``stream`` (B, 4) uint64, see
+    :mod:`~delfly_gym.plant.streams`): five per turbulence sample (one every
+    :func:`turbulence_substeps`), gyro q and r per substep, gyro p, then ``N_SLOW_NOISE``
+    (:func:`period_normals`); the uplink draws its own from the stream as it sends (at most
+    ``max_sends`` a period). ``blown`` (B,) flags vehicles parked after a blow-up. ``held``
     (B,) flags vehicles that are put back exactly as they were (no component runs for them and
-    they use no random numbers; their joints are restored after the substeps). ``scratch``
+    they draw no random numbers; their joints are restored after the substeps). ``scratch``
     (B, N_SCRATCH) is working memory.
 
     With ``compiled`` (and MuJoCo's library loadable) the whole period, ``mj_step`` included,
@@ -653,13 +654,13 @@ def control_period(
     """
     if compiled and HAVE_COMPILED_STEP:
         m_addr, d_addr, warnings = addresses or (model._address, data._address, data.warning.number)
-        return bool(_control_period_compiled(m_addr, d_addr, *arrays, warnings, n_sub, dt, control_dt))
+        return bool(_control_period_compiled(m_addr, d_addr, *arrays, warnings, n_sub, dt, control_dt, max_sends))
 
     def step_fn(_model_addr: object, _data_addr: object) -> None:
         mujoco.mj_step(model, data)
 
     body = _control_period_body(step_fn)
-    return bool(body(None, None, *arrays, data.warning.number, n_sub, dt, control_dt))
+    return bool(body(None, None, *arrays, data.warning.number, n_sub, dt, control_dt, max_sends))
 
 
 # ---- true state of every vehicle, in one call ----------------------------------------------------

@@ -171,12 +171,12 @@ def half_angle_of_direction(x: float, y: float) -> tuple[float, float]:
     if not r > 1e-300:  # no direction (or not finite): the angle atan2 gives
         a = 0.5 * math.atan2(y, x)
         return math.cos(a), math.sin(a)
-    c, s = x / r, y / r
-    if c >= 0.0:  # half angle within +-45 deg: the cosine is well conditioned
+    c = x / r
+    if c >= 0.0:  # half angle within +-90 deg: the cosine is well conditioned
         ch = math.sqrt(0.5 * (1.0 + c))
-        return ch, s / (2.0 * ch)
+        return ch, y / (2.0 * ch * r)  # sin(a) / (2 cos(a / 2))
     sh = math.copysign(math.sqrt(0.5 * (1.0 - c)), y)
-    return s / (2.0 * sh), sh
+    return y / (2.0 * sh * r), sh
 
 
 @njit(cache=True, error_model="numpy")

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .streams import next_normal, next_uniform
+
 
 @dataclass(frozen=True)
 class AhrsParams:
@@ -198,37 +200,43 @@ def link_update(
     pending: np.ndarray,
     t_now: float,
     p: np.ndarray,
-    noise: np.ndarray,
+    stream: np.ndarray,
+    b: int,
     noise_scale: float,
+    max_sends: int,
 ) -> None:
-    """Send every packet due by ``t_now`` and deliver every packet that has arrived.
+    """Send every packet due by ``t_now`` (at most ``max_sends``; later ones wait for the next
+    call) and deliver every packet that has arrived.
 
-    ``noise`` holds :data:`NOISE_PER_SEND` random numbers per possible send (standard normals,
-    then three uniforms in [0, 1)); ``pending`` is a (PENDING_SIZE, 5) array of packets in flight
-    (arrival time, capture time, x, y, z), empty slots with arrival = inf.
+    Each send draws :data:`NOISE_PER_SEND` random numbers from row ``b`` of ``stream`` (see
+    :mod:`~delfly_gym.plant.streams`): five standard normals (marker noise x3, delay, jitter),
+    then three uniforms in [0, 1) (loss, outage, outage duration). ``pending`` is a
+    (PENDING_SIZE, 5) array of packets in flight (arrival time, capture time, x, y, z), empty
+    slots with arrival = inf.
     """
     period = 1.0 / p[L_UPLINK_RATE]
     k = 0
-    max_sends = noise.shape[0]
     while link[K_NEXT_SEND] <= t_now and k < max_sends:
         t_send = link[K_NEXT_SEND]
-        nz = noise[k]
+        n_x, n_y, n_z = next_normal(stream, b), next_normal(stream, b), next_normal(stream, b)
+        n_delay, n_jitter = next_normal(stream, b), next_normal(stream, b)
+        u_loss, u_outage, u_duration = next_uniform(stream, b), next_uniform(stream, b), next_uniform(stream, b)
         k += 1
-        jitter = p[L_SEND_JITTER] * nz[4]
+        jitter = p[L_SEND_JITTER] * n_jitter
         jitter = min(max(jitter, -0.3 * period), 0.3 * period)
         link[K_NEXT_SEND] = t_send + period + jitter
         link[K_SENT] += 1
         if t_send < link[K_OUTAGE_UNTIL]:
             continue
-        if nz[6] < p[L_OUTAGE_RATE] * period:
-            link[K_OUTAGE_UNTIL] = t_send - p[L_OUTAGE_MEAN] * math.log(1.0 - nz[7])
+        if u_outage < p[L_OUTAGE_RATE] * period:
+            link[K_OUTAGE_UNTIL] = t_send - p[L_OUTAGE_MEAN] * math.log(1.0 - u_duration)
             continue
-        if nz[5] < p[L_LOSS]:
+        if u_loss < p[L_LOSS]:
             continue
         i = _newest_capture_before(ring, link, t_send - p[L_CAMERA_LATENCY])
         if i < 0:
             continue
-        delay = p[L_DELAY_MIN] + p[L_DELAY_MEDIAN] * math.exp(p[L_DELAY_LOGSIG] * nz[3])
+        delay = p[L_DELAY_MIN] + p[L_DELAY_MEDIAN] * math.exp(p[L_DELAY_LOGSIG] * n_delay)
         sigma = p[L_MARKER_NOISE] * noise_scale
         # a free slot (or the oldest packet, which would be superseded anyway)
         slot = 0
@@ -240,9 +248,9 @@ def link_update(
                 slot = j
         pending[slot, 0] = t_send + delay
         pending[slot, 1] = ring[i, 0]
-        pending[slot, 2] = ring[i, 1] + sigma * nz[0]
-        pending[slot, 3] = ring[i, 2] + sigma * nz[1]
-        pending[slot, 4] = ring[i, 3] + sigma * nz[2]
+        pending[slot, 2] = ring[i, 1] + sigma * n_x
+        pending[slot, 3] = ring[i, 2] + sigma * n_y
+        pending[slot, 4] = ring[i, 3] + sigma * n_z
     # deliver in order of arrival
     while True:
         best = -1

@@ -71,12 +71,12 @@ from .sensors import (
     K_X,
     N_LINK_PARAMS,
     N_LINK_STATE,
-    NOISE_PER_SEND,
     PENDING_SIZE,
     RING_SIZE,
     AhrsParams,
     LinkParams,
 )
+from .streams import N_STREAM_STATE, next_normal, next_uniform, seed_row, stream_seed
 from .trim import Trim, solve_trim
 from .turbulence import (
     N_TURB_COEF,
@@ -89,24 +89,6 @@ from .turbulence import (
 _P_DRIVE_GAIN = P["drive_gain_hz_per_pct_v"]
 _P_ELEV_TRIM = P["elevator_trim_rad"]
 _NO_ROWS = np.zeros(0, dtype=np.int64)
-NOISE_BLOCK_PERIODS = 16
-"""Control periods of random numbers a vehicle draws from its generator at a time (two
-generator calls per block instead of two per period; a reset discards the rest of a block)."""
-
-
-@njit(cache=True, error_model="numpy")
-def _due_blocks(block_row: np.ndarray, held: np.ndarray, out: np.ndarray) -> int:
-    """The vehicles (not held) whose block of random numbers is used up, into ``out``; returns
-    how many."""
-    k = 0
-    for b in range(block_row.shape[0]):
-        if block_row[b] == NOISE_BLOCK_PERIODS and held[b] == 0.0:
-            out[k] = b
-            k += 1
-    return k
-
-
-_NO_SKIP: frozenset[int] = frozenset()
 _P_DRIFT_STD = P["drift_std"]
 _P_AHRS_ATT_STD = P["ahrs_attitude_std_rad"]
 _P_AHRS_HDG_STD = P["ahrs_heading_std_rad"]
@@ -297,23 +279,29 @@ def _write_resets(
     pending_all,
     plant,
     blown,
-    block_row,
+    stream,
     chol,
-    u,
-    z,
+    seeds,
     trims,
     base,
     servo_limit,
     init,
 ):
-    """:func:`_write_reset` for each vehicle ``rows[j]`` with row ``j`` of ``u``, ``z``, its trim
-    numbers ``trims[j]`` (N_TRIM_NUMBERS) over the shared reset scalars ``base`` (N_RESET);
-    ``init[j]`` receives the N_INIT columns. Clears the blow-up flag and the noise block."""
+    """:func:`_write_reset` for each vehicle ``rows[j]``: its stream seeded with ``seeds[j]``
+    (4 words), the reset's uniforms and normals drawn from it, its trim numbers ``trims[j]``
+    (N_TRIM_NUMBERS) over the shared reset scalars ``base`` (N_RESET); ``init[j]`` receives
+    the N_INIT columns. Clears the blow-up flag."""
     v = base.copy()
+    u = np.empty(N_RESET_UNIFORMS)
+    z = np.empty(N_RESET_NORMALS)
     for j in range(rows.shape[0]):
         b = rows[j]
         blown[b] = 0.0
-        block_row[b] = NOISE_BLOCK_PERIODS  # the next period draws a fresh block
+        seed_row(stream, b, seeds[j])
+        for i in range(N_RESET_UNIFORMS):
+            u[i] = next_uniform(stream, b)
+        for i in range(N_RESET_NORMALS):
+            z[i] = next_normal(stream, b)
         v[R_FLAP_HZ], v[R_ELEV], v[R_VOLT], v[R_PITCH], v[R_THROTTLE] = (
             trims[j, 0],
             trims[j, 1],
@@ -334,8 +322,8 @@ def _write_resets(
             pending_all,
             plant,
             chol,
-            u[j],
-            z[j],
+            u,
+            z,
             v,
             init[j],
         )
@@ -423,7 +411,9 @@ class VehicleInit:
 class TunnelSimulator:
     """A batch of ``num_vehicles`` DelFlies in one MuJoCo model, each in its own tunnel.
 
-    All randomness comes from the generator passed to :meth:`reset_vehicle` and :meth:`step`.
+    All randomness comes from the generators passed to :meth:`reset_vehicle` /
+    :meth:`reset_vehicles`: each seeds its vehicle's stream (:mod:`~delfly_gym.plant.streams`),
+    from which the kernel draws every random number of the episode.
     """
 
     def __init__(self, config: PlantConfig, num_vehicles: int = 1) -> None:
@@ -475,22 +465,16 @@ class TunnelSimulator:
         self.pending = np.full((b, PENDING_SIZE, 5), np.inf)
         self.max_sends = int(math.ceil(lp.uplink_rate_hz / config.control_rate_hz * 1.3)) + 2
         # each vehicle's random numbers for one control period (see dynamics.control_period),
-        # taken from blocks of NOISE_BLOCK_PERIODS periods drawn at once; _block_row[b] is the
-        # next unused period of vehicle b's block (NOISE_BLOCK_PERIODS: none left)
-        n_normals = period_normals(config.physics_substeps, self.max_sends)
+        # drawn in the kernel from the vehicle's own stream, seeded from its generator at reset
+        n_normals = period_normals(config.physics_substeps)
         self._normals = np.empty((b, n_normals))
-        self._uniforms = np.empty((b, self.max_sends * 3))
-        self._normal_block = np.zeros((b, NOISE_BLOCK_PERIODS, n_normals))
-        self._uniform_block = np.zeros((b, NOISE_BLOCK_PERIODS, self.max_sends * 3))
-        self._block_row = np.full(b, NOISE_BLOCK_PERIODS, dtype=np.int64)
-        self._due = np.zeros(b, dtype=np.int64)
-        self._link_noise = np.empty((b, self.max_sends, NOISE_PER_SEND))
+        self.stream = np.zeros((b, N_STREAM_STATE), dtype=np.uint64)
         self.mass_kg = np.full(b, config.airframe.mass_kg)
         self._trim_by_voltage: dict[float, Trim] = {}
         self._voltage_cache: dict[float, float] = {}
         self._summary = np.zeros((b, N_SUMMARY))
         # 1.0 for a vehicle parked after a numerical blow-up (until its reset); see
-        # dynamics.park_blown. The true-state summary is cached until the state changes.
+        # dynamics.substep_forces. The true-state summary is cached until the state changes.
         self._blown = np.zeros(b)
         # 1.0 for a vehicle put back as it was after the next period (see step's hold)
         self._held = np.zeros(b)
@@ -515,7 +499,6 @@ class TunnelSimulator:
         self._compiled_args = (
             (self.model._address, self.data._address, self.data.warning.number) if HAVE_COMPILED_STEP else None
         )
-        self._noise_blocks = [(self._normal_block[b], self._uniform_block[b]) for b in range(self.num_vehicles)]
         self._period_arrays = (
             *self._views,
             self.state,
@@ -525,26 +508,21 @@ class TunnelSimulator:
             self.gains,
             self.turb,
             self._normals,
-            self._uniforms,
             self.ring,
             self.link,
             self.pending,
             self.link_p,
-            self._link_noise,
             self._blown,
             self._summary,
             self._held,
             self._scratch,
-            self._normal_block,
-            self._uniform_block,
-            self._block_row,
+            self.stream,
         )
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         del state["_views"]
         del state["_compiled_args"]
-        del state["_noise_blocks"]
         del state["_period_arrays"]
         return state
 
@@ -708,8 +686,7 @@ class TunnelSimulator:
         base[R_PITCH_STD] = pitch_std_rad
         base[R_YAW_STD] = yaw_std_rad
         base[R_EXACT] = 1.0 if exact_trim else 0.0
-        u = np.empty((n, N_RESET_UNIFORMS))
-        z = np.empty((n, N_RESET_NORMALS))
+        seeds = np.empty((n, N_STREAM_STATE), dtype=np.uint64)
         trims: list[tuple[float, ...]] = []
         randomised = c.domain_randomization > 0.0
         self._summary_fresh = False
@@ -724,10 +701,10 @@ class TunnelSimulator:
             else:  # the vehicle keeps the nominal airframe of construction
                 trim = self._trim_cache(volt)
             self.trims[b] = trim
-            # the reset's random numbers in two calls: uniforms, then normals (drawn also with
-            # exact_trim, which ignores the offsets, so that the streams do not depend on it)
-            rng.random(out=u[j])
-            rng.standard_normal(out=z[j])
+            # the seed of the vehicle's stream for the episode, from which the kernel draws the
+            # reset's numbers too (also with exact_trim, which ignores the offsets, so that the
+            # streams do not depend on it)
+            seeds[j] = stream_seed(rng)
             trims.append((trim.flap_hz, trim.elevator_rad, volt, trim.pitch_rad, trim.throttle_pct))
         qpos, qvel, xfrc = self._views
         init = np.empty((n, N_INIT))
@@ -743,10 +720,9 @@ class TunnelSimulator:
             self.pending,
             self.plant,
             self._blown,
-            self._block_row,
+            self.stream,
             self._dryden.stationary_chol_2nd,
-            u,
-            z,
+            seeds,
             np.array(trims),
             base,
             c.servo.limit_rad,
@@ -761,40 +737,21 @@ class TunnelSimulator:
         return self._trim_by_voltage[key]
 
     # -- stepping ---------------------------------------------------------------------------------
-    def step(
-        self,
-        rng: np.random.Generator | Sequence[np.random.Generator],
-        compiled: bool = True,
-        hold: np.ndarray | None = None,
-    ) -> bool:
+    def step(self, compiled: bool = True, hold: np.ndarray | None = None) -> bool:
         """Advance every vehicle by one control period with the commands in :attr:`cmd`.
 
-        ``rng``: one generator for the whole batch (vehicle after vehicle), or one per vehicle,
-        so that vehicle ``b`` of a batch flies exactly like a single vehicle with generator
-        ``rng[b]``. ``hold`` (bool per vehicle): vehicles that draw no random numbers and are
-        put back exactly as they were (a vector env's sub-envs that were just reset). Returns
-        whether MuJoCo flagged bad values for the whole batch.
+        Every random number comes from the vehicles' streams, seeded from the generators given
+        to :meth:`reset_vehicle` / :meth:`reset_vehicles`, so vehicle ``b`` of a batch flies
+        exactly like a single vehicle reset with the same generator. ``hold`` (bool per
+        vehicle): vehicles that draw no random numbers and are put back exactly as they were (a
+        vector env's sub-envs that were just reset). Returns whether MuJoCo flagged bad values
+        for the whole batch.
         """
         c = self.config
-        single = isinstance(rng, np.random.Generator)
-        if not single and len(rng) != self.num_vehicles:
-            raise ValueError(f"rng must be one generator or {self.num_vehicles}, got {len(rng)}")
         held = np.flatnonzero(hold) if hold is not None else _NO_ROWS
         if len(held):
             self._held[held] = 1.0  # the kernel runs nothing for them and puts their joints back
         try:
-            # vehicles whose block of random numbers is used up draw the next one (held vehicles
-            # draw nothing); the kernel takes each vehicle's period from its block
-            if self.num_vehicles == 1:
-                due = [0] if self._block_row[0] == NOISE_BLOCK_PERIODS and self._held[0] == 0.0 else []
-            else:
-                due = self._due[: _due_blocks(self._block_row, self._held, self._due)].tolist()
-            for b in due:
-                r = rng if single else rng[b]
-                n_block, u_block = self._noise_blocks[b]
-                r.standard_normal(out=n_block)
-                r.random(out=u_block)
-                self._block_row[b] = 0
             bad = control_period(
                 self.model,
                 self.data,
@@ -802,6 +759,7 @@ class TunnelSimulator:
                 c.physics_substeps,
                 c.physics_dt_s,
                 c.control_dt_s,
+                self.max_sends,
                 compiled,
                 self._compiled_args,
             )
