@@ -272,22 +272,25 @@ def slow_processes(
 
 
 @intrinsic
-def _address_as_pointer(typingctx, addr):
-    """An integer address as a float64 pointer (for :func:`_borrowed`)."""
-    sig = types.CPointer(types.float64)(types.uintp)
+def _address_as_pointer(typingctx, addr, like):
+    """An integer address as a pointer to the dtype of the array ``like`` (for
+    :func:`borrowed`)."""
+    ptr = types.CPointer(like.dtype)
+    sig = ptr(types.uintp, like)
 
     def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(types.CPointer(types.float64)))
+        return builder.inttoptr(args[0], context.get_value_type(ptr))
 
     return sig, codegen
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _borrowed(a: np.ndarray) -> np.ndarray:
-    """A view of the C-contiguous float64 array ``a`` without a reference count: passing it to
-    a function costs no atomic increment and decrement, as passing ``a`` does. Valid only while
-    ``a`` is alive (within the call that made it)."""
-    return carray(_address_as_pointer(a.ctypes.data), a.shape)
+def borrowed(a: np.ndarray) -> np.ndarray:
+    """A view of the C-contiguous array ``a`` without a reference count: passing it to a
+    function, or taking a row of it, costs no atomic increment and decrement, as doing so with
+    ``a`` does (numba counts references atomically). Valid only while ``a`` is alive: within
+    the call that made it."""
+    return carray(_address_as_pointer(a.ctypes.data, a), a.shape)
 
 
 @njit(cache=True, error_model="numpy")
@@ -332,7 +335,7 @@ def substep_forces(
     last = k == n_sub - 1
     two_pi = 2.0 * math.pi
     # the arrays handed to the firmware and aerodynamics functions once per vehicle
-    state_v, gains_v, ap_v = _borrowed(state), _borrowed(gains), _borrowed(ap)
+    state_v, gains_v, ap_v = borrowed(state), borrowed(gains), borrowed(ap)
     for b in range(state.shape[0]):
         if held[b] != 0.0:
             for i in range(6):
@@ -563,6 +566,17 @@ def _control_period_body(mj_step_fn):
         control_dt,
         max_sends,
     ):
+        # every array borrowed once: the calls and row views below count no references
+        qpos, qvel, qfrc, state, cmd = borrowed(qpos), borrowed(qvel), borrowed(qfrc), borrowed(state), borrowed(cmd)
+        pp, ap, gains, turb, normals = borrowed(pp), borrowed(ap), borrowed(gains), borrowed(turb), borrowed(normals)
+        ring, link, pending, lp = borrowed(ring), borrowed(link), borrowed(pending), borrowed(lp)
+        blown, summary, held, scratch, stream = (
+            borrowed(blown),
+            borrowed(summary),
+            borrowed(held),
+            borrowed(scratch),
+            borrowed(stream),
+        )
         draw_noise(stream, held, normals)
         n_used = (n_sub // turbulence_substeps_compiled(n_sub)) * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1
         slow_processes(state, pp, normals[:, n_used : n_used + N_SLOW_NOISE], control_dt, held, scratch)

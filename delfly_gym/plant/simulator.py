@@ -472,6 +472,8 @@ class TunnelSimulator:
         self.mass_kg = np.full(b, config.airframe.mass_kg)
         self._trim_by_voltage: dict[float, Trim] = {}
         self._voltage_cache: dict[float, float] = {}
+        self._nominal_resets: dict[float, tuple[Trim, tuple[float, ...]]] = {}
+        self._reset_args: tuple | None = None
         self._summary = np.zeros((b, N_SUMMARY))
         # 1.0 for a vehicle parked after a numerical blow-up (until its reset); see
         # dynamics.substep_forces. The true-state summary is cached until the state changes.
@@ -681,31 +683,35 @@ class TunnelSimulator:
         c = self.config
         n = len(rows)
         base = self._reset_scalars
-        base[R_OFFSET] = position_offset_m
-        base[R_VEL_STD] = velocity_std_mps
-        base[R_PITCH_STD] = pitch_std_rad
-        base[R_YAW_STD] = yaw_std_rad
-        base[R_EXACT] = 1.0 if exact_trim else 0.0
+        args = (position_offset_m, velocity_std_mps, pitch_std_rad, yaw_std_rad, exact_trim)
+        if args != self._reset_args:
+            self._reset_args = args
+            base[R_OFFSET] = position_offset_m
+            base[R_VEL_STD] = velocity_std_mps
+            base[R_PITCH_STD] = pitch_std_rad
+            base[R_YAW_STD] = yaw_std_rad
+            base[R_EXACT] = 1.0 if exact_trim else 0.0
         seeds = np.empty((n, N_STREAM_STATE), dtype=np.uint64)
         trims: list[tuple[float, ...]] = []
         randomised = c.domain_randomization > 0.0
         self._summary_fresh = False
         for j, b in enumerate(rows.tolist()):
             rng = rngs[j]
-            volt = self.initial_voltage(self.trims[b].flap_hz)
             if randomised:
+                volt = self.initial_voltage(self.trims[b].flap_hz)
                 self._randomise(b, rng)
                 self._apply_inertia()
                 drive = dataclasses.replace(c.drive, gain_hz_per_pct_v=self.plant[b, P["drive_gain_hz_per_pct_v"]])
                 trim = solve_trim(c.wind_speed_mps, self.aero[b], self.mass_kg[b], volt, drive)
+                numbers = (trim.flap_hz, trim.elevator_rad, volt, trim.pitch_rad, trim.throttle_pct)
             else:  # the vehicle keeps the nominal airframe of construction
-                trim = self._trim_cache(volt)
+                trim, numbers = self._nominal_reset(self.trims[b].flap_hz)
             self.trims[b] = trim
             # the seed of the vehicle's stream for the episode, from which the kernel draws the
             # reset's numbers too (also with exact_trim, which ignores the offsets, so that the
             # streams do not depend on it)
             seeds[j] = stream_seed(rng)
-            trims.append((trim.flap_hz, trim.elevator_rad, volt, trim.pitch_rad, trim.throttle_pct))
+            trims.append(numbers)
         qpos, qvel, xfrc = self._views
         init = np.empty((n, N_INIT))
         _write_resets(
@@ -729,6 +735,17 @@ class TunnelSimulator:
             init,
         )
         return init
+
+    def _nominal_reset(self, previous_flap_hz: float) -> tuple[Trim, tuple[float, ...]]:
+        """The nominal airframe's trim at the voltage a reset after a trim at
+        ``previous_flap_hz`` starts from, and its numbers for the reset kernel (cached)."""
+        cached = self._nominal_resets.get(previous_flap_hz)
+        if cached is None:
+            volt = self.initial_voltage(previous_flap_hz)
+            trim = self._trim_cache(volt)
+            cached = (trim, (trim.flap_hz, trim.elevator_rad, volt, trim.pitch_rad, trim.throttle_pct))
+            self._nominal_resets[previous_flap_hz] = cached
+        return cached
 
     def _trim_cache(self, voltage_v: float) -> Trim:
         key = round(voltage_v, 9)
