@@ -153,7 +153,9 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
     Invalid values raise ``ValueError`` naming the argument and its valid range.
 
     ## Version history
-    * v0: initial release.
+    * v0: initial release. Before 1.0 the trajectory a seed gives may change between 0.x
+      releases (random streams, sampling rates); the calibrated statistics are re-checked each
+      time (README "Calibration").
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
