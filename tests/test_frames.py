@@ -70,3 +70,35 @@ def test_simulator_reset_sets_the_requested_attitude_in_mujoco():
     rm = quat_to_matrix(*q)
     np.testing.assert_allclose(np.diag([1.0, -1.0, -1.0]) @ rm, euler_to_matrix(*init.attitude_rad), atol=1e-12)
     np.testing.assert_allclose(euler_of_mujoco_matrix(rm), init.attitude_rad, atol=1e-12)
+
+
+def test_half_angles_from_the_rotation_matrix_equal_those_of_the_euler_angles():
+    """The AHRS's inverse-trigonometry-free half angles are the cosines and sines of half the
+    3-2-1 angles, over random attitudes (large roll and yaw included)."""
+    from delfly_gym.plant.rotations import half_angles_of_mujoco_matrix
+
+    rng = np.random.default_rng(4)
+    for _ in range(2000):
+        q = rng.standard_normal(4)
+        q /= np.linalg.norm(q)
+        rm = quat_to_matrix(*q)
+        roll, pitch, yaw = euler_of_mujoco_matrix(rm)
+        expected = [f(0.5 * a) for a in (roll, pitch, yaw) for f in (math.cos, math.sin)]
+        np.testing.assert_allclose(half_angles_of_mujoco_matrix(rm), expected, atol=1e-14)
+
+
+def test_the_reference_half_angles_advanced_by_series_stay_exact():
+    """The attitude loop advances the references' half-angle cosine and sine by a series
+    rotation (re-synchronised each control period in the kernel); over a second of 480 Hz
+    ticks without re-synchronising they stay within rounding of the trigonometry of the angle."""
+    from delfly_gym.plant.attitude import _half_angle_after
+
+    rng = np.random.default_rng(5)
+    angle = 0.3
+    c, s = math.cos(0.5 * angle), math.sin(0.5 * angle)
+    for _ in range(480):
+        step = rng.uniform(-0.014, 0.014)  # up to the reference's 400 deg/s rate limit
+        angle += step
+        c, s = _half_angle_after(c, s, 0.5 * step, angle, False)
+    assert c == pytest.approx(math.cos(0.5 * angle), abs=1e-13)
+    assert s == pytest.approx(math.sin(0.5 * angle), abs=1e-13)

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 from ..metrics import PIV_THRESHOLD_M, PIV_WINDOW_S
 from ..plant.dynamics import Q_ROLL, Q_VX, Q_X, S_FLAP_HZ, S_TIME, S_VOLT, P
-from ..plant.simulator import INIT_DRIVE_GAIN, INIT_FLAP_HZ, INIT_PITCH, INIT_VOLT, PlantConfig, TunnelSimulator
+from ..plant.simulator import PlantConfig, TunnelSimulator
 from .kernels import (
     F_BATTERY_EMPTY,
     F_CRASHED,
@@ -278,21 +278,6 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         arithmetic of :meth:`command_to_action`, without its argument checks: it runs at every
         reset)."""
         return self.trim_actions_of(sim, np.array([b], dtype=np.int64))[0]
-
-    def trim_actions_from_init(self, init: np.ndarray) -> np.ndarray:
-        """The trim actions of the vehicles :meth:`TunnelSimulator.reset_vehicles` just reset,
-        from the array it returned (the same numbers as :meth:`trim_actions_of`)."""
-        out = np.empty((len(init), 3), dtype=np.float32)
-        trim_actions(
-            init[:, INIT_PITCH],
-            init[:, INIT_FLAP_HZ],
-            init[:, INIT_VOLT],
-            init[:, INIT_DRIVE_GAIN],
-            self.config.drive.offset_hz,
-            self.action_mode == "attitude",
-            out,
-        )
-        return out
 
     def trim_actions_of(self, sim: TunnelSimulator, rows: np.ndarray) -> np.ndarray:
         """:meth:`trim_action_of` for vehicles ``rows`` (int64) at once, (len(rows), 3) float32."""

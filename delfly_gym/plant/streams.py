@@ -3,7 +3,7 @@
 Each vehicle of a batch carries its own generator state, so that the plant kernel draws the
 random numbers of every vehicle where it needs them, in one compiled call for the whole batch,
 and vehicle ``b`` of a batch draws exactly what a lone vehicle seeded alike draws. The state is
-seeded from the episode's ``np_random`` at every reset (:func:`seed_stream`), so that one
+seeded from the episode's ``np_random`` at every reset (:func:`stream_seed`, :func:`seed_row`), so that one
 generator still feeds every random part of an episode.
 
 * Uniform 64-bit words: xoshiro256** (Blackman & Vigna, "Scrambled linear pseudorandom number
