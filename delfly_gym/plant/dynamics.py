@@ -197,18 +197,26 @@ rate, and its random numbers were most of a period's."""
 N_SCRATCH = 20
 
 
+@njit(cache=True, error_model="numpy")
 def turbulence_substeps(n_sub: int) -> int:
     """Physics substeps per turbulence sample: the largest divisor of ``n_sub`` up to 4."""
     return math.gcd(n_sub, TURBULENCE_SUBSTEPS_MAX)
 
 
+@njit(cache=True, error_model="numpy")
+def fast_normals(n_sub: int) -> int:
+    """The normals of a period that the substeps use (turbulence samples, five each; gyro q
+    and r per substep; gyro p once, only the observation reads it): the first of the period's
+    normals, the slow processes' follow."""
+    return (n_sub // turbulence_substeps(n_sub)) * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1
+
+
+@njit(cache=True, error_model="numpy")
 def period_normals(n_sub: int) -> int:
-    """Standard normals a vehicle draws at the start of a control period: turbulence samples
-    (five each), gyro q and r per substep, gyro p once (only the observation reads it), and the
-    slow processes; see :func:`control_period` for the layout. (The uplink draws its own, as it
-    sends.)"""
-    n_turb = n_sub // turbulence_substeps(n_sub)
-    return n_turb * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1 + N_SLOW_NOISE
+    """Standard normals a vehicle draws at the start of a control period: those of the
+    substeps (:func:`fast_normals`), then the slow processes'; see :func:`control_period` for
+    the layout. (The uplink draws its own, as it sends.)"""
+    return fast_normals(n_sub) + N_SLOW_NOISE
 
 
 def _load_mj_step():
@@ -323,19 +331,20 @@ def substep_forces(
     normals of the period (layout in :func:`control_period`); ``scratch``: see
     :data:`N_SCRATCH`.
 
+    The control period hands it borrowed arrays (:func:`borrowed`), so that its calls of the
+    firmware and aerodynamics functions count no references.
+
     The blow-up guard: a vehicle whose free joint or applied force is not finite (or absurdly
     large) before ``mj_step`` is flagged in ``blown`` and parked at rest until its reset, so
     that MuJoCo, which resets the *whole* MjData on a bad value, never sees it; the other
     vehicles of the batch fly on.
     """
-    every = turbulence_substeps_compiled(n_sub)
+    every = turbulence_substeps(n_sub)
     turb_sample = k % every == 0
     i_turb = (k // every) * N_TURB_STATE
     i_gyro = (n_sub // every) * N_TURB_STATE + N_GYRO_NOISE * k
     last = k == n_sub - 1
     two_pi = 2.0 * math.pi
-    # the arrays handed to the firmware and aerodynamics functions once per vehicle
-    state_v, gains_v, ap_v = borrowed(state), borrowed(gains), borrowed(ap)
     for b in range(state.shape[0]):
         if held[b] != 0.0:
             for i in range(6):
@@ -390,7 +399,7 @@ def substep_forces(
 
         if cmd[b, C_MODE] == 0.0:
             elev_cmd, rud_cmd = attitude_step_row(
-                state_v,
+                state,
                 b,
                 S_ATT,
                 cmd[b, C_PITCH],
@@ -404,7 +413,7 @@ def substep_forces(
                 gyro_q,
                 gyro_r,
                 dt,
-                gains_v,
+                gains,
                 k == 0,
             )
         else:
@@ -429,7 +438,7 @@ def substep_forces(
         state[b, S_FLAP_PHASE] = phase
         scratch[b, X_F3_SUM] += f * f * f
 
-        fx, fy, fz, mx, my, mz = aero_wrench_row(u, v, w, pr, qr, rr, f, phase, elev, rudder, pp[b, P_ROCKING], ap_v, b)
+        fx, fy, fz, mx, my, mz = aero_wrench_row(u, v, w, pr, qr, rr, f, phase, elev, rudder, pp[b, P_ROCKING], ap, b)
         qfrc[b, 0] = r00 * fx + r01 * fy + r02 * fz
         qfrc[b, 1] = r10 * fx + r11 * fy + r12 * fz
         qfrc[b, 2] = r20 * fx + r21 * fy + r22 * fz
@@ -438,15 +447,6 @@ def substep_forces(
         if not _sane_row(qpos, qvel, qfrc, b):  # the blow-up guard
             blown[b] = 1.0
             _park(qpos, qvel, qfrc, b)
-
-
-@njit(cache=True, error_model="numpy")
-def turbulence_substeps_compiled(n_sub: int) -> int:
-    """:func:`turbulence_substeps` in compiled code."""
-    a, b = n_sub, TURBULENCE_SUBSTEPS_MAX
-    while b:
-        a, b = b, a % b
-    return a
 
 
 @njit(cache=True, error_model="numpy")
@@ -578,8 +578,8 @@ def _control_period_body(mj_step_fn):
             borrowed(stream),
         )
         draw_noise(stream, held, normals)
-        n_used = (n_sub // turbulence_substeps_compiled(n_sub)) * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1
-        slow_processes(state, pp, normals[:, n_used : n_used + N_SLOW_NOISE], control_dt, held, scratch)
+        n_fast = fast_normals(n_sub)
+        slow_processes(state, pp, normals[:, n_fast : n_fast + N_SLOW_NOISE], control_dt, held, scratch)
         hold_joints(qpos, qvel, held, scratch, False)
         bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
         for k in range(n_sub):

@@ -122,16 +122,31 @@ def _ziggurat_slow(state: np.ndarray, b: int, i: int, x: float) -> tuple[bool, f
     return (_F[i - 1] - _F[i]) * next_uniform(state, b) + _F[i] < math.exp(-0.5 * x * x), x
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _normal(
+    state: np.ndarray, b: int, s0: uint64, s1: uint64, s2: uint64, s3: uint64
+) -> tuple[float, uint64, uint64, uint64, uint64]:
+    """A standard normal from row ``b``'s stream whose state ``(s0, s1, s2, s3)`` is held in
+    registers (``state`` is brought up to date only for the rare second stage); returns the
+    normal and the next state."""
+    while True:
+        word, s0, s1, s2, s3 = _advance(s0, s1, s2, s3)
+        accepted, x, i, _ = _ziggurat_fast(word)
+        if accepted:
+            return x, s0, s1, s2, s3
+        state[b, 0], state[b, 1], state[b, 2], state[b, 3] = s0, s1, s2, s3
+        accepted, x = _ziggurat_slow(state, b, i, x)
+        s0, s1, s2, s3 = state[b, 0], state[b, 1], state[b, 2], state[b, 3]
+        if accepted:
+            return x, s0, s1, s2, s3
+
+
 @njit(cache=True, error_model="numpy")
 def next_normal(state: np.ndarray, b: int) -> float:
     """A standard normal from row ``b``'s stream (256-layer ziggurat)."""
-    while True:
-        accepted, x, i, _ = _ziggurat_fast(next_word(state, b))
-        if accepted:
-            return x
-        accepted, x = _ziggurat_slow(state, b, i, x)
-        if accepted:
-            return x
+    x, s0, s1, s2, s3 = _normal(state, b, state[b, 0], state[b, 1], state[b, 2], state[b, 3])
+    state[b, 0], state[b, 1], state[b, 2], state[b, 3] = s0, s1, s2, s3
+    return x
 
 
 @njit(cache=True, error_model="numpy")
@@ -140,17 +155,7 @@ def fill_row(state: np.ndarray, b: int, normals: np.ndarray) -> None:
     numbers :func:`next_normal` gives one after the other, with the state held in registers."""
     s0, s1, s2, s3 = state[b, 0], state[b, 1], state[b, 2], state[b, 3]
     for j in range(normals.shape[1]):
-        while True:
-            word, s0, s1, s2, s3 = _advance(s0, s1, s2, s3)
-            accepted, x, i, _ = _ziggurat_fast(word)
-            if accepted:
-                break
-            state[b, 0], state[b, 1], state[b, 2], state[b, 3] = s0, s1, s2, s3
-            accepted, x = _ziggurat_slow(state, b, i, x)
-            s0, s1, s2, s3 = state[b, 0], state[b, 1], state[b, 2], state[b, 3]
-            if accepted:
-                break
-        normals[b, j] = x
+        normals[b, j], s0, s1, s2, s3 = _normal(state, b, s0, s1, s2, s3)
     state[b, 0], state[b, 1], state[b, 2], state[b, 3] = s0, s1, s2, s3
 
 
