@@ -55,12 +55,14 @@ policy, so the same evaluation code flies it and learned policies.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numba import njit
 
+from .firmware import FirmwareGains
 from .paper_tables import CascadeGains, ClampedModel, clamped_model, paper_gains
 
 PAPER_MASS_G = 23.0
@@ -379,6 +381,29 @@ class CascadeController:
         self.params = self._parameter_vector()
         self.state = initial_controller_state(1)
         self._out = np.zeros((1, 3))
+
+    @classmethod
+    def from_firmware(
+        cls, env: Any, firmware: FirmwareGains | Mapping[str, object], **kwargs: Any
+    ) -> CascadeController:
+        """The cascade with the guidance and speed-thrust gains of a firmware gain set, e.g. a
+        flight log's airframe defines (``{"DELFLY_GUIDANCE.LATERAL_PGAIN": "80", ...}``) or a
+        :class:`~baselines.firmware.FirmwareGains`, converted to the paper's units (lateral
+        ``LATERAL_RATIO x gain / 1000``, speed-thrust percentages / 100, the vertical double
+        pole). The attitude gains of the set are the vehicle's: fly an env made with
+        ``attitude_gains=FirmwareGains.attitude_gains()``. ``kwargs``: the other arguments of
+        :class:`CascadeController`.
+        """
+        fw = firmware if isinstance(firmware, FirmwareGains) else FirmwareGains.from_defines(firmware)
+        return cls(env, gains=fw.cascade_gains(), **kwargs)
+
+    def set_gains(self, gains: CascadeGains) -> None:
+        """Fly ``gains`` from the next step on (an in-flight settings change); the
+        controller's state (phase, integrators, filters) carries over."""
+        if not isinstance(gains, CascadeGains):
+            raise ValueError(f"gains must be a CascadeGains, got {type(gains).__name__}")
+        self.gains = gains
+        self.params = self._parameter_vector()
 
     def _parameter_vector(self) -> np.ndarray:
         g, m, sw = self.gains, self.model, self.switch

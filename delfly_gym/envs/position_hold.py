@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..metrics import PIV_THRESHOLD_M, PIV_WINDOW_S
+from ..plant.attitude import AttitudeGains
 from ..plant.dynamics import Q_ROLL, Q_VX, Q_X, S_FLAP_HZ, S_TIME, S_VOLT, P
 from ..plant.simulator import PlantConfig, TunnelSimulator
 from .kernels import (
@@ -226,6 +227,23 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         if sp.shape != (3,) or not np.all(np.isfinite(sp)):
             raise ValueError(f"set_point_m must be three finite numbers, got {value!r}")
         self.task.set_point[0] = sp
+
+    def set_attitude_gains(self, gains: AttitudeGains) -> None:
+        """Change the on-board attitude loop's gains from the next step on (an in-flight
+        settings uplink, e.g. the flight logs' yaw D gain switched from 0 to 200); the loop's
+        references and integrators carry over. ``reset()`` restores the configured gains
+        (``attitude_gains``, default the paper's set for the tunnel speed).
+        :meth:`AttitudeGains.from_firmware` converts the firmware's integer gains.
+
+        Raises:
+            ValueError: ``gains`` is not an :class:`~delfly_gym.plant.attitude.AttitudeGains`.
+        """
+        self.sim.set_attitude_gains(gains, [0])
+
+    @property
+    def attitude_gains(self) -> AttitudeGains:
+        """The on-board attitude loop's gains in force."""
+        return AttitudeGains.from_array(self.sim.gains[0])
 
     # -- unit conversions ------------------------------------------------------------------------
     def command_to_action(self, **command: float) -> np.ndarray:

@@ -3,6 +3,7 @@ one MuJoCo model and the plant and task maths run once for the whole batch."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -10,6 +11,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ..plant.attitude import AttitudeGains
 from ..plant.simulator import TunnelSimulator
 from .kernels import (
     I_ATT_DEG,
@@ -271,6 +273,11 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
             flags,
         )
         return _info_dict(buf, flags, masks=rows is None)
+
+    def set_attitude_gains(self, gains: AttitudeGains, indices: Sequence[int] | np.ndarray | None = None) -> None:
+        """:meth:`DelFlyPositionHoldEnv.set_attitude_gains` for sub-envs ``indices`` (default:
+        all): their on-board loops fly ``gains`` from the next step until their next reset."""
+        self.sim.set_attitude_gains(gains, indices)
 
     # -- conversions shared with the single env ---------------------------------------------------
     def command_to_action(self, **command: float) -> np.ndarray:

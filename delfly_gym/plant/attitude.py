@@ -17,6 +17,7 @@ paper gives no unit; this scaling makes its value of 5 a moderate lead).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -27,6 +28,13 @@ from .rotations import euler_rates_to_body_trig, quat_error, quat_of_half_angles
 
 HIGH_SPEED_THRESHOLD_MPS = 1.6
 FF_UNIT = 1e-3
+MAX_PPRZ = 9600.0
+"""Full-scale command of the Paparazzi firmware (the attitude loop's output of +-1 here)."""
+FIRMWARE_PRESCALER_P = 12.0
+FIRMWARE_PRESCALER_D = 3.0
+FIRMWARE_PRESCALER_I = 3.0
+"""``stabilization_attitude_quat_int``'s gain prescalers: a firmware gain ``G`` acts as
+``prescaler x G / MAX_PPRZ`` per unit of its input (DESIGN.md section 3.5)."""
 
 
 @dataclass(frozen=True)
@@ -54,20 +62,60 @@ class AttitudeGains:
             raise ValueError("reference-model parameters must be > 0")
 
     def to_array(self) -> np.ndarray:
-        return np.array(
-            [
-                self.k_p_theta,
-                self.k_i_theta,
-                self.k_d_theta,
-                self.k_p_psi,
-                self.k_i_psi,
-                self.k_d_psi,
-                self.k_ff_psi,
-                self.ref_omega_rad_s,
-                self.ref_zeta,
-                self.ref_rate_limit_rad_s,
-                self.integrator_limit,
-            ]
+        """The gains in field order (the kernel's layout, :data:`N_GAINS` entries)."""
+        return np.array([getattr(self, f.name) for f in dataclasses.fields(self)], dtype=np.float64)
+
+    @classmethod
+    def from_array(cls, values: np.ndarray) -> AttitudeGains:
+        """The inverse of :meth:`to_array`."""
+        names = [f.name for f in dataclasses.fields(cls)]
+        v = np.asarray(values, dtype=np.float64).reshape(-1)
+        if v.shape != (len(names),):
+            raise ValueError(f"values must have {len(names)} entries, got shape {np.shape(values)}")
+        return cls(**{n: float(x) for n, x in zip(names, v, strict=True)})
+
+    @classmethod
+    def from_firmware(
+        cls,
+        theta_p: float,
+        theta_d: float,
+        theta_i: float,
+        psi_p: float,
+        psi_d: float,
+        psi_i: float,
+        k_ff_psi: float = 0.0,
+    ) -> AttitudeGains:
+        """The loop's gains from the firmware's integer settings (``STABILIZATION_ATTITUDE``
+        ``THETA_PGAIN`` ..., as in the airframe file and the flight logs): ``prescaler x gain /
+        9600`` with prescalers 12 (P), 3 (D) and 3 (I). THETA 2024 / 200 / 800 gives the paper's
+        2.53 / 0.063 / 0.25. ``k_ff_psi`` is in the paper's units (the logs fly without it).
+
+        Raises:
+            ValueError: a gain that is not a finite number >= 0 (named).
+        """
+        values = {
+            "theta_p": theta_p,
+            "theta_d": theta_d,
+            "theta_i": theta_i,
+            "psi_p": psi_p,
+            "psi_d": psi_d,
+            "psi_i": psi_i,
+            "k_ff_psi": k_ff_psi,
+        }
+        for name, v in values.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise ValueError(f"{name} must be a number, got {v!r}")
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"{name} must be finite and >= 0, got {v!r}")
+        p, d, i = FIRMWARE_PRESCALER_P / MAX_PPRZ, FIRMWARE_PRESCALER_D / MAX_PPRZ, FIRMWARE_PRESCALER_I / MAX_PPRZ
+        return cls(
+            k_p_theta=p * float(theta_p),
+            k_i_theta=i * float(theta_i),
+            k_d_theta=d * float(theta_d),
+            k_p_psi=p * float(psi_p),
+            k_i_psi=i * float(psi_i),
+            k_d_psi=d * float(psi_d),
+            k_ff_psi=float(k_ff_psi),
         )
 
     @classmethod

@@ -119,6 +119,12 @@ def battery_advance(
     return soc_new, v1_new, open_circuit_voltage(soc_new) - v1_new - r0 * current_a
 
 
+def charge_of_open_circuit_voltage(ocv_v: float) -> float:
+    """The state of charge whose open-circuit voltage is ``ocv_v`` (the inverse of
+    :func:`open_circuit_voltage`, clamped to [0, 1])."""
+    return float(np.interp(ocv_v, OCV_VOLT, OCV_SOC))
+
+
 def steady_voltage(soc: float, current_a: float, params: BatteryParams) -> float:
     """Terminal voltage (V) with the RC pair at rest (the start of a flight)."""
     return float(open_circuit_voltage(soc)) - params.r0_ohm * current_a

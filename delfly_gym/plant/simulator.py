@@ -22,7 +22,7 @@ from .aero import (
     AeroParams,
 )
 from .attitude import N_ATT_STATE, N_GAINS, AttitudeGains, preload_attitude_state
-from .battery import BatteryParams, battery_current, open_circuit_voltage
+from .battery import BatteryParams, battery_current, charge_of_open_circuit_voltage, open_circuit_voltage
 from .drive import DriveParams
 from .dynamics import (
     C_ELEV,
@@ -135,6 +135,9 @@ class PlantConfig:
         sensor_noise: scales marker noise, gyro noise and bias, AHRS errors, [0, 10].
         battery: simulate the LiPo's sag; False holds ``fixed_voltage_v``.
         initial_charge: state of charge at reset, [0.05, 1].
+        initial_voltage_v: the loaded battery voltage at reset instead, [3.3, 4.1] V (e.g. a
+            flight log's at control start); the charge is then the one that gives it in trim,
+            and ``initial_charge`` is not used. None (default): from ``initial_charge``.
         fixed_voltage_v: battery voltage when ``battery`` is False, [3.0, 4.2] V.
         rocking: scales the flapping harmonic, [0, 5].
         misalignment: scales the airframe imperfections, [0, 5].
@@ -156,6 +159,7 @@ class PlantConfig:
     sensor_noise: float = 1.0
     battery: bool = True
     initial_charge: float = 0.85
+    initial_voltage_v: float | None = None
     fixed_voltage_v: float = 3.7
     rocking: float = 1.0
     misalignment: float = 1.0
@@ -195,6 +199,8 @@ class PlantConfig:
         if not isinstance(self.battery, (bool, np.bool_)):
             raise ValueError(f"battery must be True or False, got {self.battery!r}")
         _check_range("initial_charge", self.initial_charge, 0.05, 1.0)
+        if self.initial_voltage_v is not None:
+            _check_range("initial_voltage_v", self.initial_voltage_v, 3.3, 4.1)
         _check_range("fixed_voltage_v", self.fixed_voltage_v, 3.0, 4.2)
         _check_range("rocking", self.rocking, 0.0, 5.0)
         _check_range("misalignment", self.misalignment, 0.0, 5.0)
@@ -438,7 +444,10 @@ class TunnelSimulator:
         self.plant = np.tile(self.base_plant, (b, 1))
         self.aero = np.tile(self.base_aero, (b, 1))
         self._attitude_gains = config.gains()
-        self.gains = np.tile(self._attitude_gains.to_array(), (b, 1))
+        self._gains_row = self._attitude_gains.to_array()
+        # the on-board loop's gains per vehicle: the configured set at every reset, changeable
+        # in flight (set_attitude_gains)
+        self.gains = np.tile(self._gains_row, (b, 1))
         assert self.gains.shape[1] == N_GAINS
         v_w = config.wind_speed_mps
         self._dryden = discretise_dryden(
@@ -484,7 +493,8 @@ class TunnelSimulator:
         self._summary_fresh = False
         self._reset_scalars = np.zeros(N_RESET)
         bp = config.battery_params
-        self._reset_scalars[R_CHARGE] = config.initial_charge
+        self.initial_charge = self._charge_at_reset()
+        self._reset_scalars[R_CHARGE] = self.initial_charge
         self._reset_scalars[R_AVIONICS] = bp.avionics_power_w
         self._reset_scalars[R_DRIVE_POWER] = bp.drive_power_w_per_hz3
         self._reset_scalars[R_LAST_SAMPLE_T] = -lp.camera_latency_s - 1.0 / lp.capture_rate_hz
@@ -601,6 +611,18 @@ class TunnelSimulator:
             voltage_v = self.initial_voltage(13.0)
         return solve_trim(c.wind_speed_mps, self.base_aero, c.airframe.mass_kg, voltage_v, c.drive)
 
+    def _charge_at_reset(self) -> float:
+        """The state of charge at reset: ``initial_charge``, or the one that gives the nominal
+        airframe in trim the loaded voltage ``initial_voltage_v``."""
+        c = self.config
+        if c.initial_voltage_v is None or not c.battery:
+            return c.initial_charge
+        bp = c.battery_params
+        v = c.initial_voltage_v
+        trim = solve_trim(c.wind_speed_mps, self.base_aero, c.airframe.mass_kg, v, c.drive)
+        current = battery_current(trim.flap_hz, v, bp.avionics_power_w, bp.drive_power_w_per_hz3)
+        return charge_of_open_circuit_voltage(v + bp.r0_ohm * current)
+
     def initial_voltage(self, flap_hz: float) -> float:
         """Loaded battery voltage at reset for a flap frequency (RC pair at rest)."""
         c = self.config
@@ -610,7 +632,7 @@ class TunnelSimulator:
         if cached is not None:
             return cached
         bp = c.battery_params
-        ocv = float(open_circuit_voltage(c.initial_charge))
+        ocv = float(open_circuit_voltage(self.initial_charge))
         v = ocv
         for _ in range(5):
             v = ocv - bp.r0_ohm * battery_current(flap_hz, v, bp.avionics_power_w, bp.drive_power_w_per_hz3)
@@ -712,6 +734,7 @@ class TunnelSimulator:
             # streams do not depend on it)
             seeds[j] = stream_seed(rng)
             trims.append(numbers)
+        self.gains[rows] = self._gains_row
         qpos, qvel, xfrc = self._views
         init = np.empty((n, N_INIT))
         _write_resets(
@@ -752,6 +775,29 @@ class TunnelSimulator:
         if key not in self._trim_by_voltage:
             self._trim_by_voltage[key] = self.nominal_trim(voltage_v)
         return self._trim_by_voltage[key]
+
+    # -- in-flight settings ------------------------------------------------------------------------
+    def set_attitude_gains(self, gains: AttitudeGains, rows: Sequence[int] | np.ndarray | None = None) -> None:
+        """Change the on-board attitude loop's gains of vehicles ``rows`` (default: all) from the
+        next control period on, as an in-flight settings uplink does; the loop's state
+        (references, integrators) carries over. A reset restores the configured gains.
+
+        The integrator's clamp and the reference model are the new set's too.
+
+        Raises:
+            ValueError: ``gains`` not an :class:`AttitudeGains`, or a row out of range.
+        """
+        if not isinstance(gains, AttitudeGains):
+            raise ValueError(f"gains must be an AttitudeGains, got {type(gains).__name__}")
+        if rows is None:
+            idx = np.arange(self.num_vehicles)
+        else:
+            idx = np.asarray(rows)
+            if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
+                raise ValueError(f"rows must be a sequence of integers, got {rows!r}")
+            if idx.size and (idx.min() < 0 or idx.max() >= self.num_vehicles):
+                raise ValueError(f"rows must be in [0, {self.num_vehicles - 1}], got {rows!r}")
+        self.gains[idx] = gains.to_array()
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, compiled: bool = True, hold: np.ndarray | None = None) -> bool:

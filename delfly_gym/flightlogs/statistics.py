@@ -1,0 +1,641 @@
+"""The figures of a flight, computed one way for logged and simulated flights alike.
+
+:func:`summarize` takes a :class:`~delfly_gym.flightlogs.flight.Flight` and returns a
+:class:`FlightSummary` (frozen dataclasses; :meth:`FlightSummary.to_dict` gives plain JSON). The
+definitions reproduce the campaign's ``summary.json`` (ojf-2016-07); they were reverse-engineered
+from the logs until every figure of the five flights agreed. Report units: mm, deg, %, s, V.
+
+Grid and alignment
+    Everything is anchored on the position samples (DELFLY_STATE, 4 Hz). Mode, in-flight flag,
+    speed-control mode, block and set-point are taken at each position sample by zero-order hold
+    (last value at or before it). The deviation is ``d = position - set-point``. A sample of any
+    other quantity (attitude 10 Hz, throttle, headings, flap frequency, speed-control commands)
+    belongs to the position sample at or before it: it counts as steady when that position sample
+    is steady (the downlink sends DELFLY_STATE first in each cycle, so this is "same cycle"). Note
+    the asymmetry, which is what reproduces ``summary.json``: the set-point paired with a position
+    sample is the one logged *before* it (DELFLY_GUIDANCE of the previous cycle), while e.g. the
+    OptiTrack heading is the GPS message *after* it (same cycle).
+
+NAV, control
+    ``nav``: autopilot mode NAV and in flight. ``control``: nav and speed control in CONTROL (after
+    its ADAPT phase); where the speed-control mode is not logged (two step flights), nav.
+    ``nav_time_s`` sums, over nav samples, the time to the next sample; ``nav_interval_s`` and
+    ``control_interval_s`` are the first and last such samples.
+
+Steady segments (``summary.json`` ``analysis.steady_definition``)
+    Control samples in the *target block* (the flight-plan block with the most nav samples: "Go to
+    orange Tulip" in every flight) at least ``settle_s`` (15 s) after the settle reference, which is
+    the first control sample of a control run or the first sample showing a new set-point; the
+    samples of the last ``drop_end_s`` (2 s) of each run of samples sharing a reference and block
+    are dropped (kept: ``t <= t_last - 2``). ``duration_s`` sums (last - first) over segments.
+
+PIV-ready share (``analysis.piv_ready_definition``)
+    For each steady sample that has at least 7 more samples in its segment (8 = 2 s at 4 Hz,
+    :func:`delfly_gym.metrics.window_samples`), the window is every sample of the segment with
+    ``t_i <= t <= t_i + 2 s`` (8 or 9 samples with the logged jitter; 9 when sampled exactly at
+    4 Hz); ready when its rms deviation is below 25 mm in x, y and z. Share = ready / windows.
+    (:func:`delfly_gym.metrics.piv_ready_forward` uses exactly 8 samples instead; on the logs the two
+    differ by up to 1 point, e.g. 0.050 vs 0.040 in 16_07_11__20_27_19.)
+
+Yaw D gain split (hold flights)
+    Where ``stabilization_gains.d.z`` is uplinked during control: "before" = steady samples with
+    ``t < t_switch`` (no 2 s drop), "after" = steady samples with ``t >= t_switch + settle_s``.
+
+Attitude, throttle, flap, headings
+    Mean, population std and count over the steady samples. Drifts are least-squares slopes over
+    the steady samples (pooled segments) per minute.
+
+Battery
+    Over the ENERGY samples within the control interval (first to last control sample):
+    ``sag_v_per_min`` is the least-squares slope; ``v_start_ctrl`` / ``v_end_ctrl`` are the medians
+    of the samples in its first / last 10 s (inferred: on these five flights the first sample and
+    the minimum give the same values; the last sample does not: 16_07_13__09_36_28 recovers to
+    3.5 V during the final descent). ``v_rest_before``: last sample before the motors first run;
+    ``v_rest_after``: last sample after the final landing (``None`` when the log ends in flight).
+
+Steps (step flights)
+    A set-point change of >= ``step_min_m`` on its largest axis between two nav samples.
+    ``t_cmd_s``: midpoint of the last old and the first new set-point sample. The hold runs from
+    the first new sample to the last sample before the next change or the end of nav;
+    ``hold_s`` = its last sample - ``t_cmd_s``. Response ``r = (p - sp_from) / (sp_to - sp_from)``
+    on the step axis; ``response_at_cmd`` is r at the last sample before the command
+    (``summary.json`` calls it ``y_at_cmd``). ``t10/t50/t90``: first crossings of 0.1/0.5/0.9,
+    linearly interpolated between samples (from the last pre-command sample on), relative to
+    ``t_cmd_s``; rise = t90 - t10. ``overshoot_pct`` = (max r - 1) x 100 over the hold (floored at
+    0). ``settle_5pct_s``: time of the first sample after which every sample of the hold stays within
+    +-5 % of the step (``None`` when the last one does not). ``cross_axis_max_dev_mm``: max |d| on
+    the other two axes over the hold. ``complete``: ``hold_s >= settle_s`` (inferred: the only
+    incomplete step holds 7.9 s, the shortest complete one 21.6 s). ``block``: the block at the
+    first new sample.
+
+Known differences from ``summary.json`` (all within its last digit)
+    Angles here use the exact 2^-12 rad per LSB; ``summary.json`` used the protocol's rounded
+    ``alt_unit_coef`` 0.0139882 deg per LSB, 1.9 ppm smaller. Means and stds of angles therefore
+    differ by up to 1.2e-4 deg (e.g. the_f 58.6784 vs 58.6785, cmd_pitch 59.8178 vs 59.8176 in
+    16_07_11__20_19_38). Every other figure agrees to the digits ``summary.json`` gives. The
+    ``link`` statistics of ``summary.json`` are not computed (a Flight carries no link data).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, is_dataclass
+
+import numpy as np
+
+from ..metrics import PIV_THRESHOLD_M, PIV_WINDOW_S, window_samples
+from .flight import AP_MODE_NAV, SPEEDCTRL_CONTROL, Flight, Series
+
+__all__ = [
+    "BatteryStats",
+    "FlightSummary",
+    "MeanStd",
+    "PositionStats",
+    "StepStats",
+    "SummaryConfig",
+    "ThrottleFlapStats",
+    "Timeline",
+    "find_steps",
+    "piv_ready_windows",
+    "position_stats",
+    "steady_segments",
+    "summarize",
+    "timeline",
+]
+
+_AXES = "xyz"
+_YAW_DGAIN_VAR = "stabilization_gains.d.z"
+
+
+@dataclass(frozen=True)
+class SummaryConfig:
+    """Parameters of the definitions (defaults: those of ``summary.json``)."""
+
+    settle_s: float = 15.0
+    drop_end_s: float = 2.0
+    sensitivity_settle_s: tuple[float, ...] = (10.0, 25.0)
+    piv_window_s: float = PIV_WINDOW_S
+    piv_threshold_m: float = PIV_THRESHOLD_M
+    step_min_m: float = 0.1
+    settle_band: float = 0.05
+    battery_window_s: float = 10.0
+    target_block: int | None = None
+    time_tol_s: float = 1e-6
+
+
+# --------------------------------------------------------------------------------------------
+# result types
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MeanStd:
+    """Mean, population standard deviation and number of samples."""
+
+    mean: float
+    std: float
+    n: int
+
+
+@dataclass(frozen=True)
+class PositionStats:
+    """Deviation ``position - set-point`` over steady samples, per axis (x, y, z) [mm]."""
+
+    duration_s: float
+    n_samples: int
+    n_segments: int
+    rms_mm: tuple[float, float, float]
+    mean_mm: tuple[float, float, float]
+    std_mm: tuple[float, float, float]
+    maxabs_mm: tuple[float, float, float]
+    share_within_25mm: tuple[float, float, float]
+    share_within_50mm: tuple[float, float, float]
+    piv_ready_share: float
+    piv_ready_n_windows: int
+
+
+@dataclass(frozen=True)
+class ThrottleFlapStats:
+    """Throttle [%] and flapping frequency [Hz] over steady samples; drifts per minute."""
+
+    throttle_pct: MeanStd
+    throttle_drift_pct_per_min: float
+    flap_freq_hz: MeanStd
+    flap_freq_drift_hz_per_min: float
+    speedctrl_cmd_throttle_pct: MeanStd | None
+    speedctrl_cmd_flapfreq_hz: MeanStd | None
+
+
+@dataclass(frozen=True)
+class BatteryStats:
+    """Battery over the control interval [V, V/min, s]."""
+
+    v_start_ctrl: float | None
+    v_end_ctrl: float | None
+    sag_v_per_min: float | None
+    ctrl_duration_s: float
+    v_rest_before: float | None
+    v_rest_after: float | None
+    resolution_v: float | None
+
+
+@dataclass(frozen=True)
+class StepStats:
+    """One set-point step (see the module docstring for every definition)."""
+
+    t_cmd_s: float
+    axis: str
+    sp_from_m: float
+    sp_to_m: float
+    step_m: float
+    complete: bool
+    hold_s: float
+    response_at_cmd: float
+    rise_10_90_s: float | None
+    t10_s: float | None
+    t50_s: float | None
+    t90_s: float | None
+    overshoot_pct: float
+    settle_5pct_s: float | None
+    cross_axis_max_dev_mm: dict[str, float]
+    block: str | None
+
+
+@dataclass(frozen=True)
+class FlightSummary:
+    """Every figure of one flight. ``attitude_deg`` keys: ``phi_f, the_f, psi_f`` (fuselage Euler
+    angles), ``phi_p, the_p, psi_p`` (Paparazzi frame), ``wing_axis_tilt``, and where logged
+    ``cmd_pitch``, ``optitrack_heading``, ``ahrs_heading_4Hz`` (deg). ``position_settle_sensitivity``
+    keys: ``"settle_10s"``, ``"settle_25s"``. ``kind`` is derived: ``"steps"`` when steps were
+    found, else ``"hold"``."""
+
+    flight: str
+    kind: str
+    wind_speed_setting_mps: float | None
+    pitch_offset_deg: float
+    setpoint_source: str
+    nav_time_s: float
+    nav_interval_s: tuple[float, float] | None
+    control_interval_s: tuple[float, float] | None
+    steady_segments_s: tuple[tuple[float, float], ...]
+    position: PositionStats
+    position_settle_sensitivity: dict[str, PositionStats]
+    yaw_dgain_switch_t_s: float | None
+    yaw_dgain_after: float | None
+    position_before_yaw_dgain: PositionStats | None
+    position_after_yaw_dgain: PositionStats | None
+    attitude_deg: dict[str, MeanStd]
+    throttle_flap: ThrottleFlapStats
+    battery: BatteryStats
+    steps: tuple[StepStats, ...]
+    setting_uplinks: tuple[dict, ...]
+    block_uplinks: tuple[dict, ...]
+
+    def to_dict(self) -> dict:
+        """Plain JSON-serialisable dict (NaN -> None, tuples -> lists)."""
+        return _jsonable(self)
+
+
+def _jsonable(obj):
+    if is_dataclass(obj):
+        return {f.name: _jsonable(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [_jsonable(v) for v in obj.tolist()]
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        return None if not math.isfinite(float(obj)) else float(obj)
+    return obj
+
+
+# --------------------------------------------------------------------------------------------
+# the position-sample grid
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class Timeline:
+    """The flight on its position-sample grid: times, nav / control flags, block (-1 unknown),
+    held set-point and deviation ``position - set-point`` (N, 3) [m], target block."""
+
+    t_s: np.ndarray
+    nav: np.ndarray
+    control: np.ndarray
+    block: np.ndarray
+    setpoint_m: np.ndarray
+    deviation_m: np.ndarray
+    position_m: np.ndarray
+    target_block: int | None
+
+
+def timeline(flight: Flight, target_block: int | None = None) -> Timeline:
+    """Put mode, block and set-point on the position samples (zero-order hold)."""
+    t = flight.position_m.t_s
+    nav = (flight.ap_mode.hold(t) == AP_MODE_NAV) & (flight.in_flight.hold(t) == 1)
+    if flight.speedctrl_mode is not None and len(flight.speedctrl_mode):
+        control = nav & (flight.speedctrl_mode.hold(t) == SPEEDCTRL_CONTROL)
+    else:
+        control = nav.copy()
+    if flight.block is not None and len(flight.block):
+        block = np.asarray(flight.block.hold(t), dtype=np.int64)
+    else:
+        block = np.full(len(t), -1, dtype=np.int64)
+    if target_block is None and nav.any():
+        values, counts = np.unique(block[nav], return_counts=True)
+        target_block = int(values[np.argmax(counts)])
+    sp = np.asarray(flight.setpoint_m.hold(t), dtype=np.float64)
+    pos = np.asarray(flight.position_m.values, dtype=np.float64)
+    return Timeline(t, nav, control, block, sp, pos - sp, pos, target_block)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of every run of True."""
+    m = np.r_[False, np.asarray(mask, dtype=bool), False].astype(np.int8)
+    d = np.diff(m)
+    return list(zip(np.nonzero(d == 1)[0].tolist(), (np.nonzero(d == -1)[0] - 1).tolist(), strict=True))
+
+
+def steady_segments(
+    tl: Timeline, settle_s: float = 15.0, drop_end_s: float = 2.0, tol_s: float = 1e-6
+) -> list[np.ndarray]:
+    """Index arrays (into the position samples) of the steady segments; see the module docstring."""
+    n = len(tl.t_s)
+    if n == 0:
+        return []
+    t = tl.t_s
+    sp_change = np.r_[False, np.any(np.diff(tl.setpoint_m, axis=0) != 0, axis=1)]
+    ctrl_start = tl.control & ~np.r_[False, tl.control[:-1]]
+    restart = ctrl_start | (tl.control & sp_change)
+    last_restart = np.maximum.accumulate(np.where(restart, np.arange(n), -1))
+    ok = tl.control & (last_restart >= 0)
+    if tl.target_block is not None:
+        ok &= tl.block == tl.target_block
+    key = np.where(ok, last_restart, -1)
+    segments = []
+    start = 0
+    for k in range(1, n + 1):
+        if k == n or key[k] != key[start]:
+            if key[start] >= 0:
+                idx = np.arange(start, k)
+                t_ref = t[key[start]]
+                keep = (t[idx] >= t_ref + settle_s - tol_s) & (t[idx] <= t[k - 1] - drop_end_s + tol_s)
+                if keep.any():
+                    segments.append(idx[keep])
+            start = k
+    return segments
+
+
+def piv_ready_windows(
+    t_s: np.ndarray,
+    deviation_m: np.ndarray,
+    window_s: float = PIV_WINDOW_S,
+    threshold_m: float = PIV_THRESHOLD_M,
+    tol_s: float = 1e-6,
+) -> np.ndarray:
+    """PIV-ready flags of the windows of ONE segment: for each sample with at least
+    ``window_samples(dt)`` samples from it to the segment's end, whether the rms deviation over
+    the samples with ``t_i <= t <= t_i + window_s`` is below ``threshold_m`` in every axis."""
+    t = np.asarray(t_s, dtype=np.float64)
+    e = np.asarray(deviation_m, dtype=np.float64)
+    if len(t) < 2:
+        return np.zeros(0, dtype=bool)
+    n_min = window_samples(float(np.median(np.diff(t))), window_s)
+    n_win = len(t) - n_min + 1
+    if n_win <= 0:
+        return np.zeros(0, dtype=bool)
+    c = np.concatenate([np.zeros((1, 3)), np.cumsum(e * e, axis=0)])
+    i = np.arange(n_win)
+    j = np.searchsorted(t, t[i] + window_s + tol_s, side="right")
+    rms = np.sqrt((c[j] - c[i]) / (j - i)[:, None])
+    return np.all(rms < threshold_m, axis=1)
+
+
+def position_stats(tl: Timeline, segments: list[np.ndarray], config: SummaryConfig = SummaryConfig()) -> PositionStats:
+    """Deviation statistics [mm] and PIV-ready share over the given segments."""
+    nan3 = (math.nan,) * 3
+    if not segments:
+        return PositionStats(0.0, 0, 0, nan3, nan3, nan3, nan3, nan3, nan3, math.nan, 0)
+    d = np.concatenate([tl.deviation_m[g] for g in segments]) * 1e3
+    ready = np.concatenate(
+        [
+            piv_ready_windows(
+                tl.t_s[g], tl.deviation_m[g], config.piv_window_s, config.piv_threshold_m, config.time_tol_s
+            )
+            for g in segments
+        ]
+    )
+    a = np.abs(d)
+
+    def t3(v: np.ndarray) -> tuple[float, float, float]:
+        return (float(v[0]), float(v[1]), float(v[2]))
+
+    return PositionStats(
+        duration_s=float(sum(tl.t_s[g[-1]] - tl.t_s[g[0]] for g in segments)),
+        n_samples=len(d),
+        n_segments=len(segments),
+        rms_mm=t3(np.sqrt(np.mean(d * d, axis=0))),
+        mean_mm=t3(d.mean(axis=0)),
+        std_mm=t3(d.std(axis=0)),
+        maxabs_mm=t3(a.max(axis=0)),
+        share_within_25mm=t3((a < 25.0).mean(axis=0)),
+        share_within_50mm=t3((a < 50.0).mean(axis=0)),
+        piv_ready_share=float(ready.mean()) if len(ready) else math.nan,
+        piv_ready_n_windows=len(ready),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# the other quantities
+# --------------------------------------------------------------------------------------------
+
+
+def _flags(tl: Timeline, segments: list[np.ndarray]) -> np.ndarray:
+    f = np.zeros(len(tl.t_s), dtype=bool)
+    for g in segments:
+        f[g] = True
+    return f
+
+
+def _owned(tl: Timeline, flags: np.ndarray, times_s: np.ndarray) -> np.ndarray:
+    """Whether the position sample at or before each time is flagged."""
+    k = np.searchsorted(tl.t_s, times_s, side="right") - 1
+    return (k >= 0) & flags[np.clip(k, 0, None)]
+
+
+def _mean_std(v: np.ndarray) -> MeanStd:
+    v = np.asarray(v, dtype=np.float64)
+    if len(v) == 0:
+        return MeanStd(math.nan, math.nan, 0)
+    return MeanStd(float(v.mean()), float(v.std()), len(v))
+
+
+def _slope_per_min(t: np.ndarray, v: np.ndarray) -> float:
+    if len(t) < 2 or np.ptp(t) == 0:
+        return math.nan
+    tc = t - t.mean()
+    return float(np.sum(tc * (v - v.mean())) / np.sum(tc * tc) * 60.0)
+
+
+def _steady_values(tl: Timeline, flags: np.ndarray, s: Series | None) -> tuple[np.ndarray, np.ndarray] | None:
+    if s is None or len(s) == 0:
+        return None
+    m = _owned(tl, flags, s.t_s)
+    return s.t_s[m], np.asarray(s.values, dtype=np.float64)[m]
+
+
+def attitude_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> dict[str, MeanStd]:
+    """Attitude means and spreads [deg] over the steady samples."""
+    out: dict[str, MeanStd] = {}
+    _, fus = _steady_values(tl, flags, flight.euler_fus_rad)
+    _, pp = _steady_values(tl, flags, flight.attitude_pprz_rad)
+    _, wing = _steady_values(tl, flags, flight.wing_axis_tilt_rad)
+    for i, a in enumerate(("phi", "the", "psi")):
+        out[f"{a}_f"] = _mean_std(np.degrees(fus[:, i]))
+    for i, a in enumerate(("phi", "the", "psi")):
+        out[f"{a}_p"] = _mean_std(np.degrees(pp[:, i]))
+    out["wing_axis_tilt"] = _mean_std(np.degrees(wing))
+    for key, series in (
+        ("cmd_pitch", flight.cmd_pitch_rad),
+        ("optitrack_heading", flight.heading_optitrack_rad),
+        ("ahrs_heading_4Hz", flight.heading_ahrs_rad),
+    ):
+        sv = _steady_values(tl, flags, series)
+        if sv is not None:
+            out[key] = _mean_std(np.degrees(sv[1]))
+    return out
+
+
+def throttle_flap_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> ThrottleFlapStats:
+    """Throttle and flap frequency over the steady samples, with linear drifts."""
+    tt, th = _steady_values(tl, flags, flight.throttle_pct)
+    tf, ff = _steady_values(tl, flags, flight.flap_freq_hz)
+    sc_thr = _steady_values(tl, flags, flight.speedctrl_cmd_throttle_pct)
+    sc_ff = _steady_values(tl, flags, flight.speedctrl_cmd_flapfreq_hz)
+    return ThrottleFlapStats(
+        throttle_pct=_mean_std(th),
+        throttle_drift_pct_per_min=_slope_per_min(tt, th),
+        flap_freq_hz=_mean_std(ff),
+        flap_freq_drift_hz_per_min=_slope_per_min(tf, ff),
+        speedctrl_cmd_throttle_pct=None if sc_thr is None else _mean_std(sc_thr[1]),
+        speedctrl_cmd_flapfreq_hz=None if sc_ff is None else _mean_std(sc_ff[1]),
+    )
+
+
+def battery_stats(flight: Flight, tl: Timeline, window_s: float = 10.0) -> BatteryStats:
+    """Battery voltage over the control interval and at rest before / after the flight."""
+    bt = flight.battery_v.t_s
+    bv = np.asarray(flight.battery_v.values, dtype=np.float64)
+    ctrl = np.nonzero(tl.control)[0]
+    v_start = v_end = sag = None
+    duration = 0.0
+    if len(ctrl):
+        a, b = tl.t_s[ctrl[0]], tl.t_s[ctrl[-1]]
+        duration = float(b - a)
+        m = (bt >= a) & (bt <= b)
+        x, y = bt[m], bv[m]
+        if len(y):
+            v_start = float(np.median(y[x <= a + window_s])) if np.any(x <= a + window_s) else float(y[0])
+            v_end = float(np.median(y[x >= b - window_s])) if np.any(x >= b - window_s) else float(y[-1])
+            s = _slope_per_min(x, y)
+            sag = None if math.isnan(s) else s
+    on = flight.motors_on if flight.motors_on is not None and len(flight.motors_on) else flight.in_flight
+    on_t = on.t_s[on.values == 1]
+    before = bv[bt < on_t[0]] if len(on_t) else bv[:0]
+    inf = flight.in_flight
+    after = bv[:0]
+    if len(inf) and inf.values[-1] == 0 and np.any(inf.values == 1):
+        last_flying = np.nonzero(inf.values == 1)[0][-1]
+        t_land = inf.t_s[last_flying + 1]
+        after = bv[bt >= t_land]
+    levels = np.unique(np.round(bv, 6))
+    res = float(np.round(np.min(np.diff(levels)), 6)) if len(levels) > 1 else None
+    return BatteryStats(
+        v_start_ctrl=v_start,
+        v_end_ctrl=v_end,
+        sag_v_per_min=sag,
+        ctrl_duration_s=duration,
+        v_rest_before=float(before[-1]) if len(before) else None,
+        v_rest_after=float(after[-1]) if len(after) else None,
+        resolution_v=res,
+    )
+
+
+def _crossing(level: float, r: np.ndarray, t: np.ndarray) -> float | None:
+    above = np.nonzero(r >= level)[0]
+    if len(above) == 0:
+        return None
+    q = int(above[0])
+    if q == 0:
+        return float(t[0])
+    return float(t[q - 1] + (level - r[q - 1]) / (r[q] - r[q - 1]) * (t[q] - t[q - 1]))
+
+
+def find_steps(flight: Flight, tl: Timeline | None = None, config: SummaryConfig = SummaryConfig()) -> list[StepStats]:
+    """Every set-point step flown in nav, with its response figures."""
+    tl = tl if tl is not None else timeline(flight, config.target_block)
+    t, sp, pos, nav = tl.t_s, tl.setpoint_m, tl.position_m, tl.nav
+    n = len(t)
+    steps = []
+    for k in np.nonzero(np.r_[False, np.any(np.diff(sp, axis=0) != 0, axis=1)])[0]:
+        if not (nav[k] and nav[k - 1]):
+            continue
+        delta = sp[k] - sp[k - 1]
+        ax = int(np.argmax(np.abs(delta)))
+        if abs(delta[ax]) < config.step_min_m:
+            continue
+        j = k
+        while j + 1 < n and nav[j + 1] and np.all(sp[j + 1] == sp[k]):
+            j += 1
+        t_cmd = 0.5 * (t[k - 1] + t[k])
+        idx = np.arange(k, j + 1)
+        r = (pos[idx, ax] - sp[k - 1, ax]) / delta[ax]
+        tr = t[idx] - t_cmd
+        r_pre = np.r_[(pos[k - 1, ax] - sp[k - 1, ax]) / delta[ax], r]
+        t_pre = np.r_[t[k - 1] - t_cmd, tr]
+        t10, t50, t90 = (_crossing(lv, r_pre, t_pre) for lv in (0.1, 0.5, 0.9))
+        outside = np.nonzero(np.abs(r - 1.0) > config.settle_band)[0]
+        if len(outside) == 0:
+            settle = float(tr[0])
+        elif outside[-1] == len(r) - 1:
+            settle = None
+        else:
+            settle = float(tr[outside[-1] + 1])
+        others = [i for i in range(3) if i != ax]
+        cross = np.max(np.abs(pos[idx][:, others] - sp[idx][:, others]), axis=0) * 1e3
+        hold = float(t[j] - t_cmd)
+        blk = int(tl.block[k])
+        steps.append(
+            StepStats(
+                t_cmd_s=float(t_cmd),
+                axis=_AXES[ax],
+                sp_from_m=float(sp[k - 1, ax]),
+                sp_to_m=float(sp[k, ax]),
+                step_m=float(delta[ax]),
+                complete=hold >= config.settle_s,
+                hold_s=hold,
+                response_at_cmd=float(r_pre[0]),
+                rise_10_90_s=None if t10 is None or t90 is None else t90 - t10,
+                t10_s=t10,
+                t50_s=t50,
+                t90_s=t90,
+                overshoot_pct=max(0.0, float((r.max() - 1.0) * 100.0)),
+                settle_5pct_s=settle,
+                cross_axis_max_dev_mm={_AXES[i]: float(c) for i, c in zip(others, cross, strict=True)},
+                block=flight.block_names.get(blk) if blk >= 0 else None,
+            )
+        )
+    return steps
+
+
+# --------------------------------------------------------------------------------------------
+# everything
+# --------------------------------------------------------------------------------------------
+
+
+def _interval(tl: Timeline, mask: np.ndarray) -> tuple[float, float] | None:
+    i = np.nonzero(mask)[0]
+    return (float(tl.t_s[i[0]]), float(tl.t_s[i[-1]])) if len(i) else None
+
+
+def summarize(flight: Flight, config: SummaryConfig = SummaryConfig()) -> FlightSummary:
+    """All figures of ``flight`` (logged or simulated), with the definitions of the module
+    docstring."""
+    tl = timeline(flight, config.target_block)
+    t = tl.t_s
+    segs = steady_segments(tl, config.settle_s, config.drop_end_s, config.time_tol_s)
+    flags = _flags(tl, segs)
+    dt_next = np.diff(np.r_[t, t[-1] + (np.median(np.diff(t)) if len(t) > 1 else 0.0)]) if len(t) else t
+
+    sensitivity = {
+        f"settle_{s:g}s": position_stats(tl, steady_segments(tl, s, config.drop_end_s, config.time_tol_s), config)
+        for s in config.sensitivity_settle_s
+    }
+
+    ctrl_interval = _interval(tl, tl.control)
+    switch = next(
+        (
+            c
+            for c in flight.settings_changes
+            if c.var.endswith(_YAW_DGAIN_VAR) and ctrl_interval and ctrl_interval[0] <= c.t_s <= ctrl_interval[1]
+        ),
+        None,
+    )
+    before = after = None
+    if switch is not None:
+        before_segs = [g[t[g] < switch.t_s] for g in segs]
+        after_segs = [g[t[g] >= switch.t_s + config.settle_s - config.time_tol_s] for g in segs]
+        before = position_stats(tl, [g for g in before_segs if len(g)], config)
+        after = position_stats(tl, [g for g in after_segs if len(g)], config)
+
+    steps = find_steps(flight, tl, config)
+    return FlightSummary(
+        flight=flight.name,
+        kind="steps" if steps else "hold",
+        wind_speed_setting_mps=flight.wind_speed_mps,
+        pitch_offset_deg=math.degrees(flight.pitch_offset_rad),
+        setpoint_source=flight.setpoint_source,
+        nav_time_s=float(np.sum(dt_next[tl.nav])),
+        nav_interval_s=_interval(tl, tl.nav),
+        control_interval_s=ctrl_interval,
+        steady_segments_s=tuple((float(t[g[0]]), float(t[g[-1]])) for g in segs),
+        position=position_stats(tl, segs, config),
+        position_settle_sensitivity=sensitivity,
+        yaw_dgain_switch_t_s=None if switch is None else switch.t_s,
+        yaw_dgain_after=None if switch is None else switch.value,
+        position_before_yaw_dgain=before,
+        position_after_yaw_dgain=after,
+        attitude_deg=attitude_stats(flight, tl, flags),
+        throttle_flap=throttle_flap_stats(flight, tl, flags),
+        battery=battery_stats(flight, tl, config.battery_window_s),
+        steps=tuple(steps),
+        setting_uplinks=tuple(
+            {"t_s": c.t_s, "index": c.index, "var": c.var, "value": c.value} for c in flight.settings_changes
+        ),
+        block_uplinks=tuple({"t_s": b.t_s, "block": b.block, "name": b.name} for b in flight.block_changes),
+    )
