@@ -4,6 +4,7 @@ model card from the measured figures.
 
     python -m agents.model_card runs/ppo_residual_mix --name ppo_residual
     python -m agents.model_card --name ppo_residual --card-only   # rewrite the card only
+    python -m agents.model_card --name ppo_residual --reevaluate  # measure it again on the current plant
 
 The card (``MODEL_CARD.md``) gives the training command, seed, steps, wall-clock time and
 versions from the run's ``config.json``, and the evaluation tables as measured here; the
@@ -172,7 +173,8 @@ def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], random
         f"`python -m agents.model_card` ran the evaluation of `python -m agents.evaluate`: {ev['episodes']} "
         f"episodes per speed, seeds {ev['seed']}..{ev['seed'] + ev['episodes'] - 1} (disjoint from training "
         f"and tuning seeds), {ev['settle_s']:g} s settling then {ev['duration_s']:g} s scored, every disturbance "
-        "on. PIV-ready: the next 2 s stay below 25 mm rms in every axis.",
+        "on. PIV-ready: the next 2 s stay below 25 mm rms in every axis."
+        + (f" {info['evaluation_note']}" if info.get("evaluation_note") else ""),
         "",
         "### Nominal airframe",
         "",
@@ -188,9 +190,10 @@ def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], random
         "",
         "## Limitations",
         "",
-        "- Trained and evaluated in simulation only; the plant is calibrated to the paper's baseline flights, "
-        "not to flights of a learned policy. The policy may exploit the model where it is wrong (roll and yaw "
-        "are calmer in the simulator than in the paper's tunnel).",
+        "- Trained and evaluated in simulation only; the plant is calibrated to the paper's baseline flights "
+        "and re-identified on the July 2016 flight logs of the paper's controller, not on flights of a learned "
+        'policy. The policy may exploit the model where it is wrong (README, "Against real flights": the '
+        "logged flights wander more in x, y and heading than the simulated ones).",
         "- It expects the env's observation (18 entries, the default attitude action mode) and the tunnel "
         "speeds it saw (0.8-2.4 m/s); outside them it is untested.",
         *_throttle_caveats(randomized),
@@ -213,6 +216,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--card-only", action="store_true", help="rewrite the card from the stored evaluations of an installed policy"
     )
+    p.add_argument(
+        "--reevaluate",
+        action="store_true",
+        help="evaluate the installed policy again on the current plant (no run directory) and rewrite its card",
+    )
+    p.add_argument("--evaluation-note", default="", help="a note on the evaluation, written into the card")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     dest = MODELS_DIR / args.name
@@ -231,14 +240,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         (dest / "MODEL_CARD.md").write_text(card_text(args.name, info, nominal, randomized))
         print(f"wrote {dest / 'MODEL_CARD.md'}")
         return 0
-    try:
-        dest = install(Path(args.run_dir), dest, use_final=args.final)
-    except (PolicyLoadError, OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    if args.reevaluate:
+        if not (dest / "model.zip").is_file() or not (dest / "config.json").is_file():
+            print(f"error: no installed policy {args.name!r} in {dest}", file=sys.stderr)
+            return 2
+    else:
+        try:
+            dest = install(Path(args.run_dir), dest, use_final=args.final)
+        except (PolicyLoadError, OSError, ValueError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     info = json.loads((dest / "config.json").read_text())
-    if args.note:
-        info["wall_clock_note"] = args.note
+    if args.note or args.evaluation_note:
+        if args.note:
+            info["wall_clock_note"] = args.note
+        if args.evaluation_note:
+            info["evaluation_note"] = args.evaluation_note
         (dest / "config.json").write_text(json.dumps(info, indent=2, default=str))
     nominal = evaluate_all(dest, args.name, args.episodes, args.workers, 0.0)
     randomized = evaluate_all(dest, args.name, args.episodes, args.workers, RANDOMIZATION_SCALE)

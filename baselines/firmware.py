@@ -49,10 +49,14 @@ _NAMES: dict[str, tuple[str, str]] = {
     "psi_p": ("STABILIZATION_ATTITUDE.PSI_PGAIN", "stabilization_gains.p.z"),
     "psi_d": ("STABILIZATION_ATTITUDE.PSI_DGAIN", "stabilization_gains.d.z"),
     "psi_i": ("STABILIZATION_ATTITUDE.PSI_IGAIN", "stabilization_gains.i.z"),
+    "pitch_offset_deg": (
+        "DELFLY_CONTROL.PITCH_OFFSET",
+        "ANGLE_FLOAT_OF_BFP(INT32_DEG_OF_RAD(speed_control.pitch_offset))",
+    ),
 }
 _BY_DEFINE = {define: name for name, (define, _) in _NAMES.items()}
 _BY_SETTING = {setting: name for name, (_, setting) in _NAMES.items()}
-ATTITUDE_FIELDS = frozenset({"theta_p", "theta_d", "theta_i", "psi_p", "psi_d", "psi_i"})
+ATTITUDE_FIELDS = frozenset({"theta_p", "theta_d", "theta_i", "psi_p", "psi_d", "psi_i", "pitch_offset_deg"})
 
 
 def _number(name: str, value: object) -> float:
@@ -80,6 +84,9 @@ class FirmwareGains:
         vertical_pole: ``DELFLY_GUIDANCE.VERTICAL_POLE`` (rad/s, < 0).
         fb_fwd_p, fb_ver_p, fb_fwd_i, fb_ver_i, fb_i2: ``DELFLY_CONTROL.FB_*`` (percent).
         theta_p, theta_d, theta_i, psi_p, psi_d, psi_i: ``STABILIZATION_ATTITUDE.*GAIN``.
+        pitch_offset_deg: ``DELFLY_CONTROL.PITCH_OFFSET``, the Paparazzi body frame's pitch
+            below the fuselage (deg; the setting ``speed_control.pitch_offset``); None: the
+            tunnel speed's (:func:`delfly_gym.plant.attitude.default_pitch_offset_rad`).
     """
 
     lateral_ratio: float = 75.0
@@ -98,14 +105,19 @@ class FirmwareGains:
     psi_p: float = 1300.0
     psi_d: float = 300.0
     psi_i: float = 60.0
+    pitch_offset_deg: float | None = None
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
+            if f.name == "pitch_offset_deg" and self.pitch_offset_deg is None:
+                continue
             v = _number(f"FirmwareGains.{f.name}", getattr(self, f.name))
             object.__setattr__(self, f.name, v)
             if f.name == "vertical_pole":
                 if not v < 0.0:
                     raise ValueError(f"FirmwareGains.vertical_pole must be < 0 (a stable pole), got {v!r}")
+            elif f.name == "pitch_offset_deg" and not v <= 90.0:
+                raise ValueError(f"FirmwareGains.pitch_offset_deg must be in [0, 90], got {v!r}")
             elif v < 0.0:
                 raise ValueError(f"FirmwareGains.{f.name} must be >= 0, got {v!r}")
         if self.lateral_ratio <= 0.0:
@@ -169,4 +181,7 @@ class FirmwareGains:
 
     def attitude_gains(self) -> AttitudeGains:
         """The on-board attitude loop's gains (the plant's), in per-unit form."""
-        return AttitudeGains.from_firmware(self.theta_p, self.theta_d, self.theta_i, self.psi_p, self.psi_d, self.psi_i)
+        offset = None if self.pitch_offset_deg is None else math.radians(self.pitch_offset_deg)
+        return AttitudeGains.from_firmware(
+            self.theta_p, self.theta_d, self.theta_i, self.psi_p, self.psi_d, self.psi_i, pitch_offset_rad=offset
+        )

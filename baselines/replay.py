@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,11 +35,15 @@ import numpy as np
 
 from delfly_gym import ENV_ID
 from delfly_gym.flightlogs import DenseTrace, Flight, FlightSummary, sample_like_log, summarize
-from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL_CONTROL
+from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL_CONTROL, pprz_from_fuselage
 from delfly_gym.flightlogs.statistics import timeline
+from delfly_gym.parallel import run_jobs
 
 from .cascade import CascadeController, SwitchRule
 from .firmware import FirmwareGains
+
+BATTERY_READING_STEP_V = 0.1
+"""The firmware's battery reading: whole decivolts, truncated."""
 
 
 @dataclass(frozen=True)
@@ -69,7 +74,8 @@ class Scenario:
         adaptation_s: the logged duration of the speed control's adaptation phase; None where
             the log does not record the speed-control mode (then the cascade's default
             :class:`~baselines.cascade.SwitchRule`).
-        initial_voltage_v: the logged battery voltage at control start (0.1 V resolution).
+        initial_voltage_v: the battery voltage at control start: the log's reading (truncated
+            to 0.1 V by the firmware) plus half a step.
     """
 
     name: str
@@ -134,6 +140,9 @@ class Scenario:
         volt = summary.battery.v_start_ctrl
         if volt is None:
             raise ValueError(f"flight {flight.name} has no battery voltage at control start")
+        # the firmware truncates the reading to whole decivolts: the voltage lies in the 0.1 V
+        # above it, on average half a step above
+        volt += 0.5 * BATTERY_READING_STEP_V
         return cls(
             name=flight.name,
             wind_speed_mps=float(flight.wind_speed_mps),
@@ -215,8 +224,8 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
     sp0 = np.asarray(scenario.setpoint0_m)
     n_max = int(math.ceil(scenario.duration_s / dt)) + 1
     t = np.empty(n_max)
-    pos, sp, vel, att = (np.empty((n_max, 3)) for _ in range(4))
-    heading, throttle, flap, volt, cmd_pitch = (np.empty(n_max) for _ in range(5))
+    pos, sp, vel, att, true_att = (np.empty((n_max, 3)) for _ in range(5))
+    throttle, flap, volt, cmd_pitch = (np.empty(n_max) for _ in range(4))
     mode = np.empty(n_max, dtype=np.int64)
     k = 0
     terminated = truncated = False
@@ -236,7 +245,7 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
         pos[k] = info["position_error_m"] + set_point
         vel[k] = info["velocity_mps"]
         att[k] = obs[7:10]  # the AHRS estimate, as the vehicle logged its attitude
-        heading[k] = math.radians(info["attitude_deg"][2])  # the tracking system's heading
+        true_att[k] = info["attitude_deg"]
         throttle[k] = info["throttle_pct"]
         flap[k] = info["flap_frequency_hz"]
         volt[k] = info["battery_voltage_v"]
@@ -257,6 +266,12 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
             block = np.asarray(log_flight.block.hold(t[:n]), dtype=np.int64)
         block_names = dict(log_flight.block_names)
         gains = dict(log_flight.gains)
+    # the headings of the Paparazzi body frame: the tracking system's from the true attitude,
+    # the AHRS's from the estimate (the firmware works in that frame, and the tracking system's
+    # heading was defined in it: the 11 July firmware reset its AHRS heading to it)
+    offset = scenario.pitch_offset_rad
+    heading_tracked = pprz_from_fuselage(np.radians(true_att[:n]), offset)[:, 2]
+    heading_ahrs = pprz_from_fuselage(att[:n], offset)[:, 2]
     trace = DenseTrace(
         t_s=t[:n],
         position_m=pos[:n],
@@ -271,7 +286,8 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
         block=block,
         velocity_mps=vel[:n],
         cmd_pitch_rad=cmd_pitch[:n],
-        heading_optitrack_rad=heading[:n],
+        heading_optitrack_rad=heading_tracked,
+        heading_ahrs_rad=heading_ahrs,
     )
     flight = sample_like_log(
         trace,
@@ -311,5 +327,330 @@ class Quantity:
         if self.rel_tol:
             parts.append(f"{100 * self.rel_tol:.0f} %")
         if self.abs_tol:
-            parts.append(f"{self.abs_tol:g} {self.unit}".strip())
+            parts.append(f"{self.abs_tol:g} points" if self.unit == "%" else f"{self.abs_tol:g} {self.unit}")
         return " or ".join(parts)
+
+
+def _std(summary: FlightSummary, key: str) -> float | None:
+    m = summary.attitude_deg.get(key)
+    return None if m is None or m.n == 0 else float(m.std)
+
+
+def _heading_key(summary: FlightSummary) -> str:
+    """The heading the log has: the tracking system's (13 July), else the AHRS's."""
+    return "optitrack_heading" if "optitrack_heading" in summary.attitude_deg else "ahrs_heading_4Hz"
+
+
+def flight_quantities(log: FlightSummary) -> list[Quantity]:
+    """The figures compared for a flight, with the issue's tolerances: steady rms per axis
+    (35 % or 8 mm), PIV-ready share (15 points), heading and wing-axis-tilt spreads (40 %),
+    throttle mean (4 points), std (40 %) and creep (1 %/min), flap frequency (0.5 Hz), battery
+    sag (35 %); the lateral rms before the yaw D gain switch of the hold flights (35 % or
+    8 mm); per complete step its 10-90 % rise time (30 %), overshoot (15 points) and cross-axis
+    excursion (50 %)."""
+    q: list[Quantity] = []
+    for i, axis in enumerate("xyz"):
+        q.append(Quantity(f"steady rms {axis}", "mm", lambda s, i=i: s.position.rms_mm[i], 8.0, 0.35))
+    q.append(Quantity("PIV-ready share", "%", lambda s: 100.0 * s.position.piv_ready_share, 15.0))
+    heading = _heading_key(log)
+    label = "tracking" if heading == "optitrack_heading" else "AHRS"
+    q.append(Quantity(f"heading std ({label})", "deg", lambda s, k=heading: _std(s, k), 0.0, 0.40))
+    if heading != "ahrs_heading_4Hz":
+        q.append(Quantity("heading std (AHRS)", "deg", lambda s: _std(s, "ahrs_heading_4Hz"), 0.0, 0.40))
+    q.append(Quantity("wing-axis tilt std", "deg", lambda s: _std(s, "wing_axis_tilt"), 0.0, 0.40))
+    q.append(Quantity("throttle mean", "%", lambda s: s.throttle_flap.throttle_pct.mean, 4.0))
+    q.append(Quantity("throttle std", "%", lambda s: s.throttle_flap.throttle_pct.std, 0.0, 0.40))
+    q.append(Quantity("throttle creep", "%/min", lambda s: s.throttle_flap.throttle_drift_pct_per_min, 1.0))
+    q.append(Quantity("flap frequency", "Hz", lambda s: s.throttle_flap.flap_freq_hz.mean, 0.5))
+    q.append(Quantity("battery sag", "V/min", lambda s: s.battery.sag_v_per_min, 0.0, 0.35))
+    if log.position_before_yaw_dgain is not None:
+        q.append(
+            Quantity(
+                "lateral rms before the yaw D switch",
+                "mm",
+                lambda s: None if s.position_before_yaw_dgain is None else s.position_before_yaw_dgain.rms_mm[1],
+                8.0,
+                0.35,
+            )
+        )
+    for j, step in enumerate(log.steps):
+        if not step.complete:
+            continue
+        tag = f"step {j + 1} ({step.axis} {step.step_m:+.1f} m)"
+
+        def _step(s: FlightSummary, j: int = j, axis: str = step.axis) -> Any:
+            return s.steps[j] if j < len(s.steps) and s.steps[j].axis == axis else None
+
+        q.append(Quantity(f"{tag} rise 10-90", "s", lambda s, f=_step: getattr(f(s), "rise_10_90_s", None), 0.0, 0.30))
+        q.append(Quantity(f"{tag} overshoot", "%", lambda s, f=_step: getattr(f(s), "overshoot_pct", None), 15.0))
+        for other in step.cross_axis_max_dev_mm:
+            q.append(
+                Quantity(
+                    f"{tag} {other} excursion",
+                    "mm",
+                    lambda s, f=_step, o=other: f(s).cross_axis_max_dev_mm.get(o) if f(s) is not None else None,
+                    0.0,
+                    0.50,
+                )
+            )
+    return q
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One figure of a flight, logged and simulated: the simulation's mean and 10-90 % band
+    over the seeds that gave a value, and whether the mean is within the tolerance."""
+
+    quantity: str
+    unit: str
+    log: float | None
+    sim_mean: float | None
+    sim_p10: float | None
+    sim_p90: float | None
+    n_sim: int
+    tolerance: float | None
+    tolerance_text: str
+    ok: bool | None
+
+    def as_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _finite(v: Any) -> float | None:
+    return float(v) if v is not None and math.isfinite(float(v)) else None
+
+
+def compare(log: FlightSummary, sims: Sequence[FlightSummary]) -> list[Comparison]:
+    """Every :func:`flight_quantities` figure of ``log`` beside the simulated flights'."""
+    out = []
+    for q in flight_quantities(log):
+        lv = _finite(q.getter(log))
+        values = [v for v in (_finite(q.getter(s)) for s in sims) if v is not None]
+        if values:
+            mean = float(np.mean(values))
+            p10, p90 = (float(x) for x in np.percentile(values, [10, 90]))
+        else:
+            mean = p10 = p90 = None
+        tol = q.tolerance(lv) if lv is not None else None
+        ok = None if lv is None or mean is None else bool(abs(mean - lv) <= tol)
+        out.append(Comparison(q.name, q.unit, lv, mean, p10, p90, len(values), tol, q.describe_tolerance(), ok))
+    return out
+
+
+@dataclass(frozen=True)
+class FlightValidation:
+    """A logged flight, its scenario, its replays and the comparison of their figures."""
+
+    name: str
+    scenario: Scenario
+    log: Flight
+    log_summary: FlightSummary
+    replays: tuple[SimulatedFlight, ...]
+    comparisons: tuple[Comparison, ...]
+
+    @property
+    def crashes(self) -> int:
+        return sum(r.terminated for r in self.replays)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "flight": self.name,
+            "wind_speed_mps": self.scenario.wind_speed_mps,
+            "replayed_s": [self.scenario.start_s, self.scenario.end_s],
+            "adaptation_s": self.scenario.adaptation_s,
+            "initial_voltage_v": self.scenario.initial_voltage_v,
+            "gain_changes": [
+                {"t_s": self.scenario.start_s + c.t_s, "variable": c.variable, "value": c.value}
+                for c in self.scenario.gain_changes
+            ],
+            "seeds": [r.seed for r in self.replays],
+            "crashes": self.crashes,
+            "end_reasons": [r.end_reason for r in self.replays if r.terminated],
+            "quantities": [c.as_dict() for c in self.comparisons],
+        }
+
+
+def _replay_job(args: tuple) -> SimulatedFlight:
+    path, seed, env_kwargs = args
+    from delfly_gym.flightlogs import read_flight
+
+    flight = read_flight(path)
+    return fly_scenario(Scenario.from_flight(flight), seed, env_kwargs=env_kwargs, log_flight=flight)
+
+
+def validate(
+    log_paths: Sequence[str],
+    seeds: int = 10,
+    first_seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+    workers: int = 1,
+    progress: bool = True,
+    pool: Any = None,
+) -> list[FlightValidation]:
+    """Replay every flight ``seeds`` times (seeds ``first_seed ..``) and compare its figures
+    with the log's (:func:`compare`). ``workers`` > 1 flies the replays in spawned processes;
+    ``pool``: an executor to fly them in instead (kept across calls by a fit).
+
+    Raises:
+        ValueError: ``seeds`` or ``workers`` below 1, or a log that cannot be replayed.
+    """
+    from delfly_gym.flightlogs import read_flight
+
+    if seeds < 1:
+        raise ValueError(f"seeds must be >= 1, got {seeds}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    flights = [read_flight(p) for p in log_paths]
+    summaries = [summarize(f) for f in flights]
+    scenarios = [Scenario.from_flight(f, s) for f, s in zip(flights, summaries, strict=True)]
+    jobs = [(str(p), first_seed + k, env_kwargs) for p in log_paths for k in range(seeds)]
+    results: list[SimulatedFlight] = run_jobs(
+        _replay_job, jobs, workers, desc="replaying flights", unit="flight", progress=progress, pool=pool
+    )
+    out = []
+    for i, (flight, summary, scenario) in enumerate(zip(flights, summaries, scenarios, strict=True)):
+        replays = tuple(results[i * seeds : (i + 1) * seeds])
+        sims = [r.summary for r in replays]
+        out.append(FlightValidation(flight.name, scenario, flight, summary, replays, tuple(compare(summary, sims))))
+    return out
+
+
+def lateral_d_gain_effect(validations: Sequence[FlightValidation]) -> Comparison | None:
+    """The campaign's lateral D gain effect at 0.8 m/s: the steady lateral rms of the hold
+    flight flown with lateral D gain 0 (before its yaw D switch) over the mean of the step
+    flights' (D 0.75), logged and simulated (tolerance 35 %); None without both kinds."""
+    holds = [v for v in validations if v.log_summary.kind == "hold" and abs(v.scenario.wind_speed_mps - 0.8) < 1e-6]
+    steps = [v for v in validations if v.log_summary.kind == "steps" and abs(v.scenario.wind_speed_mps - 0.8) < 1e-6]
+    holds = [v for v in holds if v.scenario.gains.lateral_d == 0.0]
+    steps = [v for v in steps if v.scenario.gains.lateral_d > 0.0]
+    if not holds or not steps:
+        return None
+
+    def hold_rms(s: FlightSummary) -> float:
+        p = s.position_before_yaw_dgain or s.position
+        return p.rms_mm[1]
+
+    log_ratio = np.mean([hold_rms(v.log_summary) for v in holds]) / np.mean(
+        [v.log_summary.position.rms_mm[1] for v in steps]
+    )
+    n = min(len(v.replays) for v in holds + steps)
+    ratios = []
+    for k in range(n):
+        num = np.mean([hold_rms(v.replays[k].summary) for v in holds])
+        den = np.mean([v.replays[k].summary.position.rms_mm[1] for v in steps])
+        if math.isfinite(num) and math.isfinite(den) and den > 0:
+            ratios.append(num / den)
+    if not ratios:
+        return None
+    mean = float(np.mean(ratios))
+    tol = 0.35 * float(log_ratio)
+    p10, p90 = (float(x) for x in np.percentile(ratios, [10, 90]))
+    return Comparison(
+        "lateral rms, hold (lateral D 0) / steps (D 0.75), 0.8 m/s",
+        "-",
+        float(log_ratio),
+        mean,
+        p10,
+        p90,
+        len(ratios),
+        tol,
+        "35 %",
+        bool(abs(mean - log_ratio) <= tol),
+    )
+
+
+def _fmt(v: float | None, digits: int = 2) -> str:
+    return "-" if v is None else f"{v:.{digits}f}"
+
+
+def format_validation(v: FlightValidation) -> str:
+    """A flight's table (markdown): quantity | log | simulation mean [10-90 %] | tolerance | ok."""
+    s = v.scenario
+    lines = [
+        f"### {v.name}: {v.log_summary.kind} at {s.wind_speed_mps:.1f} m/s, {len(v.replays)} seeds, "
+        f"{v.crashes} crashed",
+        "",
+        "| quantity | log | simulation mean [10-90 %] | tolerance | ok |",
+        "|---|---|---|---|---|",
+    ]
+    for c in v.comparisons:
+        digits = 3 if c.unit == "V/min" else (2 if c.unit in ("deg", "Hz", "%/min", "s") else 1)
+        sim = (
+            "-"
+            if c.sim_mean is None
+            else f"{_fmt(c.sim_mean, digits)} [{_fmt(c.sim_p10, digits)}, {_fmt(c.sim_p90, digits)}]"
+        )
+        ok = "-" if c.ok is None else ("yes" if c.ok else "**no**")
+        lines.append(f"| {c.quantity} [{c.unit}] | {_fmt(c.log, digits)} | {sim} | {c.tolerance_text} | {ok} |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m baselines.replay validate [LOG ...] [--seeds N] [--json] [--out DIR]``."""
+    import argparse
+    import json
+    import os
+    from pathlib import Path
+
+    from delfly_gym.flightlogs import shipped_log_paths
+    from delfly_gym.flightlogs.plots import overlay_figure, step_overlay_figure
+
+    parser = argparse.ArgumentParser(
+        prog="python -m baselines.replay",
+        description="Replay logged flights of the paper's campaign in the simulator and compare their figures.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("validate", help="replay flights and print log | simulation | tolerance | ok per flight")
+    p.add_argument("logs", nargs="*", help="Paparazzi .log files (their .data beside them; default: the shipped five)")
+    p.add_argument("--seeds", type=int, default=10, help="simulated flights per log (default 10)")
+    p.add_argument("--first-seed", type=int, default=0, help="the first seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print machine-readable results instead of tables")
+    p.add_argument("--out", type=Path, default=Path("results/replay"), help="folder for JSON, tables and figures")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    args = parser.parse_args(argv)
+
+    paths = [str(x) for x in (args.logs or shipped_log_paths())]
+    for path in paths:
+        if not Path(path).is_file():
+            parser.error(f"no such log: {path}")
+    try:
+        results = validate(paths, seeds=args.seeds, first_seed=args.first_seed, workers=args.workers, progress=True)
+    except ValueError as exc:
+        parser.error(str(exc))
+    effect = lateral_d_gain_effect(results)
+    doc = {
+        "command": "python -m baselines.replay " + " ".join(argv if argv is not None else __import__("sys").argv[1:]),
+        "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
+        "flights": [v.as_dict() for v in results],
+        "campaign": [effect.as_dict()] if effect else [],
+    }
+    n_ok = sum(bool(c.ok) for v in results for c in v.comparisons) + int(bool(effect and effect.ok))
+    n_all = sum(c.ok is not None for v in results for c in v.comparisons) + int(effect is not None)
+    doc["within_tolerance"] = [n_ok, n_all]
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "validation.json").write_text(json.dumps(doc, indent=2) + "\n")
+    tables = [format_validation(v) for v in results]
+    if effect:
+        tables.append(
+            "### campaign\n\n| quantity | log | simulation mean [10-90 %] | tolerance | ok |\n|---|---|---|---|---|\n"
+            f"| {effect.quantity} | {effect.log:.2f} | {effect.sim_mean:.2f} [{effect.sim_p10:.2f}, "
+            f"{effect.sim_p90:.2f}] | {effect.tolerance_text} | {'yes' if effect.ok else '**no**'} |"
+        )
+    tables.append(f"{n_ok}/{n_all} figures within tolerance")
+    (args.out / "validation.md").write_text("\n\n".join(tables) + "\n")
+    if not args.no_figures:
+        for v in results:
+            sims = [r.flight for r in v.replays]
+            overlay_figure(v.log, sims, args.out / f"{v.name}.png")
+            step_overlay_figure(v.log, sims, args.out / f"{v.name}_steps.png")
+    if args.json:
+        print(json.dumps(doc, indent=2))
+    else:
+        print("\n\n".join(tables))
+        print(f"wrote {args.out}/validation.json, validation.md" + ("" if args.no_figures else " and the figures"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

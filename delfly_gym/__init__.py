@@ -22,6 +22,7 @@ if ENV_ID not in registry:
 # Keyword arguments that switch every disturbance off (for tests and ablations).
 DISTURBANCES_OFF = {
     "turbulence_intensity": 0.0,
+    "lateral_gust_floor_mps": 0.0,
     "wind_drift": 0.0,
     "link_latency_scale": 0.0,
     "link_loss_probability": 0.0,

@@ -19,9 +19,7 @@ from __future__ import annotations
 import csv
 import json
 import math
-import multiprocessing
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -32,6 +30,7 @@ import numpy as np
 from . import ENV_ID
 from .metrics import FlightScore, piv_ready_forward, score_flight
 from .paper import PAPER
+from .parallel import run_jobs
 
 PAPER_SPEEDS_MPS = (0.8, 1.2, 2.0, 2.4)
 DEFAULT_SETTLE_S = 30.0
@@ -358,29 +357,9 @@ def evaluate(
         for v in wind_speeds_mps
         for i in range(episodes)
     ]
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(jobs), desc=f"evaluating {name}", unit="episode")
-    records: list[FlightRecord] = []
-    try:
-        if workers == 1:
-            for job in jobs:
-                records.append(_episode_job(job))
-                if bar is not None:
-                    bar.update()
-        else:
-            # spawned, not forked: a parent that has started torch's threads (a loaded policy)
-            # would deadlock forked workers
-            with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-                for rec in pool.map(_episode_job, jobs):
-                    records.append(rec)
-                    if bar is not None:
-                        bar.update()
-    finally:
-        if bar is not None:
-            bar.close()
+    records: list[FlightRecord] = run_jobs(
+        _episode_job, jobs, workers, desc=f"evaluating {name}", unit="episode", progress=progress
+    )
     speeds = []
     for k, v in enumerate(wind_speeds_mps):
         recs = records[k * episodes : (k + 1) * episodes]

@@ -542,7 +542,8 @@ def test_cli_list(capsys):
 
 
 def test_flightlogs_imports_numpy_and_stdlib_only():
-    """No gymnasium, baselines or agents (nor any other third-party package) in the sub-package."""
+    """No gymnasium, baselines or agents (nor any other third-party package) in the sub-package;
+    matplotlib in its figures module only."""
     for path in (Path(__file__).parents[1] / "delfly_gym" / "flightlogs").glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.Import):
@@ -557,4 +558,5 @@ def test_flightlogs_imports_numpy_and_stdlib_only():
                 continue
             for m in modules:
                 ok = m.split(".")[0] in sys.stdlib_module_names or m == "numpy" or m == "delfly_gym.metrics"
+                ok = ok or (path.name == "plots.py" and m.split(".")[0] == "matplotlib")  # the figures only
                 assert ok or m.startswith("delfly_gym.flightlogs"), f"{path.name} imports {m}"

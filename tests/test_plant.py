@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -142,3 +143,121 @@ def test_precomputed_constants_follow_each_vehicles_lags():
         # the battery steps once per control period
         control_dt = sim.config.control_dt_s
         assert pp[P["battery_decay"]] == math.exp(-control_dt / (pp[P["battery_r1_ohm"]] * pp[P["battery_c1_f"]]))
+
+
+def test_attitude_loop_frame_and_firmware_gains():
+    """The loop runs in the Paparazzi body frame: its pitch offset is the firmware setting (the
+    logs' 70 deg at 0.8 m/s and 50 deg at 1.2 m/s; 5-deg rounding of the trim pitch elsewhere),
+    and firmware gains convert with prescaler x gain / 9600."""
+    from delfly_gym.plant.attitude import AttitudeGains, default_pitch_offset_rad
+
+    assert math.degrees(default_pitch_offset_rad(0.8)) == pytest.approx(70.0)
+    assert math.degrees(default_pitch_offset_rad(1.2)) == pytest.approx(50.0)
+    assert math.degrees(default_pitch_offset_rad(2.4)) == pytest.approx(30.0)
+    g = PlantConfig(wind_speed_mps=0.8).gains()
+    assert g.pitch_offset_rad == pytest.approx(math.radians(70.0)) and g.k_p_theta == 2.53
+    fw = AttitudeGains.from_firmware(2024, 200, 800, 1300, 300, 60)
+    assert (fw.k_p_theta, fw.k_d_theta, fw.k_i_theta) == pytest.approx((12 * 2024 / 9600, 3 * 200 / 9600, 0.25))
+    assert AttitudeGains.from_array(g.to_array()) == g
+    with pytest.raises(ValueError, match="psi_d"):
+        AttitudeGains.from_firmware(2024, 200, 800, 1300, -1, 60)
+    with pytest.raises(ValueError, match="pitch offset"):
+        AttitudeGains.paper_low_speed().to_array()
+
+
+def test_the_estimate_of_the_paparazzi_frame_converts_back_to_fuselage_angles():
+    """The kernel hands the observation the Paparazzi-frame estimate as fuselage Euler angles
+    and the frame-p gyro rates in frame f: checked against the flight-log reader's own
+    conversion (C_fus = R_y(offset) C_pprz), and in flight with every error and the rocking
+    off (the estimate is of the last substep, one 2 ms physics step before the true state)."""
+    from delfly_gym.flightlogs.flight import pprz_from_fuselage
+    from delfly_gym.plant.dynamics import N_STATE, S_EST, S_GYRO, _write_estimate
+
+    offset = math.radians(70.0)
+    fus = np.array([0.2, 1.1, 0.4])
+    roll, pitch, yaw = pprz_from_fuselage(fus[None, :], offset)[0]
+    state = np.zeros((1, N_STATE))
+    half = [f(0.5 * a) for a in (roll, pitch, yaw) for f in (math.cos, math.sin)]
+    p_f, q_f, r_f = 0.3, -0.2, 0.5  # body rates in frame f, and the same rotation in frame p
+    c, s_ = math.cos(offset), math.sin(offset)
+    _write_estimate(state, 0, *half, c * p_f + s_ * r_f, q_f, c * r_f - s_ * p_f, c, s_)
+    np.testing.assert_allclose(state[0, S_EST : S_EST + 3], fus, atol=1e-12)
+    np.testing.assert_allclose(state[0, S_GYRO : S_GYRO + 3], (p_f, q_f, r_f), atol=1e-12)
+
+    env = gym.make(ENV_ID, wind_speed_mps=0.8, **DISTURBANCES_OFF).unwrapped
+    obs, _ = env.reset(seed=0, options={"exact_trim": True})
+    a = env.trim_action().copy()
+    a[1] = 0.3  # a heading command: the vehicle turns and banks
+    for _ in range(20):
+        obs, _, _, _, info = env.step(a)
+    q = env.sim.summary()[0]
+    lag = np.abs(q[9:12]).max() * env.config.physics_dt_s
+    np.testing.assert_allclose(obs[7:10], q[6:9], atol=2.0 * lag + 1e-6)
+    assert abs(q[6]) > math.radians(1.0) and abs(q[11]) > 0.01  # it did roll and yaw
+
+
+def test_board_rocking_reaches_the_ahrs_at_the_flap_frequency():
+    """The board's rocking on its mount: the AHRS's Paparazzi-frame roll and heading oscillate
+    at the flap frequency by mount_rocking x thrust, while the true attitude (no roll rocking
+    arm) does not roll."""
+    from delfly_gym.flightlogs.flight import pprz_from_fuselage
+    from delfly_gym.plant.aero import AeroParams, flapping_thrust
+    from delfly_gym.plant.sensors import AhrsParams
+
+    aero = dataclasses.replace(AeroParams.fitted(), rock_roll_arm_m=0.0)
+    ahrs = AhrsParams(
+        roll_error_std_rad=0.0,
+        pitch_error_std_rad=0.0,
+        heading_error_std_rad=0.0,
+        gyro_bias_std_rad_s=0.0,
+        gyro_noise_std_rad_s=0.0,
+        mount_rocking_roll_rad_per_n=-0.3,
+        mount_rocking_yaw_rad_per_n=0.2,
+    )
+    off = {**DISTURBANCES_OFF, "rocking": 1.0}
+    env = gym.make(
+        ENV_ID, wind_speed_mps=0.8, aero=aero, ahrs=ahrs, control_rate_hz=120.0, physics_substeps=4, **off
+    ).unwrapped
+    env.reset(seed=0, options={"exact_trim": True})
+    a = env.trim_action()
+    t, est, true = [], [], []
+    for _ in range(480):
+        obs, _, _, _, info = env.step(a)
+        t.append(info["sim_time_s"])
+        est.append(obs[7:10])
+        true.append(env.sim.summary()[0, 6:9])
+    t, est, true = np.array(t)[120:], np.array(est, dtype=np.float64)[120:], np.array(true)[120:]
+    offset = env.config.gains().pitch_offset_rad
+    est_p, true_p = pprz_from_fuselage(est, offset), pprz_from_fuselage(true, offset)
+    trim = env.sim.trims[0]
+    f = trim.flap_hz
+    thrust = flapping_thrust(0.8 * math.cos(trim.pitch_rad), f, aero.to_array())
+    w = 2.0 * math.pi * f * t
+    basis = np.column_stack([np.ones_like(t), t, np.sin(w), np.cos(w)])
+
+    def amplitude(y):
+        c, *_ = np.linalg.lstsq(basis, y, rcond=None)
+        return math.hypot(c[2], c[3])
+
+    assert amplitude(est_p[:, 0] - true_p[:, 0]) == pytest.approx(0.3 * thrust, rel=0.05)
+    assert amplitude(est_p[:, 2] - true_p[:, 2]) == pytest.approx(0.2 * thrust, rel=0.05)
+    assert amplitude(true[:, 0]) < 0.05 * 0.3 * thrust
+
+
+def test_reset_battery_is_settled_at_the_flights_current_and_initial_voltage_is_honoured():
+    """A reset starts the polarisation settled (v1 = R1 i: the vehicle flies already) and, with
+    initial_voltage_v, at exactly that loaded voltage."""
+    from delfly_gym.plant.battery import battery_current
+    from delfly_gym.plant.dynamics import S_CURRENT, S_V1
+
+    sim = TunnelSimulator(PlantConfig(wind_speed_mps=0.8, initial_voltage_v=3.65))
+    sim.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)
+    bp = sim.config.battery_params
+    s = sim.state[0]
+    i = battery_current(s[S_FLAP_HZ], s[S_VOLT], bp.avionics_power_w, bp.drive_power_w_per_hz3)
+    assert s[S_CURRENT] == pytest.approx(i)
+    assert s[S_V1] == pytest.approx(bp.r1_ohm * i)
+    assert s[S_VOLT] == pytest.approx(3.65, abs=1e-6)
+    assert s[S_VOLT] == pytest.approx(open_circuit_voltage(s[S_SOC]) - (bp.r0_ohm + bp.r1_ohm) * i, abs=1e-6)
+    # the identified current at 0.8 m/s: about 1.4 A (the logs' 2-6 min flights on 180 mAh)
+    assert 1.2 < i < 1.7

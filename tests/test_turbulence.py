@@ -49,3 +49,20 @@ def test_lateral_autocorrelation_matches_dryden():
 def test_zero_intensity_gives_still_air():
     g = _simulate(0.0, 0.3, 1.2, 1 / 480, 1000)
     assert np.all(g == 0.0)
+
+
+def test_lateral_gusts_have_their_own_std():
+    """The lateral component's std is its own (the open jet's lateral floor), the others keep
+    sigma; and the plant's configuration combines the floor with the turbulence intensity."""
+    from delfly_gym.plant.simulator import PlantConfig
+
+    sigma, sigma_v, length, speed, dt = 0.02, 0.05, 0.3, 1.2, 1 / 120
+    disc = discretise_dryden(sigma, length, speed, dt, sigma_lateral_mps=sigma_v)
+    rng = np.random.default_rng(3)
+    x = stationary_turbulence_state(disc, sigma, rng)
+    noise = rng.standard_normal((200_000, 5))
+    g = np.array([turbulence_step(x, disc.coefficients, n, 1.0) for n in noise])
+    assert g[:, 1].std() == pytest.approx(sigma_v, rel=0.05)
+    assert g[:, 0].std() == pytest.approx(sigma, rel=0.05) and g[:, 2].std() == pytest.approx(sigma, rel=0.05)
+    c = PlantConfig(wind_speed_mps=0.8, turbulence_intensity=0.02, lateral_gust_floor_mps=0.012)
+    assert c.lateral_gust_std_mps == pytest.approx(math.hypot(0.02 * 0.8, 0.012))

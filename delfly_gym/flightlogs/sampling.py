@@ -34,7 +34,8 @@ class DenseTrace:
       modelled): ``ap_mode`` (T,) int (13 = NAV), ``in_flight`` (T,) 0/1, ``speedctrl_mode`` (T,)
       int (1 ENTER, 2 CONTROL, 3 ADAPT), ``block`` (T,) flight-plan block number;
     * optional signals: ``velocity_mps`` (T, 3) [m/s], ``cmd_pitch_rad`` (T,) [rad],
-      ``heading_optitrack_rad`` (T,) [rad].
+      ``heading_optitrack_rad`` (T,) [rad], ``heading_ahrs_rad`` (T,) [rad] (the on-board
+      heading, of the Paparazzi body frame).
     """
 
     t_s: np.ndarray
@@ -51,6 +52,7 @@ class DenseTrace:
     velocity_mps: np.ndarray | None = None
     cmd_pitch_rad: np.ndarray | None = None
     heading_optitrack_rad: np.ndarray | None = None
+    heading_ahrs_rad: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -122,6 +124,7 @@ def sample_like_log(
         wind_speed_mps=wind_speed_mps,
         velocity_mps=at(t_pos, trace.velocity_mps),
         heading_optitrack_rad=at(t_pos, trace.heading_optitrack_rad),
+        heading_ahrs_rad=at(t_pos, trace.heading_ahrs_rad),
         cmd_pitch_rad=at(t_sc, trace.cmd_pitch_rad),
         speedctrl_mode=None if trace.speedctrl_mode is None else at(t_sc, np.asarray(trace.speedctrl_mode, np.int64)),
         block=None if trace.block is None else at(t_nav, np.asarray(trace.block, np.int64)),

@@ -23,8 +23,10 @@ Model (each coefficient keeps its physical sign; see :class:`AeroParams`):
   wake carries no information on the stream's direction); dihedral roll stiffness
   ``-(l_f f + l_V V) v`` (sideslip rolls the vehicle away, so a rudder-induced bank turns into a
   heading change); rate damping growing with flap frequency in every axis;
-* the flapping harmonic (body rocking): pitch moment ``r_m X_T (sin phi + r_2 sin(2 phi))`` and
-  force ripples ``r_x X_T sin(2 phi)`` along x_f and ``r_z X_T sin(phi)`` along z_f;
+* the flapping harmonic (body rocking): pitch moment ``r_m X_T (sin phi + r_2 sin(2 phi))``,
+  force ripples ``r_x X_T sin(2 phi)`` along x_f and ``r_z X_T sin(phi)`` along z_f, and a roll
+  moment ``r_l X_T sin(phi)`` about the fuselage axis (the left and right wing pairs of the
+  hand-built drive do not beat exactly alike);
 * airframe imperfections as constant roll and yaw moments (a slightly twisted tail).
 """
 
@@ -70,6 +72,7 @@ AERO_FIELDS: tuple[str, ...] = (
     "rock_second_harmonic",
     "rock_force_x",
     "rock_force_z",
+    "rock_roll_arm_m",
     "roll_moment_bias_nm",
     "yaw_moment_bias_nm",
 )
@@ -104,6 +107,7 @@ AERO_FIELDS: tuple[str, ...] = (
     ROCK_SECOND,
     ROCK_FORCE_X,
     ROCK_FORCE_Z,
+    ROCK_ROLL_ARM,
     ROLL_BIAS,
     YAW_BIAS,
 ) = range(len(AERO_FIELDS))
@@ -142,8 +146,8 @@ class AeroParams:
     pitch_damping_flap_nms_per_hz: float = 6.0e-5
     yaw_rudder_nm_per_mps2_rad: float = 6.0e-4
     yaw_fin_stability_nm_per_mps2: float = 6.0e-4
-    yaw_damping_nms: float = 3.0e-4
-    yaw_damping_flap_nms_per_hz: float = 4.0e-5
+    yaw_damping_nms: float = 9.8e-4
+    yaw_damping_flap_nms_per_hz: float = 1.3e-4
     roll_dihedral_speed_nm_per_mps2: float = 6.0e-4
     roll_dihedral_flap_nm_per_hz_mps: float = 1.0e-4
     roll_damping_nms: float = 1.5e-4
@@ -152,6 +156,7 @@ class AeroParams:
     rock_second_harmonic: float = 0.3
     rock_force_x: float = 0.3
     rock_force_z: float = 0.15
+    rock_roll_arm_m: float = 0.063
     roll_moment_bias_nm: float = 0.0
     yaw_moment_bias_nm: float = 0.0
 
@@ -181,8 +186,11 @@ class AeroParams:
         return dataclasses.replace(cls(), **data["params"])
 
 
-# thrust_f1 may be negative (a thrust threshold); the biases and pitch offset carry a sign.
-_SIGNED_FIELDS = frozenset({"thrust_f1_n_per_hz", "pitch_offset_nm", "roll_moment_bias_nm", "yaw_moment_bias_nm"})
+# thrust_f1 may be negative (a thrust threshold); the biases, the pitch offset and the roll
+# rocking's arm (its phase) carry a sign.
+_SIGNED_FIELDS = frozenset(
+    {"thrust_f1_n_per_hz", "pitch_offset_nm", "roll_moment_bias_nm", "yaw_moment_bias_nm", "rock_roll_arm_m"}
+)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -209,15 +217,17 @@ def aero_wrench_row(
     q: float,
     r: float,
     flap_hz: float,
-    flap_phase_rad: float,
+    sin_phase: float,
+    cos_phase: float,
     elevator_rad: float,
     rudder_rad: float,
     rocking: float,
     ap: np.ndarray,
     b: int,
 ) -> tuple[float, float, float, float, float, float]:
-    """:func:`aero_wrench` with the parameters in row ``b`` of a (B, N_AERO) array (the
-    kernel's form: no per-vehicle array view)."""
+    """:func:`aero_wrench` with the parameters in row ``b`` of a (B, N_AERO) array and the sine
+    and cosine of the flap phase (the kernel's form: no per-vehicle array view, the phase's
+    trigonometry shared with the IMU mount's rocking)."""
     airspeed = math.sqrt(u * u + v * v + w * w)
     thrust = flapping_thrust_row(u, flap_hz, ap, b)
     fx = thrust - ap[b, AXIAL_DRAG] * airspeed * u
@@ -247,10 +257,11 @@ def aero_wrench_row(
         + ap[b, YAW_BIAS]
     )
     if rocking != 0.0:
-        s1 = math.sin(flap_phase_rad)
-        s2 = 2.0 * s1 * math.cos(flap_phase_rad)  # sin(2 phase)
+        s1 = sin_phase
+        s2 = 2.0 * s1 * cos_phase  # sin(2 phase)
         amp = rocking * thrust
         my += amp * ap[b, ROCK_PITCH_ARM] * (s1 + ap[b, ROCK_SECOND] * s2)
+        mx += amp * ap[b, ROCK_ROLL_ARM] * s1
         fx += amp * ap[b, ROCK_FORCE_X] * s2
         fz += amp * ap[b, ROCK_FORCE_Z] * s1
     return fx, fy, fz, mx, my, mz
@@ -296,7 +307,8 @@ def aero_wrench(
         q,
         r,
         flap_hz,
-        flap_phase_rad,
+        math.sin(flap_phase_rad),
+        math.cos(flap_phase_rad),
         elevator_rad,
         rudder_rad,
         rocking,

@@ -1,6 +1,14 @@
 """The vehicle's own attitude loop: Paparazzi ``stabilization_attitude_quat_int`` as flown on the
 DelFly, pitch through the elevator and yaw through the rudder (no roll authority).
 
+The firmware estimates and controls the attitude of the *Paparazzi body frame* p: the fuselage
+frame pitched down by the ``pitch_offset`` setting (70 deg at 0.8 m/s and 50 deg at 1.2 m/s in
+the July 2016 flights), so that it is near level in trim. Its pitch reference is the commanded
+fuselage pitch less the offset; its yaw axis is near vertical, so its yaw error is the heading
+error itself, and its yaw rate ``r_p = cos(offset) r_f - sin(offset) p_f`` is mostly the
+fuselage's roll rate at high body pitch. The plant kernel hands this loop the estimate and gyro
+rates of frame p (:mod:`~delfly_gym.plant.dynamics`).
+
 Per firmware tick (the physics rate, ~512 Hz on the vehicle):
 
 1. a second-order reference model per axis shapes the pitch and heading set-points
@@ -24,7 +32,14 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .rotations import euler_rates_to_body_trig, quat_error, quat_of_half_angles, wrap_angle
+from .rotations import (
+    SMALL_ANGLE_RAD,
+    euler_rates_to_body_trig,
+    quat_error,
+    quat_of_half_angles,
+    small_angle_cos_sin,
+    wrap_angle,
+)
 
 HIGH_SPEED_THRESHOLD_MPS = 1.6
 FF_UNIT = 1e-3
@@ -37,9 +52,33 @@ FIRMWARE_PRESCALER_I = 3.0
 ``prescaler x G / MAX_PPRZ`` per unit of its input (DESIGN.md section 3.5)."""
 
 
+# (tunnel speed m/s, fuselage trim pitch deg): the paper's free-flight table, the firmware's
+# trim table at the ends of the envelope
+_TRIM_PITCH_TABLE = ((0.4, 74.4), (0.8, 68.9), (1.2, 50.5), (2.0, 33.8), (2.4, 28.7), (5.0, 11.9))
+
+
+def default_pitch_offset_rad(wind_speed_mps: float) -> float:
+    """The firmware's ``pitch_offset`` setting for a tunnel speed: the fuselage trim pitch
+    rounded to 5 deg, as the campaign's operators set it (70 deg at 0.8 m/s and 50 deg at
+    1.2 m/s in the July 2016 logs); the trim pitch from the paper's steady-state table, the
+    firmware's trim table at 0.4 and 5 m/s, linear in between."""
+    v, pitch = zip(*_TRIM_PITCH_TABLE, strict=True)
+    return math.radians(5.0 * round(float(np.interp(wind_speed_mps, v, pitch)) / 5.0))
+
+
 @dataclass(frozen=True)
 class AttitudeGains:
-    """Attitude-loop gains (per unit quaternion error, per rad/s, per integrator unit)."""
+    """The on-board attitude loop's configuration: gains (per unit quaternion error, per rad/s,
+    per integrator unit), reference model, integrator clamp, and the pitch offset of the
+    Paparazzi body frame in which the loop runs.
+
+    The firmware estimates and controls the attitude of the *Paparazzi body frame*, the
+    fuselage frame pitched down by ``pitch_offset_rad`` (the ``speed_control.pitch_offset``
+    setting), so that it is near level in trim: its pitch set-point is the commanded fuselage
+    pitch minus the offset, its yaw axis is near vertical (the heading), and its "yaw" rate is
+    mostly the fuselage's roll rate at high body pitch. ``None`` (default): the offset for the
+    tunnel speed (:func:`default_pitch_offset_rad`), resolved by the plant's configuration.
+    """
 
     k_p_theta: float
     k_i_theta: float
@@ -52,6 +91,7 @@ class AttitudeGains:
     ref_zeta: float = 0.85
     ref_rate_limit_rad_s: float = math.radians(400.0)
     integrator_limit: float = 3.05
+    pitch_offset_rad: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("k_p_theta", "k_i_theta", "k_d_theta", "k_p_psi", "k_i_psi", "k_d_psi", "k_ff_psi"):
@@ -60,9 +100,22 @@ class AttitudeGains:
                 raise ValueError(f"AttitudeGains.{name} must be finite and >= 0, got {v!r}")
         if not self.ref_omega_rad_s > 0.0 or not self.ref_zeta > 0.0 or not self.ref_rate_limit_rad_s > 0.0:
             raise ValueError("reference-model parameters must be > 0")
+        if self.pitch_offset_rad is not None and not (
+            math.isfinite(self.pitch_offset_rad) and 0.0 <= self.pitch_offset_rad <= math.radians(90.0)
+        ):
+            raise ValueError(f"AttitudeGains.pitch_offset_rad must be in [0, pi/2], got {self.pitch_offset_rad!r}")
+
+    def resolved(self, wind_speed_mps: float) -> AttitudeGains:
+        """These gains with the pitch offset of the tunnel speed where it is None."""
+        if self.pitch_offset_rad is not None:
+            return self
+        return dataclasses.replace(self, pitch_offset_rad=default_pitch_offset_rad(wind_speed_mps))
 
     def to_array(self) -> np.ndarray:
-        """The gains in field order (the kernel's layout, :data:`N_GAINS` entries)."""
+        """The gains in field order (the kernel's layout, :data:`N_GAINS` entries); the pitch
+        offset must be resolved (:meth:`resolved`)."""
+        if self.pitch_offset_rad is None:
+            raise ValueError("AttitudeGains.to_array needs a pitch offset: call resolved(wind_speed_mps) first")
         return np.array([getattr(self, f.name) for f in dataclasses.fields(self)], dtype=np.float64)
 
     @classmethod
@@ -84,11 +137,13 @@ class AttitudeGains:
         psi_d: float,
         psi_i: float,
         k_ff_psi: float = 0.0,
+        pitch_offset_rad: float | None = None,
     ) -> AttitudeGains:
         """The loop's gains from the firmware's integer settings (``STABILIZATION_ATTITUDE``
         ``THETA_PGAIN`` ..., as in the airframe file and the flight logs): ``prescaler x gain /
         9600`` with prescalers 12 (P), 3 (D) and 3 (I). THETA 2024 / 200 / 800 gives the paper's
-        2.53 / 0.063 / 0.25. ``k_ff_psi`` is in the paper's units (the logs fly without it).
+        2.53 / 0.063 / 0.25. ``k_ff_psi`` is in the paper's units (the logs fly without it);
+        ``pitch_offset_rad``: the ``pitch_offset`` setting (None: the tunnel speed's).
 
         Raises:
             ValueError: a gain that is not a finite number >= 0 (named).
@@ -116,6 +171,7 @@ class AttitudeGains:
             k_i_psi=i * float(psi_i),
             k_d_psi=d * float(psi_d),
             k_ff_psi=float(k_ff_psi),
+            pitch_offset_rad=None if pitch_offset_rad is None else float(pitch_offset_rad),
         )
 
     @classmethod
@@ -136,15 +192,29 @@ class AttitudeGains:
         return cls.paper_low_speed()
 
 
-(G_KP_TH, G_KI_TH, G_KD_TH, G_KP_PS, G_KI_PS, G_KD_PS, G_KFF_PS, G_WN, G_ZETA, G_RATE_LIM, G_ILIM) = range(11)
-N_GAINS = 11
+# the kernel's layout of the gains: AttitudeGains' fields in order
+(
+    G_KP_TH,
+    G_KI_TH,
+    G_KD_TH,
+    G_KP_PS,
+    G_KI_PS,
+    G_KD_PS,
+    G_KFF_PS,
+    G_WN,
+    G_ZETA,
+    G_RATE_LIM,
+    G_ILIM,
+    G_PITCH_OFFSET,
+) = range(12)
+N_GAINS = 12
 
 # Firmware state layout: reference angle/rate/acceleration per axis, the two integrators, and
 # the cosine and sine of half of each reference angle (kept with the angles, see _half_angle_after).
 (A_TH, A_TH_RATE, A_TH_ACC, A_PS, A_PS_RATE, A_PS_ACC, A_INT_TH, A_INT_PS) = range(8)
 (A_TH_HALF_COS, A_TH_HALF_SIN, A_PS_HALF_COS, A_PS_HALF_SIN) = range(8, 12)
 N_ATT_STATE = 12
-SMALL_HALF_TURN_RAD = 0.1
+SMALL_HALF_TURN_RAD = SMALL_ANGLE_RAD
 """Largest half-angle increment per tick that :func:`_half_angle_after` takes by its series."""
 
 
@@ -152,13 +222,11 @@ SMALL_HALF_TURN_RAD = 0.1
 def _half_angle_after(c: float, s: float, h: float, angle: float, exact: bool) -> tuple[float, float]:
     """``(cos, sin)`` of half of ``angle``, which is the angle whose half-angle cosine and sine
     were ``(c, s)`` advanced by ``2 h``: the pair rotated by ``h``, with the cosine and sine of
-    the small ``h`` from their Taylor series (exact to rounding for ``|h| <= 0.1``: the first
-    omitted terms are below 1e-17). With ``exact``, or a larger ``h``, from the angle itself."""
+    the small ``h`` from their Taylor series (:func:`small_angle_cos_sin`, exact to rounding for
+    ``|h| <= 0.1``). With ``exact``, or a larger ``h``, from the angle itself."""
     if exact or not abs(h) <= SMALL_HALF_TURN_RAD:
         return math.cos(0.5 * angle), math.sin(0.5 * angle)
-    h2 = h * h
-    sin_h = h * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0 * (1.0 - h2 / 72.0))))
-    cos_h = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0 * (1.0 - h2 / 30.0 * (1.0 - h2 / 56.0)))
+    cos_h, sin_h = small_angle_cos_sin(h)
     return c * cos_h - s * sin_h, s * cos_h + c * sin_h
 
 
@@ -328,10 +396,15 @@ def attitude_step_row(
 def initial_attitude_state(
     pitch_rad: float, heading_rad: float, elevator_trim_cmd: float, g: AttitudeGains
 ) -> np.ndarray:
-    """Firmware state at rest at an attitude, the pitch integrator preloaded with the trim
-    elevator command (as after a stabilised take-off)."""
+    """Firmware state at rest at a fuselage pitch and heading (its references are of the
+    Paparazzi body frame: the pitch less the offset of ``g``, resolved), the pitch integrator
+    preloaded with the trim elevator command (as after a stabilised take-off)."""
+    if g.pitch_offset_rad is None:
+        raise ValueError("initial_attitude_state needs gains with a pitch offset (AttitudeGains.resolved)")
     s = np.zeros(N_ATT_STATE)
-    preload_attitude_state(s, pitch_rad, heading_rad, elevator_trim_cmd, g.k_i_theta, g.integrator_limit)
+    preload_attitude_state(
+        s, pitch_rad - g.pitch_offset_rad, heading_rad, elevator_trim_cmd, g.k_i_theta, g.integrator_limit
+    )
     return s
 
 

@@ -19,26 +19,34 @@ OCV_VOLT = np.array([3.27, 3.50, 3.60, 3.69, 3.73, 3.77, 3.80, 3.85, 3.92, 4.00,
 
 @dataclass(frozen=True)
 class BatteryParams:
-    """Cell and load parameters.
+    """Cell and load parameters, identified from the battery readings of the July 2016 flight
+    logs (all five flights jointly: every 3 s ENERGY reading of each whole log, as the 0.1 V
+    interval the firmware's truncation leaves, driven by the logged flap frequency; the
+    take-off drop of 0.2-0.3 V, the sag of 0.07-0.12 V/min and the recovery at landing).
 
     Attributes:
-        capacity_mah: rated capacity (mAh): the paper's 180 mAh Hyperion cell.
-        r0_ohm: series resistance, DESIGN [est] 0.15-0.3 ohm; 0.25 chosen.
-        r1_ohm, c1_f: polarisation RC pair (ohm, F); time constant 100 s, so the voltage keeps
-            sagging over the first minutes of a flight.
-        avionics_power_w: autopilot, receiver, WiFi and servos (W).
-        drive_power_w_per_hz3: flapping power coefficient (W / Hz^3): ~1.4 W at 13 Hz, a current of
-            ~0.38 A at trim (DESIGN [est] 0.3-0.45 A).
+        capacity_mah: the paper's 180 mAh Hyperion cell. The readings fix only current over
+            capacity: an aged cell of ``Q`` mAh with every current scaled by ``Q / 180`` fits
+            them equally well, so the rated capacity anchors the scale.
+        r0_ohm: series resistance (ohm): 0.136 (the take-off drop).
+        r1_ohm, c1_f: polarisation RC pair (ohm, F): 0.117 ohm, 1.6 s (R0 + R1 = 0.25 ohm is
+            the well-determined sum); the sag is the state of charge's, not a slow polarisation.
+            A reset starts it settled (the vehicle flies already).
+        avionics_power_w: frequency-independent power in flight (W): avionics, WiFi, servos
+            and the drive's losses, 1.56 W.
+        drive_power_w_per_hz3: flapping power coefficient (W / Hz^3): 1.16e-3, so that the
+            current is 1.44 A at 14.5 Hz (0.8 m/s) and 1.19 A at 13.3 Hz (1.2 m/s), some 3.5x
+            the brief's estimate (0.3-0.45 A), as the paper's 2-6 min flights on 180 mAh imply.
         low_voltage_v, critical_voltage_v: the airframe file's thresholds (V); the episode ends
             at the critical one.
     """
 
     capacity_mah: float = 180.0
-    r0_ohm: float = 0.25
-    r1_ohm: float = 0.2
-    c1_f: float = 500.0
-    avionics_power_w: float = 0.15
-    drive_power_w_per_hz3: float = 6.0e-4
+    r0_ohm: float = 0.136
+    r1_ohm: float = 0.117
+    c1_f: float = 13.9
+    avionics_power_w: float = 1.56
+    drive_power_w_per_hz3: float = 1.16e-3
     low_voltage_v: float = 3.5
     critical_voltage_v: float = 3.3
 
@@ -123,8 +131,3 @@ def charge_of_open_circuit_voltage(ocv_v: float) -> float:
     """The state of charge whose open-circuit voltage is ``ocv_v`` (the inverse of
     :func:`open_circuit_voltage`, clamped to [0, 1])."""
     return float(np.interp(ocv_v, OCV_VOLT, OCV_SOC))
-
-
-def steady_voltage(soc: float, current_a: float, params: BatteryParams) -> float:
-    """Terminal voltage (V) with the RC pair at rest (the start of a flight)."""
-    return float(open_circuit_voltage(soc)) - params.r0_ohm * current_a

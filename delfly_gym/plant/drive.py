@@ -1,7 +1,11 @@
 """Flapping drive: throttle and battery voltage to flap frequency, with the motor's lag.
 
-The static map is the log fit from the 2016 OJF flights, ``f = -1.41 + 0.0535 T[%] V_batt`` Hz,
-floored at zero. The brushless motor and the wing's inertia make the frequency follow the
+The static map is linear in throttle times battery voltage, ``f = f0 + 0.0535 T[%] V_batt`` Hz,
+floored at zero: the slope of the brief's log fit from the 2016 OJF flights, the offset
+``f0 = -2.06 Hz`` identified from the July 2016 logs (their steady flap frequency, throttle and
+battery voltage, the voltage from the identified battery model rather than the truncated
+0.1 V reading; the brief's fit has -1.41 Hz, which puts the simulated throttle 3-4 points below
+the logged one). The brushless motor and the wing's inertia make the frequency follow the
 command with a first-order lag; the flap phase integrates the frequency.
 """
 
@@ -18,14 +22,14 @@ class DriveParams:
     """Flap-frequency map and motor lag.
 
     Attributes:
-        offset_hz: intercept of the frequency map (Hz).
+        offset_hz: intercept of the frequency map (Hz), -2.06 (July 2016 logs).
         gain_hz_per_pct_v: slope per throttle-percent-volt (Hz / (% V)).
         motor_lag_s: first-order time constant of the frequency response (s), DESIGN [est] 30-80 ms;
             50 ms chosen (the middle of the range).
         max_flap_hz: mechanical limit of the drive (Hz).
     """
 
-    offset_hz: float = -1.41
+    offset_hz: float = -2.06
     gain_hz_per_pct_v: float = 0.0535
     motor_lag_s: float = 0.05
     max_flap_hz: float = 20.0

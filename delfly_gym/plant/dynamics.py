@@ -1,11 +1,13 @@
 """The compiled control-period kernel: every plant component, stepped together over a batch.
 
 One call advances ``B`` vehicles by one control period of ``n_sub`` physics substeps. On each
-substep and for each vehicle it steps the tunnel turbulence, records tracking captures, forms
-the AHRS estimate and gyro rates, runs the on-board attitude loop, the servos, the motor and the
-battery, evaluates the aerodynamic wrench and writes it to MuJoCo's ``xfrc_applied``; then one
-``mj_step`` integrates the rigid bodies (all vehicles live in one MuJoCo model, one free body
-each, no contacts). After the substeps it runs the tracking uplink.
+substep and for each vehicle it steps the tunnel turbulence, records tracking captures, steps the
+motor and the flap phase, forms the AHRS estimate and gyro rates of the autopilot board (in the
+Paparazzi body frame, with the board's rocking on its foam mount), runs the on-board attitude
+loop and the servos, evaluates the aerodynamic wrench and writes it as the free joint's
+generalised force; then one ``mj_step`` integrates the rigid bodies (all vehicles live in one
+MuJoCo model, one free body each, no contacts). After the substeps it steps the battery and runs
+the tracking uplink.
 
 Everything an episode varies is in flat float64 arrays with a leading batch axis, laid out by
 the index constants below, so the kernel needs no Python objects and a batch costs one call.
@@ -23,14 +25,17 @@ from numba import carray, njit, types
 from numba.extending import intrinsic
 
 from .actuators import servo_advance, servo_gain
-from .aero import aero_wrench_row
-from .attitude import N_ATT_STATE, attitude_step_row
+from .aero import aero_wrench_row, flapping_thrust_row
+from .attitude import G_PITCH_OFFSET, N_ATT_STATE, attitude_step_row
 from .battery import battery_advance, battery_current_of_power, battery_decay
 from .drive import flap_frequency_command, motor_advance, motor_decay
 from .rotations import (
     add_half_angles,
+    add_small_half_angle,
+    body_rotation_to_euler,
     euler_of_mujoco_entries,
     half_angles_of_mujoco_entries,
+    quat_of_half_angles,
     quat_to_matrix_entries,
 )
 from .sensors import K_NEXT_CAPTURE, link_update, ou_advance, ou_coefficients, record_capture_row
@@ -120,8 +125,10 @@ PLANT_FIELDS: tuple[str, ...] = (
     "battery_enabled",
     "fixed_voltage_v",
     "rocking",
-    "ahrs_attitude_std_rad",
-    "ahrs_attitude_time_s",
+    "ahrs_roll_std_rad",
+    "ahrs_roll_time_s",
+    "ahrs_pitch_std_rad",
+    "ahrs_pitch_time_s",
     "ahrs_heading_std_rad",
     "ahrs_heading_time_s",
     "gyro_bias_std_rad_s",
@@ -129,6 +136,9 @@ PLANT_FIELDS: tuple[str, ...] = (
     "gyro_noise_std_rad_s",
     "capture_period_s",
     "marker_noise_scale",
+    "mount_rocking_roll_rad_per_n",
+    "mount_rocking_pitch_rad_per_n",
+    "mount_rocking_yaw_rad_per_n",
     # derived from the entries above and the physics step by derive_plant (per-substep constants)
     "servo_gain",
     "servo_max_step_rad",
@@ -137,8 +147,10 @@ PLANT_FIELDS: tuple[str, ...] = (
     # per control period: decay and noise gain of the slow Ornstein-Uhlenbeck processes
     "drift_decay",
     "drift_gain",
-    "ahrs_attitude_decay",
-    "ahrs_attitude_gain",
+    "ahrs_roll_decay",
+    "ahrs_roll_gain",
+    "ahrs_pitch_decay",
+    "ahrs_pitch_gain",
     "ahrs_heading_decay",
     "ahrs_heading_gain",
     "gyro_bias_decay",
@@ -166,7 +178,8 @@ P_SERVO_MAX_STEP = P["servo_max_step_rad"]
 P_MOTOR_DECAY = P["motor_decay"]
 P_BATT_DECAY = P["battery_decay"]
 P_DRIFT_DECAY, P_DRIFT_GAIN = P["drift_decay"], P["drift_gain"]
-P_AHRS_ATT_DECAY, P_AHRS_ATT_GAIN = P["ahrs_attitude_decay"], P["ahrs_attitude_gain"]
+P_AHRS_ROLL_DECAY, P_AHRS_ROLL_GAIN = P["ahrs_roll_decay"], P["ahrs_roll_gain"]
+P_AHRS_PITCH_DECAY, P_AHRS_PITCH_GAIN = P["ahrs_pitch_decay"], P["ahrs_pitch_gain"]
 P_AHRS_HDG_DECAY, P_AHRS_HDG_GAIN = P["ahrs_heading_decay"], P["ahrs_heading_gain"]
 P_GYRO_BIAS_DECAY, P_GYRO_BIAS_GAIN = P["gyro_bias_decay"], P["gyro_bias_gain"]
 P_C1 = P["battery_c1_f"]
@@ -175,8 +188,8 @@ P_DRIVE_POWER = P["drive_power_w_per_hz3"]
 P_BATT_ON = P["battery_enabled"]
 P_FIXED_VOLT = P["fixed_voltage_v"]
 P_ROCKING = P["rocking"]
-P_AHRS_ATT_STD = P["ahrs_attitude_std_rad"]
-P_AHRS_ATT_TIME = P["ahrs_attitude_time_s"]
+P_AHRS_ROLL_STD, P_AHRS_ROLL_TIME = P["ahrs_roll_std_rad"], P["ahrs_roll_time_s"]
+P_AHRS_PITCH_STD, P_AHRS_PITCH_TIME = P["ahrs_pitch_std_rad"], P["ahrs_pitch_time_s"]
 P_AHRS_HDG_STD = P["ahrs_heading_std_rad"]
 P_AHRS_HDG_TIME = P["ahrs_heading_time_s"]
 P_GYRO_BIAS_STD = P["gyro_bias_std_rad_s"]
@@ -184,6 +197,7 @@ P_GYRO_BIAS_TIME = P["gyro_bias_time_s"]
 P_GYRO_NOISE = P["gyro_noise_std_rad_s"]
 P_CAPTURE_PERIOD = P["capture_period_s"]
 P_MARKER_SCALE = P["marker_noise_scale"]
+P_MOUNT_ROCK = P["mount_rocking_roll_rad_per_n"]  # roll, pitch, yaw: three consecutive entries
 
 N_GYRO_NOISE = 2  # per substep: gyro q and r (the attitude loop's rates)
 N_SLOW_NOISE = 7  # per period: wind drift, AHRS errors (3), gyro biases (3)
@@ -192,9 +206,11 @@ TURBULENCE_SUBSTEPS_MAX = 4
 at the default 30 Hz x 16) and held in between: its spectrum ends below ~5 Hz, far under that
 rate, and its random numbers were most of a period's."""
 
-# per-vehicle scratch of one control period (see control_period)
-(X_ERR_HALF, X_F3_SUM, X_QPOS, X_QVEL) = (0, 6, 7, 14)
-N_SCRATCH = 20
+# per-vehicle scratch of one control period (see control_period): the AHRS errors' half-angle
+# cosines and sines, the sum of the substeps' cubed flap frequencies, saved free joints, the
+# cosine and sine of the Paparazzi body frame's pitch offset
+(X_ERR_HALF, X_F3_SUM, X_QPOS, X_QVEL, X_OFFSET) = (0, 6, 7, 14, 20)
+N_SCRATCH = 22
 
 
 @njit(cache=True, error_model="numpy")
@@ -252,24 +268,37 @@ def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
     pp[P_MOTOR_DECAY] = motor_decay(dt, pp[P_MOTOR_LAG])
     pp[P_BATT_DECAY] = battery_decay(control_dt, pp[P_R1], pp[P_C1])
     pp[P_DRIFT_DECAY], pp[P_DRIFT_GAIN] = ou_coefficients(pp[P_DRIFT_STD], pp[P_DRIFT_TIME], control_dt)
-    pp[P_AHRS_ATT_DECAY], pp[P_AHRS_ATT_GAIN] = ou_coefficients(pp[P_AHRS_ATT_STD], pp[P_AHRS_ATT_TIME], control_dt)
+    pp[P_AHRS_ROLL_DECAY], pp[P_AHRS_ROLL_GAIN] = ou_coefficients(pp[P_AHRS_ROLL_STD], pp[P_AHRS_ROLL_TIME], control_dt)
+    pp[P_AHRS_PITCH_DECAY], pp[P_AHRS_PITCH_GAIN] = ou_coefficients(
+        pp[P_AHRS_PITCH_STD], pp[P_AHRS_PITCH_TIME], control_dt
+    )
     pp[P_AHRS_HDG_DECAY], pp[P_AHRS_HDG_GAIN] = ou_coefficients(pp[P_AHRS_HDG_STD], pp[P_AHRS_HDG_TIME], control_dt)
     pp[P_GYRO_BIAS_DECAY], pp[P_GYRO_BIAS_GAIN] = ou_coefficients(pp[P_GYRO_BIAS_STD], pp[P_GYRO_BIAS_TIME], control_dt)
 
 
 @njit(cache=True, error_model="numpy")
 def slow_processes(
-    state: np.ndarray, pp: np.ndarray, noise: np.ndarray, dt: float, held: np.ndarray, scratch: np.ndarray
+    state: np.ndarray,
+    pp: np.ndarray,
+    gains: np.ndarray,
+    noise: np.ndarray,
+    dt: float,
+    held: np.ndarray,
+    scratch: np.ndarray,
 ) -> None:
     """Once per control period: tunnel mean-speed drift, AHRS errors and gyro biases (OU); the
-    cosines and sines of half the AHRS errors into ``scratch`` for the substeps."""
+    cosines and sines of half the AHRS errors and of the Paparazzi frame's pitch offset into
+    ``scratch`` for the substeps."""
     for b in range(state.shape[0]):
         if held[b] != 0.0:
             continue
         s, p, n = state[b], pp[b], noise[b]
+        offset = gains[b, G_PITCH_OFFSET]
+        scratch[b, X_OFFSET] = math.cos(offset)
+        scratch[b, X_OFFSET + 1] = math.sin(offset)
         s[S_DRIFT] = ou_advance(s[S_DRIFT], p[P_DRIFT_DECAY], p[P_DRIFT_GAIN], n[0])
-        s[S_AHRS_ERR] = ou_advance(s[S_AHRS_ERR], p[P_AHRS_ATT_DECAY], p[P_AHRS_ATT_GAIN], n[1])
-        s[S_AHRS_ERR + 1] = ou_advance(s[S_AHRS_ERR + 1], p[P_AHRS_ATT_DECAY], p[P_AHRS_ATT_GAIN], n[2])
+        s[S_AHRS_ERR] = ou_advance(s[S_AHRS_ERR], p[P_AHRS_ROLL_DECAY], p[P_AHRS_ROLL_GAIN], n[1])
+        s[S_AHRS_ERR + 1] = ou_advance(s[S_AHRS_ERR + 1], p[P_AHRS_PITCH_DECAY], p[P_AHRS_PITCH_GAIN], n[2])
         s[S_AHRS_ERR + 2] = ou_advance(s[S_AHRS_ERR + 2], p[P_AHRS_HDG_DECAY], p[P_AHRS_HDG_GAIN], n[3])
         for i in range(3):
             s[S_GYRO_BIAS + i] = ou_advance(s[S_GYRO_BIAS + i], p[P_GYRO_BIAS_DECAY], p[P_GYRO_BIAS_GAIN], n[4 + i])
@@ -380,29 +409,63 @@ def substep_forces(
         w = r02 * rel_m0 + r12 * rel_m1 + r22 * rel_m2
         pr, qr, rr = qvel[b, 3], qvel[b, 4], qvel[b, 5]
 
-        # AHRS: true 3-2-1 attitude plus its errors, as half-angle cosines and sines (what the
-        # firmware's quaternions need); the angles themselves only for the observation
-        cr, sr, cp, sp, cy, sy = half_angles_of_mujoco_entries(r00, r10, r20, r21, r22)
+        # the flapping drive first (it needs nothing of this substep's firmware): the flap
+        # frequency and phase, whose trigonometry the board's rocking and the aerodynamics share.
+        # The battery voltage is held over the control period (the battery steps at its end).
+        volt = state[b, S_VOLT] if pp[b, P_BATT_ON] != 0.0 else pp[b, P_FIXED_VOLT]
+        f_cmd = flap_frequency_command(
+            cmd[b, C_THROTTLE], volt, pp[b, P_DRIVE_OFFSET], pp[b, P_DRIVE_GAIN], pp[b, P_DRIVE_MAX]
+        )
+        f = motor_advance(state[b, S_FLAP_HZ], f_cmd, pp[b, P_MOTOR_DECAY])
+        state[b, S_FLAP_HZ] = f
+        phase = state[b, S_FLAP_PHASE] + two_pi * f * dt  # < 1/16 cycle per substep (PlantConfig)
+        phase = phase - two_pi if phase >= two_pi else phase
+        state[b, S_FLAP_PHASE] = phase
+        scratch[b, X_F3_SUM] += f * f * f
+        sin_ph, cos_ph = math.sin(phase), math.cos(phase)
+
+        # the Paparazzi body frame p, in which the firmware estimates and controls the attitude:
+        # the fuselage frame pitched down by the pitch offset, x_p = c x_f + s z_f,
+        # z_p = -s x_f + c z_f. The five entries of its orientation the AHRS reads, its rates.
+        co, so = scratch[b, X_OFFSET], scratch[b, X_OFFSET + 1]
+        p00 = co * r00 + so * r02
+        p10 = co * r10 + so * r12
+        p20 = co * r20 + so * r22
+        p22 = co * r22 - so * r20
+        rate_p = co * pr + so * rr
+        rate_r = co * rr - so * pr
+
+        # AHRS: the true attitude of frame p, plus the board's rocking on its foam mount (a
+        # small rotation about the p axes, in phase with the stroke, in proportion to the
+        # flapping thrust), plus the slow errors; as half-angle cosines and sines (what the
+        # firmware's quaternions need)
+        cr, sr, cp, sp, cy, sy = half_angles_of_mujoco_entries(p00, p10, p20, r21, p22)
+        rock = pp[b, P_ROCKING] * flapping_thrust_row(u, f, ap, b)
+        ax, ay, az = rock * pp[b, P_MOUNT_ROCK], rock * pp[b, P_MOUNT_ROCK + 1], rock * pp[b, P_MOUNT_ROCK + 2]
+        d_roll, d_pitch, d_yaw = body_rotation_to_euler(
+            ax * sin_ph, ay * sin_ph, az * sin_ph, 2.0 * sr * cr, cr * cr - sr * sr, 2.0 * sp * cp, cp * cp - sp * sp
+        )
+        cr, sr = add_small_half_angle(cr, sr, d_roll)
+        cp, sp = add_small_half_angle(cp, sp, d_pitch)
+        cy, sy = add_small_half_angle(cy, sy, d_yaw)
         cr, sr = add_half_angles(cr, sr, scratch[b, X_ERR_HALF], scratch[b, X_ERR_HALF + 1])
         cp, sp = add_half_angles(cp, sp, scratch[b, X_ERR_HALF + 2], scratch[b, X_ERR_HALF + 3])
         cy, sy = add_half_angles(cy, sy, scratch[b, X_ERR_HALF + 4], scratch[b, X_ERR_HALF + 5])
+        # gyro rates of the board (frame p): the body's, the board's rocking rate, bias, noise
+        w_rock = two_pi * f * cos_ph
         gn = pp[b, P_GYRO_NOISE]
-        gyro_q = qr + state[b, S_GYRO_BIAS + 1] + gn * normals[b, i_gyro]
-        gyro_r = rr + state[b, S_GYRO_BIAS + 2] + gn * normals[b, i_gyro + 1]
-        if last:
-            roll, pitch, yaw = euler_of_mujoco_entries(r00, r10, r20, r21, r22)
-            state[b, S_EST] = roll + state[b, S_AHRS_ERR]
-            state[b, S_EST + 1] = pitch + state[b, S_AHRS_ERR + 1]
-            state[b, S_EST + 2] = yaw + state[b, S_AHRS_ERR + 2]
-            state[b, S_GYRO] = pr + state[b, S_GYRO_BIAS] + gn * normals[b, i_gyro + 2]
-            state[b, S_GYRO + 1], state[b, S_GYRO + 2] = gyro_q, gyro_r
+        gyro_q = qr + ay * w_rock + state[b, S_GYRO_BIAS + 1] + gn * normals[b, i_gyro]
+        gyro_r = rate_r + az * w_rock + state[b, S_GYRO_BIAS + 2] + gn * normals[b, i_gyro + 1]
+        if last:  # the observation: the estimate as fuselage Euler angles, rates in frame f
+            gyro_p = rate_p + ax * w_rock + state[b, S_GYRO_BIAS] + gn * normals[b, i_gyro + 2]
+            _write_estimate(state, b, cr, sr, cp, sp, cy, sy, gyro_p, gyro_q, gyro_r, co, so)
 
         if cmd[b, C_MODE] == 0.0:
             elev_cmd, rud_cmd = attitude_step_row(
                 state,
                 b,
                 S_ATT,
-                cmd[b, C_PITCH],
+                cmd[b, C_PITCH] - gains[b, G_PITCH_OFFSET],  # the fuselage pitch command in frame p
                 cmd[b, C_HEADING],
                 cr,
                 sr,
@@ -426,19 +489,9 @@ def substep_forces(
         rudder = servo_advance(state[b, S_RUDDER], rud_cmd * lim + pp[b, P_RUDDER_TRIM], gain, max_step, lim)
         state[b, S_ELEV], state[b, S_RUDDER] = elev, rudder
 
-        # the battery voltage is held over the control period (the battery steps at its end)
-        volt = state[b, S_VOLT] if pp[b, P_BATT_ON] != 0.0 else pp[b, P_FIXED_VOLT]
-        f_cmd = flap_frequency_command(
-            cmd[b, C_THROTTLE], volt, pp[b, P_DRIVE_OFFSET], pp[b, P_DRIVE_GAIN], pp[b, P_DRIVE_MAX]
+        fx, fy, fz, mx, my, mz = aero_wrench_row(
+            u, v, w, pr, qr, rr, f, sin_ph, cos_ph, elev, rudder, pp[b, P_ROCKING], ap, b
         )
-        f = motor_advance(state[b, S_FLAP_HZ], f_cmd, pp[b, P_MOTOR_DECAY])
-        state[b, S_FLAP_HZ] = f
-        phase = state[b, S_FLAP_PHASE] + two_pi * f * dt  # < 1/16 cycle per substep (PlantConfig)
-        phase = phase - two_pi if phase >= two_pi else phase
-        state[b, S_FLAP_PHASE] = phase
-        scratch[b, X_F3_SUM] += f * f * f
-
-        fx, fy, fz, mx, my, mz = aero_wrench_row(u, v, w, pr, qr, rr, f, phase, elev, rudder, pp[b, P_ROCKING], ap, b)
         qfrc[b, 0] = r00 * fx + r01 * fy + r02 * fz
         qfrc[b, 1] = r10 * fx + r11 * fy + r12 * fz
         qfrc[b, 2] = r20 * fx + r21 * fy + r22 * fz
@@ -447,6 +500,40 @@ def substep_forces(
         if not _sane_row(qpos, qvel, qfrc, b):  # the blow-up guard
             blown[b] = 1.0
             _park(qpos, qvel, qfrc, b)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _write_estimate(
+    state: np.ndarray,
+    b: int,
+    cr: float,
+    sr: float,
+    cp: float,
+    sp: float,
+    cy: float,
+    sy: float,
+    gyro_p: float,
+    gyro_q: float,
+    gyro_r: float,
+    co: float,
+    so: float,
+) -> None:
+    """Vehicle ``b``'s AHRS estimate for the observation: the estimated attitude of frame p
+    (half angles) as fuselage 3-2-1 Euler angles, and the gyro rates (frame p) in frame f."""
+    qw, qx, qy, qz = quat_of_half_angles(cr, sr, cp, sp, cy, sy)
+    e00, _, e02, e10, _, e12, e20, e21, e22 = quat_to_matrix_entries(qw, qx, qy, qz)
+    # R_wf = R_wp M^T: x_f = c x_p - s z_p, z_f = s x_p + c z_p (y_f = y_p)
+    f00 = co * e00 - so * e02
+    f10 = co * e10 - so * e12
+    f20 = co * e20 - so * e22
+    f22 = so * e20 + co * e22
+    s_pitch = min(max(-f20, -1.0), 1.0)
+    state[b, S_EST] = math.atan2(e21, f22)
+    state[b, S_EST + 1] = math.asin(s_pitch)
+    state[b, S_EST + 2] = math.atan2(f10, f00)
+    state[b, S_GYRO] = co * gyro_p - so * gyro_r
+    state[b, S_GYRO + 1] = gyro_q
+    state[b, S_GYRO + 2] = so * gyro_p + co * gyro_r
 
 
 @njit(cache=True, error_model="numpy")
@@ -579,7 +666,7 @@ def _control_period_body(mj_step_fn):
         )
         draw_noise(stream, held, normals)
         n_fast = fast_normals(n_sub)
-        slow_processes(state, pp, normals[:, n_fast : n_fast + N_SLOW_NOISE], control_dt, held, scratch)
+        slow_processes(state, pp, gains, normals[:, n_fast : n_fast + N_SLOW_NOISE], control_dt, held, scratch)
         hold_joints(qpos, qvel, held, scratch, False)
         bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
         for k in range(n_sub):

@@ -4,12 +4,15 @@ Run ``python -m delfly_gym.plant.fit`` (a second or two). Targets, in the order 
 residuals:
 
 * the flying airframe's free-flight trim pitch at 0.8 / 1.2 / 2.0 / 2.4 m/s (steady-state table);
-* its flap frequency at 2.0 and 2.4 m/s (12.1 and 12.0 Hz, PIV section);
+* its flap frequency at 2.0 and 2.4 m/s (12.1 and 12.0 Hz, PIV section) and at 0.8 and 1.2 m/s
+  (14.58 and 13.28 Hz: the mean measured flap frequency in the steady segments of the July 2016
+  flight logs, :data:`LOG_FLAP_FREQUENCY_HZ`);
 * the clamped airframe's trim throttle at 0.8 / 1.2 / 2.5 m/s (aero-derivative table; a soft target,
   since that is another airframe);
 * the clamped airframe's force derivatives at 0.8 / 1.2 / 2.5 m/s, each scaled by its tolerance
   (50 % or 1.5 mN, whichever is looser) and penalised steeply beyond 80 % of it;
-* the decoded firmware trim pitch at 0.4 and 5.0 m/s, loosely, to keep the envelope sensible.
+* the decoded firmware trim pitch and throttle at 0.4 and 5.0 m/s, loosely, to keep the
+  envelope sensible (flyable within 100 % throttle up to 5 m/s).
 
 All trims are solved at :data:`CALIBRATION_VOLTAGE_V`, a loaded mid-flight cell.
 """
@@ -45,6 +48,11 @@ FIT_PARAMETERS: dict[str, tuple[float, float, float]] = {
     "normal_aoa_saturation": (0.3, 0.0, 0.95),
 }
 LIT_TRIM_PITCH_DEG = {0.4: 74.4, 5.0: 11.9}
+LIT_TRIM_THROTTLE_PCT = {0.4: 90.3, 5.0: 71.4}
+# the July 2016 flight logs (``python -m delfly_gym.flightlogs summary``): four flights at 0.8 m/s
+# (14.53 / 14.59 / 14.59 / 14.66 Hz), one at 1.2 m/s (13.28 Hz)
+LOG_FLAP_FREQUENCY_HZ = {0.8: 14.58, 1.2: 13.28}
+N_RESIDUALS = 27
 
 
 def derivative_tolerance(paper_value: float) -> float:
@@ -59,11 +67,11 @@ def _residuals(x: np.ndarray, base: np.ndarray, idx: list[int], drive: DrivePara
     try:
         trims = {v: solve_trim(v, ap, MASS_KG, CALIBRATION_VOLTAGE_V, drive) for v in speeds}
     except RuntimeError:
-        return np.full(25, 1e3)
+        return np.full(N_RESIDUALS, 1e3)
     r: list[float] = []
     for v, target in PAPER.trim_pitch_deg.items():
         r.append((math.degrees(trims[v].pitch_rad) - target) / 0.5)
-    for v, target in PAPER.flap_frequency_hz.items():
+    for v, target in {**PAPER.flap_frequency_hz, **LOG_FLAP_FREQUENCY_HZ}.items():
         r.append((trims[v].flap_hz - target) / 0.1)
     for v, target in PAPER.clamped_trim_throttle_pct.items():
         r.append((trims[v].throttle_pct - target) / 5.0)
@@ -73,6 +81,8 @@ def _residuals(x: np.ndarray, base: np.ndarray, idx: list[int], drive: DrivePara
             r.append(e + 6.0 * math.copysign(max(abs(e) - 0.8, 0.0), e))
     for v, target in LIT_TRIM_PITCH_DEG.items():
         r.append((math.degrees(trims[v].pitch_rad) - target) / 5.0)
+    for v, target in LIT_TRIM_THROTTLE_PCT.items():
+        r.append((trims[v].throttle_pct - target) / 10.0)
     return np.asarray(r)
 
 

@@ -201,6 +201,43 @@ def half_angles_of_mujoco_entries(
     return cr, sr, cp, sp, cy, sy
 
 
+SMALL_ANGLE_RAD = 0.1
+"""Largest angle that :func:`small_angle_cos_sin` takes by its series (exact to rounding)."""
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def small_angle_cos_sin(h: float) -> tuple[float, float]:
+    """``(cos h, sin h)`` from their Taylor series, exact to rounding for ``|h| <=``
+    :data:`SMALL_ANGLE_RAD` (the first omitted terms are below 1e-17); no libm call."""
+    h2 = h * h
+    sin_h = h * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0 * (1.0 - h2 / 72.0))))
+    cos_h = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0 * (1.0 - h2 / 30.0 * (1.0 - h2 / 56.0)))
+    return cos_h, sin_h
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def add_small_half_angle(c: float, s: float, e: float) -> tuple[float, float]:
+    """``(cos, sin)`` of ``(a + e) / 2`` from those of ``a / 2`` and a small angle ``e``
+    (``|e| / 2 <=`` :data:`SMALL_ANGLE_RAD` by the series, larger ones by libm)."""
+    h = 0.5 * e
+    if abs(h) <= SMALL_ANGLE_RAD:
+        ce, se = small_angle_cos_sin(h)
+    else:
+        ce, se = math.cos(h), math.sin(h)
+    return c * ce - s * se, s * ce + c * se
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def body_rotation_to_euler(
+    ex: float, ey: float, ez: float, sin_roll: float, cos_roll: float, sin_pitch: float, cos_pitch: float
+) -> tuple[float, float, float]:
+    """Increments of the 3-2-1 Euler angles (roll, pitch, yaw) of a small rotation ``(ex, ey,
+    ez)`` about the body axes, at an attitude of the given roll and pitch (the Euler-angle
+    kinematics over the small rotation; exact to first order)."""
+    k = ey * sin_roll + ez * cos_roll
+    return ex + k * sin_pitch / cos_pitch, ey * cos_roll - ez * sin_roll, k / cos_pitch
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def add_half_angles(c: float, s: float, ce: float, se: float) -> tuple[float, float]:
     """``(cos, sin)`` of ``(a + e) / 2`` from those of ``a / 2`` and ``e / 2``."""

@@ -27,21 +27,45 @@ from .streams import next_normal, next_uniform
 
 @dataclass(frozen=True)
 class AhrsParams:
-    """IMU/AHRS error model (rad, rad/s, s)."""
+    """IMU/AHRS error model (rad, rad/s, s), and the rocking of the autopilot board on its
+    foam mount.
 
-    attitude_error_std_rad: float = math.radians(0.3)
-    attitude_error_time_s: float = 5.0
+    The board (and its IMU) sits on a soft foam mount, in the orientation of the Paparazzi body
+    frame (the fuselage frame pitched down by the pitch offset). The flapping excites it: the
+    board rocks against the fuselage at the flap frequency, in phase with the flapping stroke,
+    by ``mount_rocking_*_rad_per_n`` times the flapping thrust about the Paparazzi body's roll,
+    pitch and yaw axes (signed). The AHRS estimate and the gyro rates, hence the attitude loop
+    and the logged on-board attitude, carry the board's rocking; the tracking system sees only
+    the fuselage's.
+
+    The estimate's slow errors (Ornstein-Uhlenbeck, std and correlation time): roll 2.5 deg over
+    30 s (the logs' wing-axis tilt wanders 2.5-4 deg below 0.1 Hz in the five flights: the
+    accelerometers' gravity reference of a complementary filter on a board shaken by the
+    flapping is biased by the vibration and its level), pitch 0.3 deg over 5 s, heading
+    3 deg over 450 s (tracking heading corrects it only partly).
+    """
+
+    roll_error_std_rad: float = math.radians(2.5)
+    roll_error_time_s: float = 30.0
+    pitch_error_std_rad: float = math.radians(0.3)
+    pitch_error_time_s: float = 5.0
     heading_error_std_rad: float = math.radians(3.0)
     heading_error_time_s: float = 450.0
     gyro_bias_std_rad_s: float = math.radians(0.3)
     gyro_bias_time_s: float = 100.0
     gyro_noise_std_rad_s: float = math.radians(2.0)
+    mount_rocking_roll_rad_per_n: float = -0.17
+    mount_rocking_pitch_rad_per_n: float = 0.0
+    mount_rocking_yaw_rad_per_n: float = 0.20
 
     def __post_init__(self) -> None:
         for k, v in self.__dict__.items():
-            if not (math.isfinite(v) and v >= 0.0):
+            if k.startswith("mount_rocking_"):
+                if not (math.isfinite(v) and abs(v) <= 2.0):
+                    raise ValueError(f"AhrsParams.{k} must be finite and within +-2 rad/N, got {v!r}")
+            elif not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"AhrsParams.{k} must be finite and >= 0, got {v!r}")
-        for k in ("attitude_error_time_s", "heading_error_time_s", "gyro_bias_time_s"):
+        for k in ("roll_error_time_s", "pitch_error_time_s", "heading_error_time_s", "gyro_bias_time_s"):
             if getattr(self, k) <= 0.0:
                 raise ValueError(f"AhrsParams.{k} must be > 0")
 

@@ -87,10 +87,12 @@ from .turbulence import (
 )
 
 _P_DRIVE_GAIN = P["drive_gain_hz_per_pct_v"]
+_P_R1 = P["battery_r1_ohm"]
 _P_ELEV_TRIM = P["elevator_trim_rad"]
 _NO_ROWS = np.zeros(0, dtype=np.int64)
 _P_DRIFT_STD = P["drift_std"]
-_P_AHRS_ATT_STD = P["ahrs_attitude_std_rad"]
+_P_AHRS_ROLL_STD = P["ahrs_roll_std_rad"]
+_P_AHRS_PITCH_STD = P["ahrs_pitch_std_rad"]
 _P_AHRS_HDG_STD = P["ahrs_heading_std_rad"]
 _P_GYRO_BIAS_STD = P["gyro_bias_std_rad_s"]
 MIN_WIND_SPEED_MPS = 0.4
@@ -126,6 +128,10 @@ class PlantConfig:
             the value calibrated for V_W
             (:func:`~delfly_gym.plant.turbulence.tunnel_turbulence_intensity`).
         turbulence_length_scale_m: Dryden length scale, [0.01, 10] m (calibrated: 0.5 m).
+        lateral_gust_floor_mps: the open jet's lateral unsteadiness that does not scale with
+            the tunnel speed, [0, 0.5] m/s: the lateral gusts' std is
+            ``sqrt((turbulence_intensity V_W)^2 + floor^2)`` (at 0.8 m/s the jet meanders
+            sideways more than its turbulence intensity says; identified on the flight logs).
         wind_drift: std of the slow mean-speed drift as a fraction of V_W, [0, 0.2]
             (calibrated: 0.02).
         wind_drift_time_s: its correlation time, [0.1, 600] s.
@@ -151,6 +157,7 @@ class PlantConfig:
     physics_substeps: int = 16
     turbulence_intensity: float | None = None
     turbulence_length_scale_m: float = 0.5
+    lateral_gust_floor_mps: float = 0.015
     wind_drift: float = 0.02
     wind_drift_time_s: float = 10.0
     link_latency_scale: float = 1.0
@@ -190,6 +197,7 @@ class PlantConfig:
             object.__setattr__(self, "turbulence_intensity", tunnel_turbulence_intensity(self.wind_speed_mps))
         _check_range("turbulence_intensity", self.turbulence_intensity, 0.0, 0.2)
         _check_range("turbulence_length_scale_m", self.turbulence_length_scale_m, 0.01, 10.0)
+        _check_range("lateral_gust_floor_mps", self.lateral_gust_floor_mps, 0.0, 0.5)
         _check_range("wind_drift", self.wind_drift, 0.0, 0.2)
         _check_range("wind_drift_time_s", self.wind_drift_time_s, 0.1, 600.0)
         _check_range("link_latency_scale", self.link_latency_scale, 0.0, 10.0)
@@ -211,11 +219,19 @@ class PlantConfig:
         return 1.0 / (self.control_rate_hz * self.physics_substeps)
 
     @property
+    def lateral_gust_std_mps(self) -> float:
+        """The lateral gusts' std (m/s): the turbulence's and the lateral floor's."""
+        return math.hypot(self.turbulence_intensity * self.wind_speed_mps, self.lateral_gust_floor_mps)
+
+    @property
     def control_dt_s(self) -> float:
         return 1.0 / self.control_rate_hz
 
     def gains(self) -> AttitudeGains:
-        return self.attitude_gains or AttitudeGains.for_wind_speed(self.wind_speed_mps)
+        """The on-board loop's configuration: ``attitude_gains`` or the paper's set for the
+        tunnel speed, with the tunnel speed's pitch offset where it has none."""
+        g = self.attitude_gains or AttitudeGains.for_wind_speed(self.wind_speed_mps)
+        return g.resolved(self.wind_speed_mps)
 
 
 def build_mjcf(num_vehicles: int) -> str:
@@ -251,8 +267,9 @@ def build_mjcf(num_vehicles: int) -> str:
     R_ELEV_TRIM_CMD,
     R_K_I_THETA,
     R_INT_LIMIT,
-) = range(19)
-N_RESET = 19
+    R_PITCH_OFFSET,
+) = range(20)
+N_RESET = 20
 N_RESET_UNIFORMS = 5  # position offsets (3), flap phase, first uplink send
 N_RESET_NORMALS = 5 + N_TURB_STATE + 7  # velocity (3), pitch, yaw; turbulence; drift, AHRS, gyro biases
 
@@ -373,13 +390,13 @@ def _write_reset(
     s[S_SOC] = v[R_CHARGE]
     s[S_VOLT] = v[R_VOLT]
     s[S_CURRENT] = battery_current(v[R_FLAP_HZ], v[R_VOLT], v[R_AVIONICS], v[R_DRIVE_POWER])
-    s[S_V1] = 0.0
+    s[S_V1] = pp[_P_R1] * s[S_CURRENT]  # the polarisation settled: the vehicle flies already
     # the turbulence filters drawn from their stationary distribution (no start-up transient)
     fill_stationary_state(s[S_TURB : S_TURB + N_TURB_STATE], v[R_SIGMA], chol, z[5 : 5 + N_TURB_STATE])
     n = z[5 + N_TURB_STATE :]
     s[S_DRIFT] = pp[_P_DRIFT_STD] * n[0]
-    s[S_AHRS_ERR] = pp[_P_AHRS_ATT_STD] * n[1]
-    s[S_AHRS_ERR + 1] = pp[_P_AHRS_ATT_STD] * n[2]
+    s[S_AHRS_ERR] = pp[_P_AHRS_ROLL_STD] * n[1]
+    s[S_AHRS_ERR + 1] = pp[_P_AHRS_PITCH_STD] * n[2]
     s[S_AHRS_ERR + 2] = pp[_P_AHRS_HDG_STD] * n[3]
     for i in range(3):
         s[S_GYRO_BIAS + i] = pp[_P_GYRO_BIAS_STD] * n[4 + i]
@@ -387,8 +404,13 @@ def _write_reset(
         s[S_EST + i] = init[6 + i] + s[S_AHRS_ERR + i]
         s[S_GYRO + i] = s[S_GYRO_BIAS + i]
     # the attitude firmware at rest, its pitch integrator preloaded with the trim elevator
-    preload_attitude_state(
-        s[S_ATT : S_ATT + N_ATT_STATE], init[7], init[8], v[R_ELEV_TRIM_CMD], v[R_K_I_THETA], v[R_INT_LIMIT]
+    preload_attitude_state(  # the firmware's references are of the Paparazzi body frame
+        s[S_ATT : S_ATT + N_ATT_STATE],
+        init[7] - v[R_PITCH_OFFSET],
+        init[8],
+        v[R_ELEV_TRIM_CMD],
+        v[R_K_I_THETA],
+        v[R_INT_LIMIT],
     )
     cmd[:] = 0.0
     cmd[C_PITCH] = v[R_PITCH]
@@ -455,6 +477,7 @@ class TunnelSimulator:
             config.turbulence_length_scale_m,
             v_w,
             config.physics_dt_s * turbulence_substeps(config.physics_substeps),
+            config.lateral_gust_std_mps,
         )
         self.turb = np.tile(self._dryden.coefficients, (b, 1))
         assert self.turb.shape[1] == N_TURB_COEF
@@ -502,6 +525,7 @@ class TunnelSimulator:
         self._reset_scalars[R_SEND_PERIOD] = 1.0 / lp.uplink_rate_hz
         self._reset_scalars[R_K_I_THETA] = self._attitude_gains.k_i_theta
         self._reset_scalars[R_INT_LIMIT] = self._attitude_gains.integrator_limit
+        self._reset_scalars[R_PITCH_OFFSET] = self._attitude_gains.pitch_offset_rad
         self._bind_compiled()
         self.trims: list[Trim] = [self.nominal_trim()] * b
         self._apply_inertia()
@@ -582,8 +606,10 @@ class TunnelSimulator:
             "battery_enabled": 1.0 if c.battery else 0.0,
             "fixed_voltage_v": c.fixed_voltage_v,
             "rocking": c.rocking,
-            "ahrs_attitude_std_rad": c.ahrs.attitude_error_std_rad * n,
-            "ahrs_attitude_time_s": c.ahrs.attitude_error_time_s,
+            "ahrs_roll_std_rad": c.ahrs.roll_error_std_rad * n,
+            "ahrs_roll_time_s": c.ahrs.roll_error_time_s,
+            "ahrs_pitch_std_rad": c.ahrs.pitch_error_std_rad * n,
+            "ahrs_pitch_time_s": c.ahrs.pitch_error_time_s,
             "ahrs_heading_std_rad": c.ahrs.heading_error_std_rad * n,
             "ahrs_heading_time_s": c.ahrs.heading_error_time_s,
             "gyro_bias_std_rad_s": c.ahrs.gyro_bias_std_rad_s * n,
@@ -591,6 +617,9 @@ class TunnelSimulator:
             "gyro_noise_std_rad_s": c.ahrs.gyro_noise_std_rad_s * n,
             "capture_period_s": 1.0 / c.link.capture_rate_hz,
             "marker_noise_scale": n,
+            "mount_rocking_roll_rad_per_n": c.ahrs.mount_rocking_roll_rad_per_n,
+            "mount_rocking_pitch_rad_per_n": c.ahrs.mount_rocking_pitch_rad_per_n,
+            "mount_rocking_yaw_rad_per_n": c.ahrs.mount_rocking_yaw_rad_per_n,
         }
         for k, v in values.items():
             pp[P[k]] = v
@@ -621,10 +650,11 @@ class TunnelSimulator:
         v = c.initial_voltage_v
         trim = solve_trim(c.wind_speed_mps, self.base_aero, c.airframe.mass_kg, v, c.drive)
         current = battery_current(trim.flap_hz, v, bp.avionics_power_w, bp.drive_power_w_per_hz3)
-        return charge_of_open_circuit_voltage(v + bp.r0_ohm * current)
+        return charge_of_open_circuit_voltage(v + (bp.r0_ohm + bp.r1_ohm) * current)
 
     def initial_voltage(self, flap_hz: float) -> float:
-        """Loaded battery voltage at reset for a flap frequency (RC pair at rest)."""
+        """Loaded battery voltage at reset for a flap frequency (the RC pair settled at the
+        flight's current)."""
         c = self.config
         if not c.battery:
             return c.fixed_voltage_v
@@ -634,8 +664,14 @@ class TunnelSimulator:
         bp = c.battery_params
         ocv = float(open_circuit_voltage(self.initial_charge))
         v = ocv
-        for _ in range(5):
-            v = ocv - bp.r0_ohm * battery_current(flap_hz, v, bp.avionics_power_w, bp.drive_power_w_per_hz3)
+        for _ in range(50):  # a contraction (the drop is a tenth of the voltage): converges fast
+            v_new = ocv - (bp.r0_ohm + bp.r1_ohm) * battery_current(
+                flap_hz, v, bp.avionics_power_w, bp.drive_power_w_per_hz3
+            )
+            if abs(v_new - v) < 1e-13:
+                v = v_new
+                break
+            v = v_new
         self._voltage_cache[flap_hz] = v
         return v
 
@@ -797,6 +833,8 @@ class TunnelSimulator:
                 raise ValueError(f"rows must be a sequence of integers, got {rows!r}")
             if idx.size and (idx.min() < 0 or idx.max() >= self.num_vehicles):
                 raise ValueError(f"rows must be in [0, {self.num_vehicles - 1}], got {rows!r}")
+        if gains.pitch_offset_rad is None:  # the configured frame
+            gains = dataclasses.replace(gains, pitch_offset_rad=self._attitude_gains.pitch_offset_rad)
         self.gains[idx] = gains.to_array()
 
     # -- stepping ---------------------------------------------------------------------------------

@@ -29,8 +29,8 @@ import scipy.linalg
 from numba import njit
 
 # Layout of the discretised filter coefficients (shared by the lateral and vertical axes).
-(TU_A, TU_S, T_PHI00, T_PHI01, T_PHI10, T_PHI11, T_L00, T_L10, T_L11, T_C0, T_C1) = range(11)
-N_TURB_COEF = 11
+(TU_A, TU_S, T_PHI00, T_PHI01, T_PHI10, T_PHI11, T_L00, T_L10, T_L11, T_C0, T_C1, T_SIGMA_V, T_SIGMA_W) = range(13)
+N_TURB_COEF = 13
 N_TURB_STATE = 5  # u, (v1, v2), (w1, w2)
 
 
@@ -63,9 +63,10 @@ def _second_order_filter(tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 def discretise_dryden(
-    sigma_mps: float, length_scale_m: float, wind_speed_mps: float, dt: float
+    sigma_mps: float, length_scale_m: float, wind_speed_mps: float, dt: float, sigma_lateral_mps: float | None = None
 ) -> DrydenDiscretisation:
-    """Discretise the Dryden filters for gust std ``sigma_mps`` at time step ``dt``."""
+    """Discretise the Dryden filters for gust std ``sigma_mps`` (longitudinal and vertical) at
+    time step ``dt``; the lateral component's std is ``sigma_lateral_mps`` (default the same)."""
     if length_scale_m <= 0.0 or wind_speed_mps <= 0.0 or dt <= 0.0:
         raise ValueError("length scale, wind speed and dt must be > 0")
     tau = length_scale_m / wind_speed_mps
@@ -87,10 +88,12 @@ def discretise_dryden(
     p_stat = scipy.linalg.solve_discrete_lyapunov(phi, qd)
     chol = np.linalg.cholesky(qd + 1e-300 * np.eye(n))
     out_var = float(c @ p_stat @ c)
-    c_scaled = c * (sigma_mps / math.sqrt(out_var)) if out_var > 0.0 else c * 0.0
+    c_unit = c / math.sqrt(out_var) if out_var > 0.0 else c * 0.0  # unit output variance
     coef[T_PHI00], coef[T_PHI01], coef[T_PHI10], coef[T_PHI11] = phi.ravel()
     coef[T_L00], coef[T_L10], coef[T_L11] = chol[0, 0], chol[1, 0], chol[1, 1]
-    coef[T_C0], coef[T_C1] = c_scaled
+    coef[T_C0], coef[T_C1] = c_unit
+    coef[T_SIGMA_V] = sigma_mps if sigma_lateral_mps is None else sigma_lateral_mps
+    coef[T_SIGMA_W] = sigma_mps
     p_chol = np.linalg.cholesky(p_stat + 1e-300 * np.eye(2))
     return DrydenDiscretisation(coefficients=coef, stationary_cov_2nd=p_stat, stationary_chol_2nd=p_chol)
 
@@ -146,6 +149,6 @@ def turbulence_step_row(
         n1, n2 = noise[b, j0 + 1 + 2 * k], noise[b, j0 + 2 + 2 * k]
         x[b, i] = coef[b, T_PHI00] * x1 + coef[b, T_PHI01] * x2 + coef[b, T_L00] * n1
         x[b, i + 1] = coef[b, T_PHI10] * x1 + coef[b, T_PHI11] * x2 + coef[b, T_L10] * n1 + coef[b, T_L11] * n2
-    v = coef[b, T_C0] * x[b, i0 + 1] + coef[b, T_C1] * x[b, i0 + 2]
-    w = coef[b, T_C0] * x[b, i0 + 3] + coef[b, T_C1] * x[b, i0 + 4]
+    v = coef[b, T_SIGMA_V] * (coef[b, T_C0] * x[b, i0 + 1] + coef[b, T_C1] * x[b, i0 + 2])
+    w = coef[b, T_SIGMA_W] * (coef[b, T_C0] * x[b, i0 + 3] + coef[b, T_C1] * x[b, i0 + 4])
     return scale * x[b, i0], scale * v, scale * w

@@ -1,0 +1,135 @@
+"""Figures of logged flights beside simulated ones (PNG, matplotlib's Agg backend).
+
+* :func:`overlay_figure`: the same schedule flown by the real and the simulated vehicle, side by
+  side in time: deviation from the set-point per axis, heading, throttle and battery;
+* :func:`step_overlay_figure`: every set-point step of a flight, the normalised response of the
+  real vehicle and of each simulated flight against the time since the command.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from .flight import Flight, Series
+from .statistics import find_steps, summarize, timeline
+
+LOG_COLOR = "black"
+SIM_COLOR = "tab:orange"
+
+
+def _save(fig: plt.Figure, path: str | Path) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def _heading(flight: Flight) -> tuple[Series | None, str]:
+    if flight.heading_optitrack_rad is not None and len(flight.heading_optitrack_rad):
+        return flight.heading_optitrack_rad, "tracking heading"
+    return flight.heading_ahrs_rad, "AHRS heading"
+
+
+def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title: str | None = None) -> Path:
+    """Deviation from the set-point (mm) per axis, heading (deg), throttle (%) and battery (V)
+    of the logged flight (black) and of the simulated ones (the first in orange, the others
+    faint) over the log's clock; the steady segments of the log shaded."""
+    fig, axes = plt.subplots(6, 1, figsize=(11, 11), sharex=True)
+    log_summary = summarize(log)
+    for a, b in log_summary.steady_segments_s:
+        for ax in axes:
+            ax.axvspan(a, b, color="0.92", lw=0)
+    flights = [(log, LOG_COLOR, 1.0, 1.1, "real")] + [
+        (f, SIM_COLOR, 1.0 if i == 0 else 0.25, 0.9, "simulated" if i == 0 else None) for i, f in enumerate(sims)
+    ]
+    t0, t1 = math.inf, -math.inf
+    for flight, color, alpha, lw, label in reversed(flights):
+        tl = timeline(flight)
+        nav = tl.nav
+        t = tl.t_s
+        if flight is not log and len(t):
+            t0, t1 = min(t0, float(t[0])), max(t1, float(t[-1]))
+        d = np.where(nav[:, None], tl.deviation_m * 1e3, np.nan)
+        for k in range(3):
+            axes[k].plot(t, d[:, k], color=color, alpha=alpha, lw=lw, label=label if k == 0 else None)
+        heading, _ = _heading(flight)
+        if heading is not None and len(heading):
+            axes[3].plot(heading.t_s, np.degrees(heading.values), color=color, alpha=alpha, lw=0.6)
+        axes[4].plot(flight.throttle_pct.t_s, flight.throttle_pct.values, color=color, alpha=alpha, lw=0.6)
+        axes[5].step(flight.battery_v.t_s, flight.battery_v.values, where="post", color=color, alpha=alpha, lw=lw)
+    _, heading_label = _heading(log)
+    labels = (
+        "x - x_sp [mm]",
+        "y - y_sp [mm]",
+        "z - z_sp [mm]",
+        f"{heading_label} [deg]",
+        "throttle [%]",
+        "battery [V]",
+    )
+    for ax, label in zip(axes, labels, strict=True):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    for k in range(3):
+        axes[k].set_ylim(-250, 250)
+    if math.isfinite(t0):
+        axes[-1].set_xlim(t0 - 5.0, t1 + 5.0)
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlabel("time in the log [s] (shaded: the log's steady segments)")
+    fig.suptitle(title or f"{log.name}: the real flight and its replays")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def _normalised_response(flight: Flight, t_cmd: float, axis: int, sp_from: float, sp_to: float, span_s: float):
+    tl = timeline(flight)
+    m = (tl.t_s >= t_cmd - 2.0) & (tl.t_s <= t_cmd + span_s)
+    return tl.t_s[m] - t_cmd, (tl.position_m[m, axis] - sp_from) / (sp_to - sp_from)
+
+
+def step_overlay_figure(
+    log: Flight, sims: Sequence[Flight], path: str | Path, span_s: float = 25.0, title: str | None = None
+) -> Path | None:
+    """Every set-point step of ``log``: the normalised response ``(p - sp_from) / (sp_to -
+    sp_from)`` on the step's axis against the time since the command, the real one in black and
+    each simulated flight's same step in orange. None when the log has no steps."""
+    steps = find_steps(log)
+    if not steps:
+        return None
+    sim_steps = [find_steps(f) for f in sims]
+    n = len(steps)
+    cols = min(n, 4)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.0 * rows), squeeze=False)
+    for j, step in enumerate(steps):
+        ax = axes[j // cols][j % cols]
+        k = "xyz".index(step.axis)
+        for i, found in enumerate(sim_steps):
+            match = found[j] if j < len(found) and found[j].axis == step.axis else None
+            if match is None:
+                continue
+            t, r = _normalised_response(sims[i], match.t_cmd_s, k, match.sp_from_m, match.sp_to_m, span_s)
+            ax.plot(t, r, color=SIM_COLOR, alpha=0.5, lw=0.8, label="simulated" if i == 0 else None)
+        t, r = _normalised_response(log, step.t_cmd_s, k, step.sp_from_m, step.sp_to_m, span_s)
+        ax.plot(t, r, color=LOG_COLOR, lw=1.3, label="real")
+        ax.axhline(1.0, color="0.6", lw=0.6)
+        ax.axhline(0.0, color="0.6", lw=0.6)
+        ax.set_ylim(-0.6, 2.0)
+        ax.set_title(f"{step.axis} {step.step_m:+.2f} m at {step.t_cmd_s:.0f} s", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.set_xlabel("time since the command [s]")
+    for j in range(n, rows * cols):
+        axes[j // cols][j % cols].set_visible(False)
+    axes[0][0].set_ylabel("normalised response")
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(title or f"{log.name}: set-point steps, real and simulated")
+    fig.tight_layout()
+    return _save(fig, path)

@@ -1,0 +1,194 @@
+"""Replaying the campaign's logged flights: firmware gains, scenarios, in-flight changes and the
+comparison of logged and simulated figures."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from baselines import CascadeController
+from baselines.firmware import FirmwareGains
+from baselines.replay import (
+    GainChange,
+    Scenario,
+    compare,
+    fly_scenario,
+    format_validation,
+    lateral_d_gain_effect,
+    validate,
+)
+from delfly_gym.envs.position_hold import DelFlyPositionHoldEnv
+from delfly_gym.flightlogs import read_flight, shipped_flights, summarize
+from delfly_gym.plant.attitude import AttitudeGains
+
+HOLD_08 = "16_07_11__20_19_38"
+STEPS_08 = "16_07_13__09_58_39"
+
+
+@pytest.fixture(scope="module")
+def hold_flight():
+    return read_flight(shipped_flights()[HOLD_08])
+
+
+@pytest.fixture(scope="module")
+def step_flight():
+    return read_flight(shipped_flights()[STEPS_08])
+
+
+def test_firmware_gains_convert_to_the_papers_units():
+    # 13 July's airframe file: lateral 80 / 10 / 10 at ratio 75, the paper's 0.8 m/s column
+    g = FirmwareGains().cascade_gains()
+    assert (g.k_py, g.k_dy, g.k_iy) == pytest.approx((6.0, 0.75, 0.75))  # 75 x 80 / 1000, 75 x 10 / 1000
+    assert (g.k_px, g.k_dx, g.k_pz, g.k_dz) == (1.0, 2.0, 1.0, 2.0)  # fixed fore/aft; a double pole at -1
+    assert (g.k_if, g.k_iv, g.k_pf, g.k_pv, g.gamma) == pytest.approx((2.0, 2.0, 0.0, 0.0, 2.5))
+    a = FirmwareGains().attitude_gains()
+    # prescaler x gain / 9600: 12 x 2024 / 9600, 3 x 200 / 9600, 3 x 800 / 9600; PSI 1300 / 300 / 60
+    assert (a.k_p_theta, a.k_d_theta, a.k_i_theta) == pytest.approx((2.53, 0.0625, 0.25))
+    assert (a.k_p_psi, a.k_d_psi, a.k_i_psi) == pytest.approx((1.625, 0.09375, 0.01875))
+    assert a.pitch_offset_rad is None  # the tunnel speed's
+
+
+def test_firmware_gains_from_a_logs_defines_and_an_uplink(hold_flight):
+    fw = FirmwareGains.from_defines(hold_flight.gains)
+    assert (fw.lateral_d, fw.psi_p, fw.psi_d, fw.psi_i) == (0.0, 850.0, 0.0, 225.0)  # 11 July
+    after = fw.with_setting("stabilization_gains.d.z", 200)
+    assert after.attitude_gains().k_d_psi == pytest.approx(3 * 200 / 9600)
+    assert FirmwareGains.is_attitude_setting("stabilization_gains.d.z")
+    assert not FirmwareGains.is_attitude_setting("delfly_guidance.gains.lat_i")
+    with pytest.raises(ValueError, match="variable must be one of"):
+        fw.with_setting("no_such.gain", 1.0)
+    with pytest.raises(ValueError, match="lateral_p"):
+        FirmwareGains(lateral_p=float("nan"))
+    with pytest.raises(ValueError, match=r"DELFLY_GUIDANCE\.LATERAL_PGAIN"):
+        FirmwareGains.from_defines({"DELFLY_GUIDANCE.LATERAL_PGAIN": "eighty"})
+
+
+def test_cascade_from_firmware_flies_the_converted_gains():
+    env = DelFlyPositionHoldEnv(wind_speed_mps=0.8)
+    c = CascadeController.from_firmware(env, {"DELFLY_GUIDANCE.LATERAL_DGAIN": "0", "DELFLY_CONTROL.FB_I2GAIN": "300"})
+    assert c.gains.k_dy == 0.0 and c.gains.gamma == pytest.approx(3.0) and c.gains.k_py == pytest.approx(6.0)
+    c.set_gains(FirmwareGains(lateral_p=40).cascade_gains())
+    assert c.gains.k_py == pytest.approx(3.0)
+
+
+def test_scenario_of_the_hold_flight(hold_flight):
+    sc = Scenario.from_flight(hold_flight)
+    assert sc.wind_speed_mps == 0.8
+    assert sc.pitch_offset_rad == pytest.approx(math.radians(70.0))
+    # the NAV run of the log: from 33.069 s to the manual interlude at 170.9 s
+    assert sc.start_s == pytest.approx(33.069) and sc.end_s == pytest.approx(170.811)
+    # the speed control switched to CONTROL 8.05 s after NAV started (logged at 41.12 s)
+    assert sc.adaptation_s == pytest.approx(8.052)
+    # the reading 3.6 V is truncated to whole decivolts: 3.65 V on average
+    assert sc.initial_voltage_v == pytest.approx(3.65)
+    (change,) = sc.gain_changes
+    assert change.variable == "stabilization_gains.d.z" and change.value == 200.0
+    assert change.t_s == pytest.approx(107.452 - 33.069)  # logged at 107.452 s
+    assert change.gains.psi_d == 200.0 and sc.gains.psi_d == 0.0
+    assert sc.setpoint_schedule == ()
+
+
+def test_scenario_of_a_step_flight(step_flight):
+    sc = Scenario.from_flight(step_flight)
+    assert sc.adaptation_s == pytest.approx(90.922 - 81.959)  # DELFLY_SPEEDCTRL mode CONTROL at 90.922 s
+    (t1, p1), (t2, p2) = sc.setpoint_schedule
+    # the set-point moved 0.5 m right at 133.552 s and back at 164.335 s (DELFLY_GUIDANCE sp_y)
+    assert t1 == pytest.approx(133.552 - 81.959) and t2 == pytest.approx(164.335 - 81.959)
+    assert p1 == pytest.approx((0.0, 0.5 - 0.0098876953125, 0.0)) and p2 == pytest.approx((0.0, 0.0, 0.0))
+
+
+def test_replay_applies_gain_changes_and_steps_at_their_times(step_flight, monkeypatch):
+    """A short replay: the gain change reaches the vehicle's loop at its time, the step moves
+    the set-point at its time, and the simulated flight is written in the log's clock and
+    coordinates."""
+    changed = FirmwareGains(psi_d=100.0, lateral_p=40.0, pitch_offset_deg=70.0)
+    sc = dataclasses.replace(
+        Scenario.from_flight(step_flight),
+        adaptation_s=1.0,
+        setpoint_schedule=((3.0, (0.0, 0.2, 0.0)),),
+        gain_changes=(GainChange(2.0, "stabilization_gains.d.z", 100.0, changed),),
+    )
+    sc = dataclasses.replace(sc, end_s=sc.start_s + 8.0)
+    calls = []
+    original = DelFlyPositionHoldEnv.set_attitude_gains
+
+    def spy(self, gains):
+        calls.append((self.sim.sim_time_s(), gains))
+        original(self, gains)
+
+    monkeypatch.setattr(DelFlyPositionHoldEnv, "set_attitude_gains", spy)
+    r = fly_scenario(sc, seed=3, log_flight=step_flight)
+    assert len(calls) == 1
+    t, gains = calls[0]
+    assert t == pytest.approx(2.0, abs=1.0 / 30.0)
+    assert gains.k_d_psi == pytest.approx(3 * 100 / 9600)
+    assert gains.pitch_offset_rad == pytest.approx(math.radians(70.0))
+    sp = r.flight.setpoint_m
+    before = sp.values[sp.t_s < sc.start_s + 3.0 - 0.3]
+    after = sp.values[sp.t_s > sc.start_s + 3.0 + 0.3]
+    np.testing.assert_allclose(before, np.tile(sc.setpoint0_m, (len(before), 1)))
+    np.testing.assert_allclose(after, np.tile(np.add(sc.setpoint0_m, (0.0, 0.2, 0.0)), (len(after), 1)))
+    assert r.flight.position_m.t_s[0] == pytest.approx(sc.start_s + 1.0 / 30.0)  # the log's clock
+    assert np.diff(r.flight.position_m.t_s) == pytest.approx(0.25)  # sampled at 4 Hz
+    assert np.all(np.abs(r.flight.position_m.values[:, 2] - sc.setpoint0_m[2]) < 0.5)  # the log's coordinates
+
+
+def test_reset_restores_the_configured_attitude_gains():
+    env = DelFlyPositionHoldEnv(wind_speed_mps=0.8)
+    env.reset(seed=0)
+    configured = env.attitude_gains
+    env.set_attitude_gains(AttitudeGains.from_firmware(2024, 200, 800, 850, 200, 225))
+    assert env.attitude_gains.k_d_psi == pytest.approx(0.0625)
+    assert env.attitude_gains.pitch_offset_rad == configured.pitch_offset_rad  # kept the frame
+    env.reset(seed=1)
+    assert env.attitude_gains == configured
+
+
+def test_compare_reports_band_tolerance_and_verdict(step_flight):
+    log = summarize(step_flight)
+    rows = {c.quantity: c for c in compare(log, [log, log])}
+    c = rows["steady rms y"]
+    assert c.log == pytest.approx(log.position.rms_mm[1]) and c.sim_mean == pytest.approx(c.log) and c.ok
+    assert c.tolerance == pytest.approx(max(8.0, 0.35 * c.log))
+    assert rows["throttle mean"].tolerance == 4.0 and rows["throttle mean"].tolerance_text == "4 points"
+    assert any(q.startswith("step 1 (y +0.5 m) rise") for q in rows)
+    empty = {c.quantity: c for c in compare(log, [])}
+    assert empty["steady rms y"].sim_mean is None and empty["steady rms y"].ok is None
+
+
+def test_reduced_validation_of_two_flights():
+    """Two flights, two seeds each: the replays fly the logged schedule without crashing, and
+    the figures the plant was identified on land within their tolerances (the full validation
+    is ``python -m baselines.replay validate``)."""
+    paths = [str(shipped_flights()[HOLD_08]), str(shipped_flights()[STEPS_08])]
+    results = validate(paths, seeds=2, first_seed=500, workers=1, progress=False)
+    assert [v.name for v in results] == [HOLD_08, STEPS_08]
+    expected = {
+        HOLD_08: (
+            "throttle mean",
+            "flap frequency",
+            "battery sag",
+            "wing-axis tilt std",
+            "steady rms z",
+            "lateral rms before the yaw D switch",
+        ),
+        STEPS_08: (
+            "throttle mean",
+            "flap frequency",
+            "battery sag",
+            "wing-axis tilt std",
+            "steady rms y",
+            "steady rms z",
+            "heading std (AHRS)",
+            "throttle creep",
+            "step 1 (y +0.5 m) rise 10-90",
+        ),
+    }
+    for v in results:
+        assert v.crashes == 0, format_validation(v)
+        rows = {c.quantity: c for c in v.comparisons}
+        for q in expected[v.name]:
+            assert rows[q].ok, f"{q}:\n{format_validation(v)}"
+    effect = lateral_d_gain_effect(results)
+    assert effect is not None and effect.log == pytest.approx(44.2384 / 35.4192, rel=1e-3)
