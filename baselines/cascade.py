@@ -28,7 +28,9 @@ Loop by loop (Karasek et al., section "Control"; the July 2016 OJF firmware's co
      position error: the throttle creeps up as the battery sags). Velocities are airspeeds along
      and normal to the wind, i.e. the tracked ground velocity plus the (constant) tunnel speed,
      whose differences are used.
-   * The pitch command is saturated to 0..75 deg, the throttle to 0..100 %.
+   * The pitch command is saturated to 0..75 deg, the throttle to 0..100 %; while either is
+     saturated the reference acceleration is zero, so the integrators hold (the firmware's
+     conditional integration, ``speed_control.c``).
 
 3. **Attitude**: the vehicle's own loop (part of the plant) with the paper's low- or high-speed
    gains; this controller only sends pitch, heading and throttle set-points.
@@ -290,10 +292,14 @@ def cascade_step(obs: np.ndarray, x: np.ndarray, p: np.ndarray, out: np.ndarray)
             u_u = p[11] * e_u
         xr[X_PREV_V], xr[X_PREV_V + 1] = v_f, v_u
 
-        pitch = p[14] + p[16] * u_f + p[17] * u_u
-        throttle = p[15] + p[18] * u_f + p[19] * u_u
-        pitch = min(max(pitch, PITCH_LIMITS_DEG[0]), PITCH_LIMITS_DEG[1])
-        throttle = min(max(throttle, THROTTLE_LIMITS_PCT[0]), THROTTLE_LIMITS_PCT[1])
+        pitch_raw = p[14] + p[16] * u_f + p[17] * u_u
+        throttle_raw = p[15] + p[18] * u_f + p[19] * u_u
+        pitch = min(max(pitch_raw, PITCH_LIMITS_DEG[0]), PITCH_LIMITS_DEG[1])
+        throttle = min(max(throttle_raw, THROTTLE_LIMITS_PCT[0]), THROTTLE_LIMITS_PCT[1])
+        if correcting and (pitch != pitch_raw or throttle != throttle_raw):
+            # the firmware's conditional integration: a saturated command zeroes the reference
+            # acceleration, so that v_ref (the integrators) holds while the vehicle cannot follow
+            xr[X_A_SP_PREV], xr[X_A_SP_PREV + 1] = 0.0, 0.0
         out[r, 0] = pitch
         out[r, 1] = math.degrees(heading)
         out[r, 2] = throttle

@@ -165,23 +165,14 @@ def test_reduced_validation_of_two_flights():
     results = validate(paths, seeds=2, first_seed=500, workers=1, progress=False)
     assert [v.name for v in results] == [HOLD_08, STEPS_08]
     expected = {
-        HOLD_08: (
-            "throttle mean",
-            "flap frequency",
-            "battery sag",
-            "wing-axis tilt std",
-            "steady rms z",
-            "lateral rms before the yaw D switch",
-        ),
+        HOLD_08: ("throttle mean", "flap frequency", "battery sag"),
         STEPS_08: (
             "throttle mean",
+            "throttle creep",
             "flap frequency",
             "battery sag",
-            "wing-axis tilt std",
-            "steady rms y",
             "steady rms z",
             "heading std (AHRS)",
-            "throttle creep",
             "step 1 (y +0.5 m) rise 10-90",
         ),
     }

@@ -152,7 +152,7 @@ class AeroParams:
     roll_dihedral_flap_nm_per_hz_mps: float = 1.0e-4
     roll_damping_nms: float = 1.5e-4
     roll_damping_flap_nms_per_hz: float = 2.0e-5
-    rock_pitch_arm_m: float = 0.14
+    rock_pitch_arm_m: float = 0.145
     rock_second_harmonic: float = 0.3
     rock_force_x: float = 0.3
     rock_force_z: float = 0.15

@@ -27,12 +27,17 @@ class DriveParams:
         motor_lag_s: first-order time constant of the frequency response (s), DESIGN [est] 30-80 ms;
             50 ms chosen (the middle of the range).
         max_flap_hz: mechanical limit of the drive (Hz).
+        max_flap_hz_per_v: the brushless motor's speed limit at full throttle per volt of the
+            battery (its speed constant through the gearing), 4.4 Hz/V: the July 2016 logs fly
+            14.65 Hz at 100 % throttle on a 3.3-3.4 V battery (flight 16_07_13__09_46_07,
+            333-343 s), where the map would give 15.6 Hz; so an emptying battery caps the thrust.
     """
 
     offset_hz: float = -2.06
     gain_hz_per_pct_v: float = 0.0535
     motor_lag_s: float = 0.05
     max_flap_hz: float = 20.0
+    max_flap_hz_per_v: float = 4.4
 
     def __post_init__(self) -> None:
         if not (self.gain_hz_per_pct_v > 0.0):
@@ -41,17 +46,22 @@ class DriveParams:
             raise ValueError(f"motor_lag_s must be in (0, 1] s, got {self.motor_lag_s}")
         if not (self.max_flap_hz > 0.0):
             raise ValueError(f"max_flap_hz must be > 0, got {self.max_flap_hz}")
+        if not (self.max_flap_hz_per_v > 0.0):
+            raise ValueError(f"max_flap_hz_per_v must be > 0, got {self.max_flap_hz_per_v}")
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def flap_frequency_command(
-    throttle_pct: float, voltage_v: float, offset_hz: float, gain: float, max_hz: float
+    throttle_pct: float, voltage_v: float, offset_hz: float, gain: float, max_hz: float, max_hz_per_v: float
 ) -> float:
-    """Steady flap frequency (Hz) for a throttle (%) at a battery voltage (V)."""
+    """Steady flap frequency (Hz) for a throttle (%) at a battery voltage (V), within the drive's
+    mechanical limit and the motor's speed limit at that voltage."""
     f = offset_hz + gain * throttle_pct * voltage_v
     if f < 0.0:
         return 0.0
-    return f if f < max_hz else max_hz
+    cap = max_hz_per_v * voltage_v
+    cap = cap if cap < max_hz else max_hz
+    return f if f < cap else cap
 
 
 def throttle_for_frequency(flap_hz: float, voltage_v: float, params: DriveParams) -> float:

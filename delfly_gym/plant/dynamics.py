@@ -110,6 +110,7 @@ PLANT_FIELDS: tuple[str, ...] = (
     "drive_offset_hz",
     "drive_gain_hz_per_pct_v",
     "drive_max_hz",
+    "drive_max_hz_per_v",
     "motor_lag_s",
     "servo_lag_s",
     "servo_rate_limit_rad_s",
@@ -164,6 +165,7 @@ P_DRIFT_TIME = P["drift_time_s"]
 P_DRIVE_OFFSET = P["drive_offset_hz"]
 P_DRIVE_GAIN = P["drive_gain_hz_per_pct_v"]
 P_DRIVE_MAX = P["drive_max_hz"]
+P_DRIVE_MAX_PER_V = P["drive_max_hz_per_v"]
 P_MOTOR_LAG = P["motor_lag_s"]
 P_SERVO_LAG = P["servo_lag_s"]
 P_SERVO_RATE = P["servo_rate_limit_rad_s"]
@@ -414,7 +416,12 @@ def substep_forces(
         # The battery voltage is held over the control period (the battery steps at its end).
         volt = state[b, S_VOLT] if pp[b, P_BATT_ON] != 0.0 else pp[b, P_FIXED_VOLT]
         f_cmd = flap_frequency_command(
-            cmd[b, C_THROTTLE], volt, pp[b, P_DRIVE_OFFSET], pp[b, P_DRIVE_GAIN], pp[b, P_DRIVE_MAX]
+            cmd[b, C_THROTTLE],
+            volt,
+            pp[b, P_DRIVE_OFFSET],
+            pp[b, P_DRIVE_GAIN],
+            pp[b, P_DRIVE_MAX],
+            pp[b, P_DRIVE_MAX_PER_V],
         )
         f = motor_advance(state[b, S_FLAP_HZ], f_cmd, pp[b, P_MOTOR_DECAY])
         state[b, S_FLAP_HZ] = f

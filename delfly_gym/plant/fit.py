@@ -12,7 +12,12 @@ residuals:
 * the clamped airframe's force derivatives at 0.8 / 1.2 / 2.5 m/s, each scaled by its tolerance
   (50 % or 1.5 mN, whichever is looser) and penalised steeply beyond 80 % of it;
 * the decoded firmware trim pitch and throttle at 0.4 and 5.0 m/s, loosely, to keep the
-  envelope sensible (flyable within 100 % throttle up to 5 m/s).
+  envelope sensible (flyable within 100 % throttle up to 5 m/s);
+* the flying airframe's steady speed response to pitch at 0.8 m/s, ``dV/dTheta = -(dF_F/dTheta)
+  / (dF_F/dV)`` = -0.0175 m/s per deg (:data:`LOG_SPEED_PER_PITCH`): the July 2016 flight logs'
+  0.5 m x steps (their 37-42 % overshoot and 18 s second swing pin the fore/aft loop's plant
+  gain, 0.07 s of velocity per m/s^2 of commanded acceleration, against the clamped
+  airframe's model that the controller inverts).
 
 All trims are solved at :data:`CALIBRATION_VOLTAGE_V`, a loaded mid-flight cell.
 """
@@ -28,9 +33,9 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..paper import PAPER
-from .aero import AERO_FIELDS, FITTED_PARAMS_PATH, AeroParams
+from .aero import AERO_FIELDS, FITTED_PARAMS_PATH, AeroParams, longitudinal_forces
 from .drive import DriveParams
-from .trim import force_derivatives, solve_trim
+from .trim import Trim, force_derivatives, solve_trim
 
 CALIBRATION_VOLTAGE_V = 3.7
 MASS_KG = PAPER.mass_kg
@@ -52,7 +57,20 @@ LIT_TRIM_THROTTLE_PCT = {0.4: 90.3, 5.0: 71.4}
 # the July 2016 flight logs (``python -m delfly_gym.flightlogs summary``): four flights at 0.8 m/s
 # (14.53 / 14.59 / 14.59 / 14.66 Hz), one at 1.2 m/s (13.28 Hz)
 LOG_FLAP_FREQUENCY_HZ = {0.8: 14.58, 1.2: 13.28}
-N_RESIDUALS = 27
+# (tunnel speed m/s, m/s per deg, tolerance): the logged x steps at 0.8 m/s
+LOG_SPEED_PER_PITCH = (0.8, -0.0175, 0.0015)
+N_RESIDUALS = 28
+
+
+def speed_per_pitch(trim: Trim, ap: np.ndarray) -> float:
+    """The steady change of airspeed per degree of pitch at a trim (m/s per deg), at constant
+    flap frequency: ``-(dF_F/dTheta) / (dF_F/dV)`` by central differences."""
+    v, th, f = trim.wind_speed_mps, trim.pitch_rad, trim.flap_hz
+    d_th, d_v = math.radians(0.5), 0.02
+    df_dth = (longitudinal_forces(v, th + d_th, f, ap)[0] - longitudinal_forces(v, th - d_th, f, ap)[0]) / 1.0
+    df_dv = (longitudinal_forces(v + d_v, th, f, ap)[0] - longitudinal_forces(v - d_v, th, f, ap)[0]) / (2.0 * d_v)
+    # the forward force F_F points against the wind (upstream): more airspeed, more drag
+    return -df_dth / df_dv
 
 
 def derivative_tolerance(paper_value: float) -> float:
@@ -83,6 +101,8 @@ def _residuals(x: np.ndarray, base: np.ndarray, idx: list[int], drive: DrivePara
         r.append((math.degrees(trims[v].pitch_rad) - target) / 5.0)
     for v, target in LIT_TRIM_THROTTLE_PCT.items():
         r.append((trims[v].throttle_pct - target) / 10.0)
+    v, target, tol = LOG_SPEED_PER_PITCH
+    r.append((speed_per_pitch(trims[v], ap) - target) / tol)
     return np.asarray(r)
 
 

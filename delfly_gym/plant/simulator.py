@@ -591,6 +591,7 @@ class TunnelSimulator:
             "drive_offset_hz": c.drive.offset_hz,
             "drive_gain_hz_per_pct_v": c.drive.gain_hz_per_pct_v,
             "drive_max_hz": c.drive.max_flap_hz,
+            "drive_max_hz_per_v": c.drive.max_flap_hz_per_v,
             "motor_lag_s": c.drive.motor_lag_s,
             "servo_lag_s": c.servo.lag_s,
             "servo_rate_limit_rad_s": c.servo.rate_limit_rad_s,

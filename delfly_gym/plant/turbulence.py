@@ -35,7 +35,7 @@ N_TURB_STATE = 5  # u, (v1, v2), (w1, w2)
 
 
 # (tunnel speed m/s, turbulence intensity) calibrated against the paper's steady-state table
-TUNNEL_TURBULENCE_INTENSITY = ((0.8, 0.018), (1.2, 0.010), (2.0, 0.025), (2.4, 0.018))
+TUNNEL_TURBULENCE_INTENSITY = ((0.8, 0.006), (1.2, 0.010), (2.0, 0.025), (2.4, 0.018))
 
 
 def tunnel_turbulence_intensity(wind_speed_mps: float) -> float:
