@@ -215,13 +215,21 @@ def small_angle_cos_sin(h: float) -> tuple[float, float]:
     return cos_h, sin_h
 
 
+ROCKING_ANGLE_RAD = 0.06
+"""Largest half angle that :func:`add_small_half_angle` takes by its short series (the first
+omitted terms, h^6 / 720 and h^7 / 5040, below 7e-11 there)."""
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def add_small_half_angle(c: float, s: float, e: float) -> tuple[float, float]:
-    """``(cos, sin)`` of ``(a + e) / 2`` from those of ``a / 2`` and a small angle ``e``
-    (``|e| / 2 <=`` :data:`SMALL_ANGLE_RAD` by the series, larger ones by libm)."""
+    """``(cos, sin)`` of ``(a + e) / 2`` from those of ``a / 2`` and a small angle ``e`` (a few
+    degrees: the board's rocking): ``|e| / 2 <=`` :data:`ROCKING_ANGLE_RAD` by a short Taylor
+    series, larger ones by libm."""
     h = 0.5 * e
-    if abs(h) <= SMALL_ANGLE_RAD:
-        ce, se = small_angle_cos_sin(h)
+    if abs(h) <= ROCKING_ANGLE_RAD:
+        h2 = h * h
+        ce = 1.0 - h2 * (0.5 - h2 * (1.0 / 24.0))
+        se = h * (1.0 - h2 * (1.0 / 6.0 - h2 * (1.0 / 120.0)))
     else:
         ce, se = math.cos(h), math.sin(h)
     return c * ce - s * se, s * ce + c * se
@@ -234,8 +242,8 @@ def body_rotation_to_euler(
     """Increments of the 3-2-1 Euler angles (roll, pitch, yaw) of a small rotation ``(ex, ey,
     ez)`` about the body axes, at an attitude of the given roll and pitch (the Euler-angle
     kinematics over the small rotation; exact to first order)."""
-    k = ey * sin_roll + ez * cos_roll
-    return ex + k * sin_pitch / cos_pitch, ey * cos_roll - ez * sin_roll, k / cos_pitch
+    k = (ey * sin_roll + ez * cos_roll) / cos_pitch
+    return ex + k * sin_pitch, ey * cos_roll - ez * sin_roll, k
 
 
 @njit(cache=True, error_model="numpy", inline="always")
