@@ -19,7 +19,13 @@ import numpy as np
 from .paper import PAPER
 from .plant.aero import FITTED_PARAMS_PATH, AeroParams
 from .plant.drive import DriveParams
-from .plant.fit import CALIBRATION_VOLTAGE_V, derivative_tolerance
+from .plant.fit import (
+    CALIBRATION_VOLTAGE_V,
+    LOG_FLAP_FREQUENCY_HZ,
+    LOG_SPEED_PER_PITCH,
+    derivative_tolerance,
+    speed_per_pitch,
+)
 from .plant.simulator import PlantConfig, TunnelSimulator
 from .plant.trim import force_derivatives, solve_trim
 
@@ -83,7 +89,8 @@ def rocking_amplitude_deg(wind_speed_mps: float, duration_s: float = 4.0, seed: 
 
 
 def calibration_table(aero: AeroParams | None = None, drive: DriveParams | None = None) -> list[CalibrationRow]:
-    """Every calibration figure of the issue, simulated beside the paper."""
+    """Every calibration figure, simulated beside the paper's (and the July 2016 flight logs'
+    flap frequencies and fore/aft plant gain)."""
     aero = aero or AeroParams.fitted()
     drive = drive or DriveParams()
     ap = aero.to_array()
@@ -104,6 +111,18 @@ def calibration_table(aero: AeroParams | None = None, drive: DriveParams | None 
     for v, target in PAPER.flap_frequency_hz.items():
         got = trim(v).flap_hz
         rows.append(CalibrationRow("flap frequency [Hz]", v, got, target, "+-0.5 Hz", abs(got - target) <= 0.5))
+    for v, target in LOG_FLAP_FREQUENCY_HZ.items():
+        got = trim(v).flap_hz
+        rows.append(
+            CalibrationRow("flap frequency [Hz] (2016 logs)", v, got, target, "+-0.5 Hz", abs(got - target) <= 0.5)
+        )
+    v, target, tol = LOG_SPEED_PER_PITCH
+    got = speed_per_pitch(trim(v), ap)
+    rows.append(
+        CalibrationRow(
+            "speed per pitch [m/s/deg] (2016 logs)", v, got, target, f"+-{2 * tol:.4f}", abs(got - target) <= 2 * tol
+        )
+    )
     for v, targets in PAPER.force_derivatives.items():
         d = force_derivatives(trim(v), ap, drive)
         for name, got, want in zip(DERIVATIVE_NAMES, d, targets, strict=True):
@@ -149,11 +168,14 @@ def calibration_table(aero: AeroParams | None = None, drive: DriveParams | None 
 
 
 def format_table(rows: list[CalibrationRow]) -> str:
-    lines = [f"{'quantity':<44} {'V_W':>5} {'sim':>9} {'paper':>8} {'tolerance':>18}  ok", "-" * 94]
+    lines = [f"{'quantity':<44} {'V_W':>5} {'sim':>9} {'target':>8} {'tolerance':>18}  ok", "-" * 94]
     for r in rows:
-        paper = f"{r.paper:8.2f}" if r.paper is not None else f"{'-':>8}"
+        digits = 4 if r.paper is not None and abs(r.paper) < 0.1 else 2
+        paper = f"{r.paper:8.{digits}f}" if r.paper is not None else f"{'-':>8}"
         ok = "yes" if r.passed else "NO"
-        lines.append(f"{r.quantity:<44.44} {r.wind_speed_mps:5.1f} {r.simulated:9.2f} {paper} {r.tolerance:>18}  {ok}")
+        lines.append(
+            f"{r.quantity:<44.44} {r.wind_speed_mps:5.1f} {r.simulated:9.{digits}f} {paper} {r.tolerance:>18}  {ok}"
+        )
     n_ok = sum(r.passed for r in rows)
     lines.append(f"{n_ok}/{len(rows)} within tolerance (trims at a loaded battery of {CALIBRATION_VOLTAGE_V} V)")
     return "\n".join(lines)
