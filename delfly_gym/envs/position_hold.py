@@ -108,15 +108,18 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
     these physical units. A NaN or infinite action raises ``ValueError``.
 
     ## Observation space
-    ``Box((18,), float32)``: only what the autopilot could know.
+    ``Box((18,), float32)``: only what the autopilot could know. The AHRS estimate and the gyro
+    rates are those of the foam-mounted autopilot board, in the firmware's Paparazzi body frame
+    (the fuselage pitched down by the pitch offset) converted to the fuselage frame: they carry
+    the board's flap-frequency rocking and the estimate's slow errors.
 
     | idx   | observation                                               | unit  | frame |
     |-------|-----------------------------------------------------------|-------|-------|
     | 0-2   | latest received tracking sample minus set-point (x, y, z) | m     | w     |
     | 3     | age of that sample (capture to now)                       | s     |       |
     | 4-6   | velocity estimate from the received samples (10 Hz LPF)   | m/s   | w     |
-    | 7-9   | AHRS roll, pitch, yaw estimate (3-2-1)                    | rad   | w->f  |
-    | 10-12 | gyro rates p, q, r                                        | rad/s | f     |
+    | 7-9   | AHRS roll, pitch, yaw estimate (3-2-1) of the fuselage    | rad   | w->f  |
+    | 10-12 | gyro rates p, q, r (of the autopilot board)               | rad/s | f     |
     | 13    | battery voltage                                           | V     |       |
     | 14-16 | previous action                                           | -     |       |
     | 17    | tunnel speed set-point V_W                                | m/s   |       |
@@ -155,8 +158,9 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Version history
     * v0: initial release. Before 1.0 the trajectory a seed gives may change between 0.x
-      releases (random streams, sampling rates); the calibrated statistics are re-checked each
-      time (README "Calibration").
+      releases (random streams, sampling rates, re-identified physics: the plant was
+      re-identified on the July 2016 flight logs in 0.1); the calibrated statistics are
+      re-checked each time (README "Calibration", "Against real flights").
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
