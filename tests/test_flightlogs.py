@@ -343,13 +343,17 @@ def test_step_response_first_and_second_order():
 
 def test_throttle_ramp_drift_and_battery_sag():
     t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
-    # throttle 80 % + 0.05 %/s = 3 %/min; battery 3.9 V - 0.1 V/min, sampled every 3 s in 0.1 V steps
-    s = _summary(_trace(throttle_pct=80.0 + 0.05 * t, flap_freq_hz=14.0 + 0.002 * t, battery_v=3.9 - t / 600.0))
+    # throttle 80 % + 0.05 %/s = 3 %/min; battery 3.96 V - 0.1 V/min, sampled every 3 s in 0.1 V
+    # steps truncated as the firmware truncates (3.9 V until 36 s, 3.8 V until 96 s, then 3.7 V)
+    s = _summary(_trace(throttle_pct=80.0 + 0.05 * t, flap_freq_hz=14.0 + 0.002 * t, battery_v=3.96 - t / 600.0))
     assert s.throttle_flap.throttle_drift_pct_per_min == pytest.approx(3.0, rel=1e-3)
     assert s.throttle_flap.flap_freq_drift_hz_per_min == pytest.approx(0.12, rel=1e-3)
     # steady 15..115 s (+ the 10 Hz samples up to the next position sample): mean throttle 80 + 0.05 * 65.1
     assert s.throttle_flap.throttle_pct.mean == pytest.approx(80.0 + 0.05 * 65.1, abs=0.01)
-    assert s.battery.sag_v_per_min == pytest.approx(-0.1, abs=0.01)
+    readings_t = np.arange(0.0, 117.1, 3.0)
+    readings = np.where(readings_t <= 36.0, 3.9, np.where(readings_t <= 96.0, 3.8, 3.7))
+    assert s.battery.sag_v_per_min == pytest.approx(60.0 * np.polyfit(readings_t, readings, 1)[0], rel=1e-9)
+    assert s.battery.sag_v_per_min == pytest.approx(-0.1, abs=0.02)
     assert s.battery.v_start_ctrl == pytest.approx(3.9) and s.battery.v_end_ctrl == pytest.approx(3.7)
     assert s.battery.ctrl_duration_s == pytest.approx(117.0)
 

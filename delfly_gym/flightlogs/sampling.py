@@ -6,9 +6,9 @@ The telemetry of the July 2016 flights (:class:`LogRates` defaults): position, v
 flap frequency and headings at 4 Hz (DELFLY_STATE / DELFLY_GUIDANCE / GPS), attitude and throttle at
 10 Hz (ROTORCRAFT_TUNE_HOVER), speed-control mode and commands at 2 Hz, flight-plan block at 2 Hz
 (NAV_STATUS), autopilot mode and in-flight flag every 1.5 s (ROTORCRAFT_STATUS), battery every 3 s
-in 0.1 V steps (ENERGY). Each stream is a zero-order sample of the dense trace: the value of the
-last dense sample at or before ``t0 + k / rate``. The logged streams also jitter by ~10 ms and are
-a few tens of ms out of phase; the samples here are exact.
+in 0.1 V steps, truncated as the firmware truncates (ENERGY). Each stream is a zero-order sample
+of the dense trace: the value of the last dense sample at or before ``t0 + k / rate``. The logged
+streams also jitter by ~10 ms and are a few tens of ms out of phase; the samples here are exact.
 """
 
 from __future__ import annotations
@@ -109,7 +109,10 @@ def sample_like_log(
     ap_mode = trace.ap_mode if trace.ap_mode is not None else np.full(n, AP_MODE_NAV)
     in_flight = trace.in_flight if trace.in_flight is not None else np.ones(n, dtype=np.int64)
     res = rates.battery_resolution_v
-    battery = np.round(np.round(_sample(t, np.asarray(trace.battery_v, dtype=np.float64), t_bat) / res) * res, 10)
+    # the firmware stores whole decivolts, truncated (ENERGY's 0.1 V readings)
+    battery = np.round(
+        np.floor(_sample(t, np.asarray(trace.battery_v, dtype=np.float64), t_bat) / res + 1e-9) * res, 10
+    )
     return Flight(
         name=name,
         position_m=at(t_pos, trace.position_m),
