@@ -136,25 +136,27 @@ def identify(
         )
         return misfit(results)
 
-    start = evaluate(best[1])
-    best = (start, best[1])
-    history.append({"values": best[1], "misfit": start})
-    print(f"start: misfit {start:.3f} {best[1]}", flush=True)
-    used = 1
-    while used < budget:
-        zs = es.ask()
-        fs = []
-        for z in zs:
-            values = _values(np.asarray(z))
-            f = evaluate(values)
-            fs.append(f)
-            history.append({"values": values, "misfit": f})
-            if f < best[0]:
-                best = (f, values)
-            used += 1
-        es.tell(zs, fs)
-        print(f"{used:4d} evaluations: best misfit {best[0]:.3f} {best[1]}", flush=True)
-    pool.shutdown()
+    try:
+        start = evaluate(best[1])
+        best = (start, best[1])
+        history.append({"values": best[1], "misfit": start})
+        print(f"start: misfit {start:.3f} {best[1]}", flush=True)
+        used = 1
+        while used < budget:
+            zs = es.ask()
+            fs = []
+            for z in zs:
+                values = _values(np.asarray(z))
+                f = evaluate(values)
+                fs.append(f)
+                history.append({"values": values, "misfit": f})
+                if f < best[0]:
+                    best = (f, values)
+                used += 1
+            es.tell(zs, fs)
+            print(f"{used:4d} evaluations: best misfit {best[0]:.3f} {best[1]}", flush=True)
+    finally:
+        pool.shutdown()
     return {"best": best[1], "misfit": best[0], "start_misfit": start, "history": history}
 
 

@@ -71,11 +71,13 @@ class Scenario:
         setpoint_schedule: ``(t_s, (x, y, z))`` after control start, tunnel frame, relative to
             ``setpoint0_m``.
         setpoint0_m: the logged set-point at control start (tunnel frame, m).
-        adaptation_s: the logged duration of the speed control's adaptation phase; None where
-            the log does not record the speed-control mode (then the cascade's default
-            :class:`~baselines.cascade.SwitchRule`).
-        initial_voltage_v: the battery voltage at control start: the log's reading (truncated
-            to 0.1 V by the firmware) plus half a step.
+        adaptation_s: when the log's speed control switched to CONTROL, after control start
+            (s); the replayed cascade switches then. None where the log does not record the
+            speed-control mode (then the cascade's default :class:`~baselines.cascade.SwitchRule`,
+            and the statistics, as the log's, count control from NAV on).
+        initial_voltage_v: the battery voltage at control start: the median of the log's
+            readings in the run's first 10 s (truncated to 0.1 V by the firmware) plus half a
+            step.
     """
 
     name: str
@@ -95,7 +97,7 @@ class Scenario:
         return self.end_s - self.start_s
 
     @classmethod
-    def from_flight(cls, flight: Flight, summary: FlightSummary | None = None) -> Scenario:
+    def from_flight(cls, flight: Flight) -> Scenario:
         """The scenario of a logged flight (its longest NAV run).
 
         Raises:
@@ -103,7 +105,6 @@ class Scenario:
         """
         if flight.wind_speed_mps is None:
             raise ValueError(f"flight {flight.name} has no tunnel-speed setting; it cannot be replayed")
-        summary = summary or summarize(flight)
         tl = timeline(flight)
         runs = _runs(tl.nav)
         if not runs:
@@ -130,19 +131,30 @@ class Scenario:
             if start < t < end:
                 schedule.append((t - start, tuple(float(a - b) for a, b in zip(p, sp0, strict=True))))
 
+        # the speed control's switch to CONTROL within the run: the first CONTROL sample after the
+        # last other sample at or after the run's start (the log's clock, so the replay switches
+        # when the real one did)
         adaptation = None
         if flight.speedctrl_mode is not None:
-            sc = flight.speedctrl_mode.between(start - 1.0, end)
-            control = sc.t_s[(sc.values == SPEEDCTRL_CONTROL) & (sc.t_s >= start - 1.0)]
-            if len(control):
-                adaptation = max(float(control[0]) - start, 0.0)
+            sc = flight.speedctrl_mode.between(start, end)
+            if len(sc):
+                other = np.flatnonzero(sc.values != SPEEDCTRL_CONTROL)
+                first = int(other[0]) if len(other) else 0
+                later = np.flatnonzero(sc.values[first:] == SPEEDCTRL_CONTROL)
+                if len(other) == 0:
+                    adaptation = 0.0
+                elif len(later):
+                    adaptation = max(float(sc.t_s[first + later[0]]) - start, 0.0)
 
-        volt = summary.battery.v_start_ctrl
-        if volt is None:
-            raise ValueError(f"flight {flight.name} has no battery voltage at control start")
-        # the firmware truncates the reading to whole decivolts: the voltage lies in the 0.1 V
-        # above it, on average half a step above
-        volt += 0.5 * BATTERY_READING_STEP_V
+        # the battery at the run's start: the median reading of its first 10 s; the firmware
+        # truncates it to whole decivolts, so the voltage lies on average half a step above
+        readings = flight.battery_v.between(start, start + 10.0).values
+        if len(readings) == 0:
+            readings = np.atleast_1d(flight.battery_v.hold(start))
+        volt = float(np.median(readings)) + 0.5 * BATTERY_READING_STEP_V
+
+        if gains.pitch_offset_deg is None:  # the frame the flight flew in
+            gains = dataclasses.replace(gains, pitch_offset_deg=math.degrees(flight.pitch_offset_rad))
         return cls(
             name=flight.name,
             wind_speed_mps=float(flight.wind_speed_mps),
@@ -282,7 +294,9 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
         battery_v=volt[:n],
         ap_mode=np.full(n, AP_MODE_NAV, dtype=np.int64),
         in_flight=np.ones(n, dtype=np.int64),
-        speedctrl_mode=mode[:n],
+        # only where the log has it: else the log's statistics count control from NAV on, and
+        # the simulated flight's must too
+        speedctrl_mode=mode[:n] if scenario.adaptation_s is not None else None,
         block=block,
         velocity_mps=vel[:n],
         cmd_pitch_rad=cmd_pitch[:n],
@@ -502,7 +516,7 @@ def validate(
         raise ValueError(f"workers must be >= 1, got {workers}")
     flights = [read_flight(p) for p in log_paths]
     summaries = [summarize(f) for f in flights]
-    scenarios = [Scenario.from_flight(f, s) for f, s in zip(flights, summaries, strict=True)]
+    scenarios = [Scenario.from_flight(f) for f in flights]
     jobs = [(str(p), first_seed + k, env_kwargs) for p in log_paths for k in range(seeds)]
     results: list[SimulatedFlight] = run_jobs(
         _replay_job, jobs, workers, desc="replaying flights", unit="flight", progress=progress, pool=pool

@@ -58,6 +58,7 @@ def rocking_amplitude_deg(wind_speed_mps: float, duration_s: float = 4.0, seed: 
         control_rate_hz=120.0,
         physics_substeps=4,
         turbulence_intensity=0.0,
+        lateral_gust_floor_mps=0.0,
         wind_drift=0.0,
         sensor_noise=0.0,
         battery=False,

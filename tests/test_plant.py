@@ -171,7 +171,7 @@ def test_the_estimate_of_the_paparazzi_frame_converts_back_to_fuselage_angles():
     conversion (C_fus = R_y(offset) C_pprz), and in flight with every error and the rocking
     off (the estimate is of the last substep, one 2 ms physics step before the true state)."""
     from delfly_gym.flightlogs.flight import pprz_from_fuselage
-    from delfly_gym.plant.dynamics import N_STATE, S_EST, S_GYRO, _write_estimate
+    from delfly_gym.plant.dynamics import N_STATE, S_EST, S_GYRO, write_estimate
 
     offset = math.radians(70.0)
     fus = np.array([0.2, 1.1, 0.4])
@@ -180,7 +180,7 @@ def test_the_estimate_of_the_paparazzi_frame_converts_back_to_fuselage_angles():
     half = [f(0.5 * a) for a in (roll, pitch, yaw) for f in (math.cos, math.sin)]
     p_f, q_f, r_f = 0.3, -0.2, 0.5  # body rates in frame f, and the same rotation in frame p
     c, s_ = math.cos(offset), math.sin(offset)
-    _write_estimate(state, 0, *half, c * p_f + s_ * r_f, q_f, c * r_f - s_ * p_f, c, s_)
+    write_estimate(state, 0, *half, c * p_f + s_ * r_f, q_f, c * r_f - s_ * p_f, c, s_)
     np.testing.assert_allclose(state[0, S_EST : S_EST + 3], fus, atol=1e-12)
     np.testing.assert_allclose(state[0, S_GYRO : S_GYRO + 3], (p_f, q_f, r_f), atol=1e-12)
 
@@ -261,3 +261,19 @@ def test_reset_battery_is_settled_at_the_flights_current_and_initial_voltage_is_
     assert s[S_VOLT] == pytest.approx(open_circuit_voltage(s[S_SOC]) - (bp.r0_ohm + bp.r1_ohm) * i, abs=1e-6)
     # the identified current at 0.8 m/s: about 1.4 A (the logs' 2-6 min flights on 180 mAh)
     assert 1.2 < i < 1.7
+    with pytest.raises(ValueError, match=r"at most 3\.8"):  # a full cell gives ~3.87 V loaded at 0.8 m/s
+        TunnelSimulator(PlantConfig(wind_speed_mps=0.8, initial_voltage_v=4.0))
+    with pytest.raises(ValueError, match="battery=True"):
+        PlantConfig(initial_voltage_v=3.7, battery=False)
+
+
+def test_first_observation_is_the_kernels_estimate():
+    """The observation at reset is written as every later one (the Paparazzi-frame estimate
+    with its errors, as fuselage angles): with the rocking off it moves at the first step no
+    more than the vehicle does (the frame mix-up it replaced jumped 5-8 deg in roll and yaw)."""
+    env = gym.make(ENV_ID, wind_speed_mps=0.8, rocking=0.0).unwrapped
+    for seed in range(3):
+        obs0, _ = env.reset(seed=seed, options={"exact_trim": True})
+        obs1, *_ = env.step(env.trim_action())
+        assert np.max(np.abs(np.degrees(obs1[7:10] - obs0[7:10]))) < 1.0
+    env.sim.set_attitude_gains(env.attitude_gains, [])  # no rows: nothing changes

@@ -80,8 +80,9 @@ def test_scenario_of_the_hold_flight(hold_flight):
     assert sc.start_s == pytest.approx(33.069) and sc.end_s == pytest.approx(170.811)
     # the speed control switched to CONTROL 8.05 s after NAV started (logged at 41.12 s)
     assert sc.adaptation_s == pytest.approx(8.052)
-    # the reading 3.6 V is truncated to whole decivolts: 3.65 V on average
-    assert sc.initial_voltage_v == pytest.approx(3.65)
+    # the readings of the run's first 10 s (33.6, 36.6, 39.6 s) are 3.7 V, truncated to whole
+    # decivolts: 3.75 V on average
+    assert sc.initial_voltage_v == pytest.approx(3.75)
     (change,) = sc.gain_changes
     assert change.variable == "stabilization_gains.d.z" and change.value == 200.0
     assert change.t_s == pytest.approx(107.452 - 33.069)  # logged at 107.452 s

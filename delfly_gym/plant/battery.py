@@ -36,7 +36,8 @@ class BatteryParams:
             and the drive's losses, 1.56 W.
         drive_power_w_per_hz3: flapping power coefficient (W / Hz^3): 1.16e-3, so that the
             current is 1.44 A at 14.5 Hz (0.8 m/s) and 1.19 A at 13.3 Hz (1.2 m/s), some 3.5x
-            the brief's estimate (0.3-0.45 A), as the paper's 2-6 min flights on 180 mAh imply.
+            the brief's estimate (0.3-0.45 A) (at the logs' mean 3.5 V; 1.38 A at the 0.8 m/s trim
+            from a fresh 85 % cell), as the paper's 2-6 min flights on 180 mAh imply.
         low_voltage_v, critical_voltage_v: the airframe file's thresholds (V); the episode ends
             at the critical one.
     """

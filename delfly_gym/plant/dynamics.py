@@ -211,8 +211,11 @@ rate, and its random numbers were most of a period's."""
 # per-vehicle scratch of one control period (see control_period): the AHRS errors' half-angle
 # cosines and sines, the sum of the substeps' cubed flap frequencies, saved free joints, the
 # cosine and sine of the Paparazzi body frame's pitch offset
-(X_ERR_HALF, X_F3_SUM, X_QPOS, X_QVEL, X_OFFSET) = (0, 6, 7, 14, 20)
-N_SCRATCH = 22
+# cosine and sine of the Paparazzi body frame's pitch offset, and the board rocking's Euler
+# increments per unit of rocking (per newton of thrust and unit sine of the flap phase) at the
+# attitude of the period's first substep
+(X_ERR_HALF, X_F3_SUM, X_QPOS, X_QVEL, X_OFFSET, X_ROCK_EULER) = (0, 6, 7, 14, 20, 22)
+N_SCRATCH = 25
 
 
 @njit(cache=True, error_model="numpy")
@@ -448,24 +451,38 @@ def substep_forces(
         # firmware's quaternions need)
         cr, sr, cp, sp, cy, sy = half_angles_of_mujoco_entries(p00, p10, p20, r21, p22)
         rock = pp[b, P_ROCKING] * flapping_thrust_row(u, f, ap, b)
-        ax, ay, az = rock * pp[b, P_MOUNT_ROCK], rock * pp[b, P_MOUNT_ROCK + 1], rock * pp[b, P_MOUNT_ROCK + 2]
-        d_roll, d_pitch, d_yaw = body_rotation_to_euler(
-            ax * sin_ph, ay * sin_ph, az * sin_ph, 2.0 * sr * cr, cr * cr - sr * sr, 2.0 * sp * cp, cp * cp - sp * sp
-        )
-        cr, sr = add_small_half_angle(cr, sr, d_roll)
-        cp, sp = add_small_half_angle(cp, sp, d_pitch)
-        cy, sy = add_small_half_angle(cy, sy, d_yaw)
+        if k == 0:  # the rotation's Euler increments per unit, at this period's attitude
+            m_roll, m_pitch, m_yaw = body_rotation_to_euler(
+                pp[b, P_MOUNT_ROCK],
+                pp[b, P_MOUNT_ROCK + 1],
+                pp[b, P_MOUNT_ROCK + 2],
+                2.0 * sr * cr,
+                cr * cr - sr * sr,
+                2.0 * sp * cp,
+                cp * cp - sp * sp,
+            )
+            scratch[b, X_ROCK_EULER], scratch[b, X_ROCK_EULER + 1], scratch[b, X_ROCK_EULER + 2] = (
+                m_roll,
+                m_pitch,
+                m_yaw,
+            )
+        if rock != 0.0:
+            a = rock * sin_ph
+            cr, sr = add_small_half_angle(cr, sr, a * scratch[b, X_ROCK_EULER])
+            cp, sp = add_small_half_angle(cp, sp, a * scratch[b, X_ROCK_EULER + 1])
+            cy, sy = add_small_half_angle(cy, sy, a * scratch[b, X_ROCK_EULER + 2])
         cr, sr = add_half_angles(cr, sr, scratch[b, X_ERR_HALF], scratch[b, X_ERR_HALF + 1])
         cp, sp = add_half_angles(cp, sp, scratch[b, X_ERR_HALF + 2], scratch[b, X_ERR_HALF + 3])
         cy, sy = add_half_angles(cy, sy, scratch[b, X_ERR_HALF + 4], scratch[b, X_ERR_HALF + 5])
         # gyro rates of the board (frame p): the body's, the board's rocking rate, bias, noise
+        ax, ay, az = rock * pp[b, P_MOUNT_ROCK], rock * pp[b, P_MOUNT_ROCK + 1], rock * pp[b, P_MOUNT_ROCK + 2]
         w_rock = two_pi * f * cos_ph
         gn = pp[b, P_GYRO_NOISE]
         gyro_q = qr + ay * w_rock + state[b, S_GYRO_BIAS + 1] + gn * normals[b, i_gyro]
         gyro_r = rate_r + az * w_rock + state[b, S_GYRO_BIAS + 2] + gn * normals[b, i_gyro + 1]
         if last:  # the observation: the estimate as fuselage Euler angles, rates in frame f
             gyro_p = rate_p + ax * w_rock + state[b, S_GYRO_BIAS] + gn * normals[b, i_gyro + 2]
-            _write_estimate(state, b, cr, sr, cp, sp, cy, sy, gyro_p, gyro_q, gyro_r, co, so)
+            write_estimate(state, b, cr, sr, cp, sp, cy, sy, gyro_p, gyro_q, gyro_r, co, so)
 
         if cmd[b, C_MODE] == 0.0:
             elev_cmd, rud_cmd = attitude_step_row(
@@ -510,7 +527,7 @@ def substep_forces(
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _write_estimate(
+def write_estimate(
     state: np.ndarray,
     b: int,
     cr: float,

@@ -43,10 +43,8 @@ from .dynamics import (
     S_CURRENT,
     S_DRIFT,
     S_ELEV,
-    S_EST,
     S_FLAP_HZ,
     S_FLAP_PHASE,
-    S_GYRO,
     S_GYRO_BIAS,
     S_RUDDER,
     S_SOC,
@@ -60,6 +58,7 @@ from .dynamics import (
     period_normals,
     summarize,
     turbulence_substeps,
+    write_estimate,
 )
 from .rotations import euler_to_quat
 from .sensors import (
@@ -145,7 +144,8 @@ class PlantConfig:
             flight log's at control start); the charge is then the one that gives it in trim,
             and ``initial_charge`` is not used. None (default): from ``initial_charge``.
         fixed_voltage_v: battery voltage when ``battery`` is False, [3.0, 4.2] V.
-        rocking: scales the flapping harmonic, [0, 5].
+        rocking: scales the flapping harmonic (the airframe's pitch and roll rocking and the
+            autopilot board's rocking on its mount), [0, 5].
         misalignment: scales the airframe imperfections, [0, 5].
         domain_randomization: scale of per-episode airframe randomisation, [0, 3] (0: off).
         aero, airframe, drive, servo, battery_params, ahrs, link: component parameters.
@@ -209,6 +209,8 @@ class PlantConfig:
         _check_range("initial_charge", self.initial_charge, 0.05, 1.0)
         if self.initial_voltage_v is not None:
             _check_range("initial_voltage_v", self.initial_voltage_v, 3.3, 4.1)
+            if not self.battery:
+                raise ValueError("initial_voltage_v needs battery=True (with battery=False use fixed_voltage_v)")
         _check_range("fixed_voltage_v", self.fixed_voltage_v, 3.0, 4.2)
         _check_range("rocking", self.rocking, 0.0, 5.0)
         _check_range("misalignment", self.misalignment, 0.0, 5.0)
@@ -400,9 +402,25 @@ def _write_reset(
     s[S_AHRS_ERR + 2] = pp[_P_AHRS_HDG_STD] * n[3]
     for i in range(3):
         s[S_GYRO_BIAS + i] = pp[_P_GYRO_BIAS_STD] * n[4 + i]
-    for i in range(3):
-        s[S_EST + i] = init[6 + i] + s[S_AHRS_ERR + i]
-        s[S_GYRO + i] = s[S_GYRO_BIAS + i]
+    # the first observation: the AHRS's estimate of the Paparazzi body frame (roll 0, the pitch
+    # less the offset, the heading) with its errors, as the kernel writes it every period
+    offset = v[R_PITCH_OFFSET]
+    p_roll, p_pitch, p_yaw = s[S_AHRS_ERR], init[7] - offset + s[S_AHRS_ERR + 1], init[8] + s[S_AHRS_ERR + 2]
+    write_estimate(
+        s.reshape(1, -1),
+        0,
+        math.cos(0.5 * p_roll),
+        math.sin(0.5 * p_roll),
+        math.cos(0.5 * p_pitch),
+        math.sin(0.5 * p_pitch),
+        math.cos(0.5 * p_yaw),
+        math.sin(0.5 * p_yaw),
+        s[S_GYRO_BIAS],
+        s[S_GYRO_BIAS + 1],
+        s[S_GYRO_BIAS + 2],
+        math.cos(offset),
+        math.sin(offset),
+    )
     # the attitude firmware at rest, its pitch integrator preloaded with the trim elevator
     preload_attitude_state(  # the firmware's references are of the Paparazzi body frame
         s[S_ATT : S_ATT + N_ATT_STATE],
@@ -651,7 +669,14 @@ class TunnelSimulator:
         v = c.initial_voltage_v
         trim = solve_trim(c.wind_speed_mps, self.base_aero, c.airframe.mass_kg, v, c.drive)
         current = battery_current(trim.flap_hz, v, bp.avionics_power_w, bp.drive_power_w_per_hz3)
-        return charge_of_open_circuit_voltage(v + (bp.r0_ohm + bp.r1_ohm) * current)
+        ocv = v + (bp.r0_ohm + bp.r1_ohm) * current
+        if ocv > float(open_circuit_voltage(1.0)):
+            highest = float(open_circuit_voltage(1.0)) - (bp.r0_ohm + bp.r1_ohm) * current
+            raise ValueError(
+                f"initial_voltage_v must be reachable by a full cell in trim at {c.wind_speed_mps:g} m/s "
+                f"(at most {highest:.3f} V), got {v!r}"
+            )
+        return charge_of_open_circuit_voltage(ocv)
 
     def initial_voltage(self, flap_hz: float) -> float:
         """Loaded battery voltage at reset for a flap frequency (the RC pair settled at the
@@ -830,13 +855,16 @@ class TunnelSimulator:
             idx = np.arange(self.num_vehicles)
         else:
             idx = np.asarray(rows)
+            if idx.size == 0:
+                idx = idx.astype(np.int64)
             if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
                 raise ValueError(f"rows must be a sequence of integers, got {rows!r}")
             if idx.size and (idx.min() < 0 or idx.max() >= self.num_vehicles):
                 raise ValueError(f"rows must be in [0, {self.num_vehicles - 1}], got {rows!r}")
         if gains.pitch_offset_rad is None:  # the configured frame
             gains = dataclasses.replace(gains, pitch_offset_rad=self._attitude_gains.pitch_offset_rad)
-        self.gains[idx] = gains.to_array()
+        if idx.size:
+            self.gains[idx] = gains.to_array()
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, compiled: bool = True, hold: np.ndarray | None = None) -> bool:
