@@ -36,7 +36,7 @@ import numpy as np
 from delfly_gym import ENV_ID
 from delfly_gym.flightlogs import DenseTrace, Flight, FlightSummary, sample_like_log, summarize
 from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL_CONTROL, pprz_from_fuselage
-from delfly_gym.flightlogs.statistics import timeline
+from delfly_gym.flightlogs.statistics import runs, timeline
 from delfly_gym.parallel import run_jobs
 
 from .cascade import CascadeController, SwitchRule
@@ -106,10 +106,10 @@ class Scenario:
         if flight.wind_speed_mps is None:
             raise ValueError(f"flight {flight.name} has no tunnel-speed setting; it cannot be replayed")
         tl = timeline(flight)
-        runs = _runs(tl.nav)
-        if not runs:
+        nav_runs = runs(tl.nav)
+        if not nav_runs:
             raise ValueError(f"flight {flight.name} has no autonomous (NAV) run")
-        i0, i1 = max(runs, key=lambda r: tl.t_s[r[1]] - tl.t_s[r[0]])
+        i0, i1 = max(nav_runs, key=lambda r: tl.t_s[r[1]] - tl.t_s[r[0]])
         start, end = float(tl.t_s[i0]), float(tl.t_s[i1])
         if end - start < 10.0:
             raise ValueError(f"flight {flight.name}: its longest NAV run lasts {end - start:.1f} s, under 10 s")
@@ -184,12 +184,6 @@ class Scenario:
         if self.adaptation_s is None:
             return SwitchRule()
         return SwitchRule(min_adaptation_s=self.adaptation_s, max_adaptation_s=self.adaptation_s)
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(first, last) indices of each run of True."""
-    idx = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
-    return [(int(a), int(b) - 1) for a, b in zip(idx[::2], idx[1::2], strict=True)]
 
 
 @dataclass(frozen=True)

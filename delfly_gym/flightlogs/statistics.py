@@ -98,6 +98,7 @@ __all__ = [
     "find_steps",
     "piv_ready_windows",
     "position_stats",
+    "runs",
     "steady_segments",
     "summarize",
     "timeline",
@@ -294,8 +295,8 @@ def timeline(flight: Flight, target_block: int | None = None) -> Timeline:
     return Timeline(t, nav, control, block, sp, pos - sp, pos, target_block)
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """(first, last) index of every run of True."""
+def runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of every run of True (e.g. the NAV runs of a :class:`Timeline`)."""
     m = np.r_[False, np.asarray(mask, dtype=bool), False].astype(np.int8)
     d = np.diff(m)
     return list(zip(np.nonzero(d == 1)[0].tolist(), (np.nonzero(d == -1)[0] - 1).tolist(), strict=True))
