@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import os
 import sys
 import time
 from collections.abc import Sequence
@@ -127,7 +126,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument(
         "--randomize", type=float, default=0.0, help="domain-randomisation scale of the airframes (default 0: off)"
     )
-    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="parallel processes")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes to split the tunnel speeds over (default 1: each speed's episodes fly as one batch in "
+        "this process, which is faster on 2 cores than spawning workers)",
+    )
     p.add_argument("--out", default="results/evaluation", help="output directory (JSON, CSV, PNG)")
     p.add_argument("--no-plots", action="store_true", help="write no figures")
     p.add_argument("--no-extra", action="store_true", help="skip the step-response and throttle-creep flights")

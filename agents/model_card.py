@@ -210,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--name", required=True, help="the shipped policy's name (agents/models/<name>)")
     p.add_argument("--final", action="store_true", help="ship the final model instead of the best")
     p.add_argument("--episodes", type=int, default=10)
-    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--workers", type=int, default=1)
     p.add_argument("--figures", default="docs/figures", help="where the README's figures go")
     p.add_argument("--note", default="", help="a note on the wall-clock time (e.g. what ran beside it)")
     p.add_argument(

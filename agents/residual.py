@@ -16,11 +16,12 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from baselines import CascadeController
+from delfly_gym.envs.layout import O_AGE
 
 DEFAULT_RESIDUAL_SCALE = 0.2
 
 
-OBS_AGE = 3  # the observation's sample-age entry
+OBS_AGE = O_AGE  # the observation's sample-age entry
 
 
 def combine(base_action: np.ndarray, policy_action: np.ndarray, scale: float) -> np.ndarray:
@@ -58,7 +59,8 @@ class ResidualVecEnv(VecEnvWrapper):
 
     Args:
         venv: the vector env (the native one through :class:`delfly_gym.sb3.SB3VecEnv`).
-        env: a single env of the same configuration, for the controller's conversions.
+        env: the env the cascade is built for: the native vector env itself (its rows may fly
+            different tunnel speeds), or a single env of the same configuration.
         scale: the correction's bound in action units, (0, 2].
     """
 

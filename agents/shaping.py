@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from delfly_gym.envs.position_hold import THROTTLE_CENTER_PCT, THROTTLE_HALF_RANGE_PCT
+from delfly_gym.envs.layout import A_THROTTLE, O_PREV_ACTION, THROTTLE_CENTER_PCT, THROTTLE_HALF_RANGE_PCT
 
-OBS_THROTTLE = 16  # the observation's previous-throttle-action entry
+OBS_THROTTLE = O_PREV_ACTION + A_THROTTLE  # the observation's previous-throttle-action entry
 
 
 def throttle_pct(observation: np.ndarray) -> np.ndarray:

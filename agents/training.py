@@ -35,7 +35,6 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from baselines import CascadeController
 from delfly_gym import ENV_ID
-from delfly_gym.envs import DelFlyPositionHoldEnv
 from delfly_gym.evaluation import Evaluation, evaluate, format_table, save_results
 from delfly_gym.sb3 import make_sb3_vec_env
 
@@ -161,78 +160,23 @@ def git_revision() -> str:
 
 
 # -- envs ------------------------------------------------------------------------------------------
-class ConcatVecEnv(VecEnv):
-    """Several SB3 ``VecEnv`` side by side (one per tunnel speed) as one."""
-
-    def __init__(self, venvs: list[VecEnv]) -> None:
-        self.venvs = venvs
-        self._sizes = [v.num_envs for v in venvs]
-        super().__init__(sum(self._sizes), venvs[0].observation_space, venvs[0].action_space)
-
-    def _split(self, x: np.ndarray) -> list[np.ndarray]:
-        return np.split(x, np.cumsum(self._sizes)[:-1])
-
-    def seed(self, seed: int | None = None) -> list[int | None]:
-        out, k = [], 0
-        for v in self.venvs:
-            out += list(v.seed(None if seed is None else seed + k))
-            k += v.num_envs
-        return out
-
-    def reset(self) -> np.ndarray:
-        return np.concatenate([v.reset() for v in self.venvs])
-
-    def step_async(self, actions: np.ndarray) -> None:
-        for v, a in zip(self.venvs, self._split(np.asarray(actions)), strict=True):
-            v.step_async(a)
-
-    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
-        parts = [v.step_wait() for v in self.venvs]
-        obs = np.concatenate([p[0] for p in parts])
-        rew = np.concatenate([p[1] for p in parts])
-        done = np.concatenate([p[2] for p in parts])
-        infos = [i for p in parts for i in p[3]]
-        return obs, rew, done, infos
-
-    def close(self) -> None:
-        for v in self.venvs:
-            v.close()
-
-    def get_attr(self, attr_name: str, indices: Any = None) -> list:
-        return [x for v in self.venvs for x in v.get_attr(attr_name)][: self.num_envs]
-
-    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
-        for v in self.venvs:
-            v.set_attr(attr_name, value)
-
-    def env_method(self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any) -> list:
-        return [x for v in self.venvs for x in v.env_method(method_name, *args, **kwargs)]
-
-    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
-        return [False] * self.num_envs
-
-    def get_images(self) -> list:
-        return [None] * self.num_envs
-
-
 def make_train_env(config: TrainConfig, n_envs: int) -> VecEnv:
-    """The training ``VecEnv``: native batched vector envs, one per speed, each optionally
-    behind the residual wrapper, monitored; not yet normalised."""
+    """The training ``VecEnv``: one native batched vector env whose rows fly the configured
+    tunnel speeds in equal blocks (the first ``n_envs / len(speeds)`` rows at the first speed,
+    ...), optionally behind the residual wrapper, monitored; not yet normalised. Row ``i`` is
+    seeded ``seed + i``."""
     speeds = config.wind_speeds_mps
-    sizes = [n_envs // len(speeds) + (1 if i < n_envs % len(speeds) else 0) for i in range(len(speeds))]
     kwargs = {"episode_duration_s": config.episode_duration_s, **config.env_kwargs}
-    parts: list[VecEnv] = []
-    for v, n in zip(speeds, sizes, strict=True):
-        venv: VecEnv = make_sb3_vec_env(num_envs=n, wind_speed_mps=v, **kwargs)
-        if config.residual:
-            venv = ResidualVecEnv(venv, DelFlyPositionHoldEnv(wind_speed_mps=v, **kwargs), config.residual_scale)
-        if config.throttle_smoothing > 0.0:
-            dt = float(venv.get_attr("config")[0].control_dt_s)
-            venv = ThrottleSmoothingReward(venv, config.throttle_smoothing, control_dt_s=dt)
-        parts.append(venv)
-    env = parts[0] if len(parts) == 1 else ConcatVecEnv(parts)
-    env.seed(config.seed)
-    return VecMonitor(env)
+    sizes = [n_envs // len(speeds) + (1 if i < n_envs % len(speeds) else 0) for i in range(len(speeds))]
+    row_speeds = [float(v) for v, n in zip(speeds, sizes, strict=True) for _ in range(n)]
+    venv: VecEnv = make_sb3_vec_env(num_envs=n_envs, wind_speed_mps=row_speeds, **kwargs)
+    if config.residual:
+        venv = ResidualVecEnv(venv, venv.venv, config.residual_scale)
+    if config.throttle_smoothing > 0.0:
+        dt = float(venv.get_attr("config")[0].control_dt_s)
+        venv = ThrottleSmoothingReward(venv, config.throttle_smoothing, control_dt_s=dt)
+    venv.seed(config.seed)
+    return VecMonitor(venv)
 
 
 # -- callbacks -------------------------------------------------------------------------------------

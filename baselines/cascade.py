@@ -64,6 +64,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from delfly_gym.envs.layout import N_OBS, O_AGE, O_ERROR, O_VELOCITY
+
 from .firmware import FirmwareGains
 from .paper_tables import CascadeGains, ClampedModel, clamped_model, paper_gains
 
@@ -73,11 +75,7 @@ THROTTLE_LIMITS_PCT = (0.0, 100.0)
 HEADING_LIMIT_RAD = math.pi / 4.0
 LATERAL_HEADING_SCALE = math.pi / 4.0 / 10.0  # (pi/4) a_lat / (10 V_W)
 
-# observation indices (see DelFlyPositionHoldEnv's docstring)
-OBS_ERROR = slice(0, 3)
-OBS_AGE = 3
-OBS_VELOCITY = slice(4, 7)
-OBS_SIZE = 18
+OBS_SIZE = N_OBS
 
 
 @dataclass(frozen=True)
@@ -198,7 +196,41 @@ CTRL_PARAMS = (
     "still_time_s",
     "filter_time_s",
 )
+N_CTRL_PARAMS = len(CTRL_PARAMS)
 _CP = {name: i for i, name in enumerate(CTRL_PARAMS)}
+(
+    P_K_PX,
+    P_K_DX,
+    P_K_PY,
+    P_K_IY,
+    P_K_DY,
+    P_K_PZ,
+    P_K_DZ,
+    P_K_PV,
+    P_K_IV,
+    P_K_PF,
+    P_K_IF,
+    P_GAMMA,
+    P_WIND,
+    P_DT,
+    P_PITCH0,
+    P_THROTTLE0,
+    P_AINV_00,
+    P_AINV_01,
+    P_AINV_10,
+    P_AINV_11,
+    P_HEADING_SP,
+    P_ACCEL_FILTER_HZ,
+    P_STALE_AFTER,
+    P_V_ERROR_LIMIT,  # 2: forward, up
+    _P24,
+    P_LATERAL_LIMIT,
+    P_MIN_ADAPTATION,
+    P_MAX_ADAPTATION,
+    P_STILL_SPEED,
+    P_STILL_TIME,
+    P_FILTER_TIME,
+) = (_CP[name] for name in CTRL_PARAMS)
 
 
 def initial_controller_state(n: int) -> np.ndarray:
@@ -210,19 +242,22 @@ def initial_controller_state(n: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def cascade_step(obs: np.ndarray, x: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
+def cascade_step(obs: np.ndarray, x: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
     """One control period for every row: observations (n, 18), controller state (n, 27),
-    parameters (see :data:`CTRL_PARAMS`); writes commands (n, 3): pitch deg, heading deg,
-    throttle %."""
-    dt = p[13]
-    k_filt = 1.0 - math.exp(-dt / p[30])
+    parameters (n, N_CTRL_PARAMS) one row per observation row, or (1, N_CTRL_PARAMS) shared
+    (see :data:`CTRL_PARAMS`); writes commands (n, 3): pitch deg, heading deg, throttle %."""
+    shared = params.shape[0] == 1
     for r in range(obs.shape[0]):
+        p = params[0] if shared else params[r]
+        dt = p[P_DT]
+        k_filt = 1.0 - math.exp(-dt / p[P_FILTER_TIME])
         xr = x[r]
         t = xr[X_TIME]
-        age = obs[r, 3]
-        fresh = age <= p[22]
-        dx, dy, dh = -obs[r, 0], -obs[r, 1], obs[r, 2]  # set-point minus position; H = -z
-        v_f, v_y, v_u = obs[r, 4], obs[r, 5], -obs[r, 6]  # forward, lateral, upward velocity
+        age = obs[r, O_AGE]
+        fresh = age <= p[P_STALE_AFTER]
+        dx, dy, dh = -obs[r, O_ERROR], -obs[r, O_ERROR + 1], obs[r, O_ERROR + 2]  # set-point minus position; H = -z
+        # forward, lateral, upward velocity
+        v_f, v_y, v_u = obs[r, O_VELOCITY], obs[r, O_VELOCITY + 1], -obs[r, O_VELOCITY + 2]
 
         # measured acceleration: differentiate the velocity estimate between samples
         capture = t - age
@@ -233,27 +268,27 @@ def cascade_step(obs: np.ndarray, x: np.ndarray, p: np.ndarray, out: np.ndarray)
             xr[X_P0], xr[X_P0 + 1] = dx, dh  # the first sample: where the adaptation starts
         elif capture > last + 1e-6:
             gap = capture - last
-            alpha = 1.0 - math.exp(-2.0 * math.pi * p[21] * gap)
+            alpha = 1.0 - math.exp(-2.0 * math.pi * p[P_ACCEL_FILTER_HZ] * gap)
             xr[X_ACCEL] += alpha * ((v_f - xr[X_LAST_V]) / gap - xr[X_ACCEL])
             xr[X_ACCEL + 1] += alpha * ((v_u - xr[X_LAST_V + 1]) / gap - xr[X_ACCEL + 1])
             xr[X_LAST_CAPTURE] = capture
             xr[X_LAST_V], xr[X_LAST_V + 1] = v_f, v_u
 
         # guidance (a zero set-point while the link is silent)
-        a_f = p[0] * dx - p[1] * v_f if fresh else 0.0
-        a_u = p[5] * dh - p[6] * v_u if fresh else 0.0
+        a_f = p[P_K_PX] * dx - p[P_K_DX] * v_f if fresh else 0.0
+        a_u = p[P_K_PZ] * dh - p[P_K_DZ] * v_u if fresh else 0.0
         if fresh:
-            xr[X_LAT_INT] = min(max(xr[X_LAT_INT] + dy * dt, -p[25]), p[25])
-        a_lat = p[2] * dy - p[4] * v_y + p[3] * xr[X_LAT_INT]
-        d_psi = min(max(LATERAL_HEADING_SCALE * a_lat / p[12], -HEADING_LIMIT_RAD), HEADING_LIMIT_RAD)
-        heading = p[20] + d_psi
+            xr[X_LAT_INT] = min(max(xr[X_LAT_INT] + dy * dt, -p[P_LATERAL_LIMIT]), p[P_LATERAL_LIMIT])
+        a_lat = p[P_K_PY] * dy - p[P_K_DY] * v_y + p[P_K_IY] * xr[X_LAT_INT]
+        d_psi = min(max(LATERAL_HEADING_SCALE * a_lat / p[P_WIND], -HEADING_LIMIT_RAD), HEADING_LIMIT_RAD)
+        heading = p[P_HEADING_SP] + d_psi
 
         correcting = xr[X_CORRECTING] > 0.5
         # correction phase: v_ref(k) = v_ref(k-1) + dt a_sp(k-1), kept as the error v_ref - v
         if correcting:
             for j, v in ((0, v_f), (1, v_u)):
                 e = xr[X_V_ERROR + j] + dt * xr[X_A_SP_PREV + j] - (v - xr[X_PREV_V + j])
-                lim = p[23 + j]
+                lim = p[P_V_ERROR_LIMIT + j]
                 xr[X_V_ERROR + j] = min(max(e, -lim), lim)
 
         # semi-adaptation bookkeeping and the phase switch
@@ -265,15 +300,15 @@ def cascade_step(obs: np.ndarray, x: np.ndarray, p: np.ndarray, out: np.ndarray)
         xr[X_FILT_E + 1] += k_filt * (e_u - xr[X_FILT_E + 1])
         switched = False
         if not correcting:
-            still = abs(xr[X_FILT_V]) < p[28] and abs(xr[X_FILT_V + 1]) < p[28]
+            still = abs(xr[X_FILT_V]) < p[P_STILL_SPEED] and abs(xr[X_FILT_V + 1]) < p[P_STILL_SPEED]
             xr[X_STILL_TIME] = xr[X_STILL_TIME] + dt if still else 0.0
-            if (t >= p[26] and xr[X_STILL_TIME] >= p[29]) or t >= p[27]:
+            if (t >= p[P_MIN_ADAPTATION] and xr[X_STILL_TIME] >= p[P_STILL_TIME]) or t >= p[P_MAX_ADAPTATION]:
                 switched = True
                 correcting = True
                 xr[X_CORRECTING] = 1.0
                 xr[X_SWITCH_TIME] = t
-                xr[X_FROZEN] = p[11] * xr[X_FILT_E]
-                xr[X_FROZEN + 1] = p[11] * xr[X_FILT_E + 1]
+                xr[X_FROZEN] = p[P_GAMMA] * xr[X_FILT_E]
+                xr[X_FROZEN + 1] = p[P_GAMMA] * xr[X_FILT_E + 1]
                 xr[X_V_ERROR] = 0.0  # v_ref starts at the measured velocity
                 xr[X_V_ERROR + 1] = 0.0
                 xr[X_ACCEL] = 0.0
@@ -284,16 +319,16 @@ def cascade_step(obs: np.ndarray, x: np.ndarray, p: np.ndarray, out: np.ndarray)
             ar_f = 0.0 if switched else xr[X_A_SP_PREV]
             ar_u = 0.0 if switched else xr[X_A_SP_PREV + 1]
             # the paper's k_pF, k_iF act on the forward axis, k_pV, k_iV on the vertical one
-            u_f = a_f + p[9] * (ar_f - xr[X_ACCEL]) + p[10] * xr[X_V_ERROR] + xr[X_FROZEN]
-            u_u = a_u + p[7] * (ar_u - xr[X_ACCEL + 1]) + p[8] * xr[X_V_ERROR + 1] + xr[X_FROZEN + 1]
+            u_f = a_f + p[P_K_PF] * (ar_f - xr[X_ACCEL]) + p[P_K_IF] * xr[X_V_ERROR] + xr[X_FROZEN]
+            u_u = a_u + p[P_K_PV] * (ar_u - xr[X_ACCEL + 1]) + p[P_K_IV] * xr[X_V_ERROR + 1] + xr[X_FROZEN + 1]
             xr[X_A_SP_PREV], xr[X_A_SP_PREV + 1] = a_f, a_u
         else:
-            u_f = p[11] * e_f
-            u_u = p[11] * e_u
+            u_f = p[P_GAMMA] * e_f
+            u_u = p[P_GAMMA] * e_u
         xr[X_PREV_V], xr[X_PREV_V + 1] = v_f, v_u
 
-        pitch_raw = p[14] + p[16] * u_f + p[17] * u_u
-        throttle_raw = p[15] + p[18] * u_f + p[19] * u_u
+        pitch_raw = p[P_PITCH0] + p[P_AINV_00] * u_f + p[P_AINV_01] * u_u
+        throttle_raw = p[P_THROTTLE0] + p[P_AINV_10] * u_f + p[P_AINV_11] * u_u
         pitch = min(max(pitch_raw, PITCH_LIMITS_DEG[0]), PITCH_LIMITS_DEG[1])
         throttle = min(max(throttle_raw, THROTTLE_LIMITS_PCT[0]), THROTTLE_LIMITS_PCT[1])
         if correcting and (pitch != pitch_raw or throttle != throttle_raw):
@@ -307,18 +342,22 @@ def cascade_step(obs: np.ndarray, x: np.ndarray, p: np.ndarray, out: np.ndarray)
         xr[X_TIME] = t + dt
 
 
-def _affine_action_map(base: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Scale and offset with ``action = scale * command + offset`` per axis, read off the env's
-    own ``command_to_action`` (checked to be affine)."""
-    lo = base.command_to_action(pitch_deg=30.0, heading_deg=-10.0, throttle_pct=40.0).astype(np.float64)
-    hi = base.command_to_action(pitch_deg=60.0, heading_deg=10.0, throttle_pct=60.0).astype(np.float64)
-    mid = base.command_to_action(pitch_deg=45.0, heading_deg=0.0, throttle_pct=50.0).astype(np.float64)
+def _action_map(base: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Scale and offset with ``action = scale * command + offset`` per axis, from the env's
+    :class:`~delfly_gym.envs.layout.ActionMap`.
+
+    Taken from the map's float32 actions of two commands per axis (as in 0.1.0), not from its
+    exact ``1 / scale``: the two differ in the last bit of some float32 actions, and the
+    published tables were flown with this form (switching is a behaviour change to re-measure).
+    """
+    amap = base.action_map
+    if amap.mode != "attitude":
+        raise ValueError(f"env must use action_mode='attitude', got {amap.mode!r}")
     c_lo, c_hi = np.array([30.0, -10.0, 40.0]), np.array([60.0, 10.0, 60.0])
+    lo = amap.to_action(**dict(zip(amap.names, c_lo.tolist(), strict=True))).astype(np.float64)
+    hi = amap.to_action(**dict(zip(amap.names, c_hi.tolist(), strict=True))).astype(np.float64)
     scale = (hi - lo) / (c_hi - c_lo)
-    offset = lo - scale * c_lo
-    if not np.allclose(scale * np.array([45.0, 0.0, 50.0]) + offset, mid, atol=1e-5):
-        raise ValueError("env.command_to_action is not affine; CascadeController cannot use it")
-    return scale, offset
+    return scale, lo - scale * c_lo
 
 
 class CascadeController:
@@ -327,10 +366,12 @@ class CascadeController:
     Args:
         env: the env it will fly, wrapped or not (or its ``unwrapped``); the tunnel speed, the
             control period and the command-to-action conversion are read from it.
-        gains: guidance and speed-thrust gains; default the paper's column for the tunnel speed
-            (:func:`~baselines.paper_tables.paper_gains`).
-        model: the feed-forward force model; default the paper's clamped airframe interpolated
-            at the tunnel speed (:func:`~baselines.paper_tables.clamped_model`).
+        gains: guidance and speed-thrust gains, or a function of the tunnel speed giving them
+            (for a vector env whose rows fly different speeds); default the paper's column for
+            the tunnel speed (:func:`~baselines.paper_tables.paper_gains`).
+        model: the feed-forward force model, or a function of the tunnel speed; default the
+            paper's clamped airframe interpolated at the tunnel speed
+            (:func:`~baselines.paper_tables.clamped_model`).
         switch: the adaptation-to-correction rule.
         heading_set_point_rad: heading held at zero lateral error (0: nose into the wind).
         accel_filter_hz: low-pass cut-off of the differentiated velocity (the measured
@@ -358,7 +399,7 @@ class CascadeController:
         lateral_integrator_limit_deg: float = 30.0,
     ) -> None:
         base = getattr(env, "unwrapped", env)
-        for attr in ("config", "command_to_action", "action_mode"):
+        for attr in ("config", "action_map", "action_mode"):
             if not hasattr(base, attr):
                 raise ValueError(f"env must be a DelFlyPositionHoldEnv (wrapped or not); it lacks {attr!r}")
         if base.action_mode != "attitude":
@@ -373,18 +414,29 @@ class CascadeController:
         ):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
-        self.wind_speed_mps = float(base.config.wind_speed_mps)
+        if not (gains is None or isinstance(gains, CascadeGains) or callable(gains)):
+            raise ValueError(f"gains must be a CascadeGains, a function of the tunnel speed or None, got {gains!r}")
+        if not (model is None or isinstance(model, ClampedModel) or callable(model)):
+            raise ValueError(f"model must be a ClampedModel, a function of the tunnel speed or None, got {model!r}")
+        # a vector env's rows may fly different tunnel speeds: one parameter row each
+        speeds = getattr(base, "wind_speeds_mps", None)
+        self.wind_speeds_mps = (
+            np.asarray(speeds, dtype=np.float64) if speeds is not None else np.array([base.config.wind_speed_mps])
+        )
+        self.wind_speed_mps = float(self.wind_speeds_mps[0])
         self.dt_s = float(base.config.control_dt_s)
-        self.gains = gains if gains is not None else paper_gains(self.wind_speed_mps)
-        self.model = model if model is not None else clamped_model(self.wind_speed_mps)
+        self._gains_of = gains if callable(gains) else (paper_gains if gains is None else (lambda v, g=gains: g))
+        self._model_of = model if callable(model) else (clamped_model if model is None else (lambda v, m=model: m))
+        self.gains = self._gains_of(self.wind_speed_mps)
+        self.model = self._model_of(self.wind_speed_mps)
         self.switch = switch if switch is not None else SwitchRule()
         self.heading_set_point_rad = float(heading_set_point_rad)
         self.accel_filter_hz = float(accel_filter_hz)
         self.stale_after_s = float(stale_after_s)
         self.integrator_limit_mps2 = float(integrator_limit_mps2)
         self.lateral_integrator_limit_deg = float(lateral_integrator_limit_deg)
-        self._action_scale, self._action_offset = _affine_action_map(base)
-        self.params = self._parameter_vector()
+        self._action_scale, self._action_offset = _action_map(base)
+        self.params = self._parameter_rows()
         self.state = initial_controller_state(1)
         self._out = np.zeros((1, 3))
 
@@ -409,19 +461,27 @@ class CascadeController:
         if not isinstance(gains, CascadeGains):
             raise ValueError(f"gains must be a CascadeGains, got {type(gains).__name__}")
         self.gains = gains
-        self.params = self._parameter_vector()
+        self._gains_of = lambda v, g=gains: g
+        self.params = self._parameter_rows()
 
-    def _parameter_vector(self) -> np.ndarray:
-        g, m, sw = self.gains, self.model, self.switch
+    def _parameter_rows(self) -> np.ndarray:
+        """(1 or n, N_CTRL_PARAMS): one row per env row where the tunnel speeds differ."""
+        speeds = self.wind_speeds_mps
+        distinct, index = np.unique(speeds, return_inverse=True)
+        table = np.array([self._parameter_vector(float(v)) for v in distinct])
+        return table[:1] if len(distinct) == 1 else table[index]
+
+    def _parameter_vector(self, wind_speed_mps: float) -> np.ndarray:
+        g, m, sw = self._gains_of(wind_speed_mps), self._model_of(wind_speed_mps), self.switch
         a_inv = PAPER_MASS_G * np.linalg.inv(m.a_matrix)
         k_i = np.array([g.k_if, g.k_iv])  # forward, vertical
         v_lim = np.where(k_i > 0.0, self.integrator_limit_mps2 / np.maximum(k_i, 1e-12), np.inf)
         # the heading share k_iy int(dy) (pi/40) / V_W bounded: the bound on int(dy) in m s
-        lat = math.radians(self.lateral_integrator_limit_deg) * self.wind_speed_mps / LATERAL_HEADING_SCALE
+        lat = math.radians(self.lateral_integrator_limit_deg) * wind_speed_mps / LATERAL_HEADING_SCALE
         values = {
             **{k: getattr(g, k) for k in ("k_px", "k_dx", "k_py", "k_iy", "k_dy", "k_pz", "k_dz")},
             **{k: getattr(g, k) for k in ("k_pv", "k_iv", "k_pf", "k_if", "gamma")},
-            "wind_speed_mps": self.wind_speed_mps,
+            "wind_speed_mps": wind_speed_mps,
             "dt_s": self.dt_s,
             "pitch0_deg": m.pitch0_deg,
             "throttle0_pct": m.throttle0_pct,
@@ -501,6 +561,11 @@ class CascadeController:
         if not np.all(np.isfinite(obs2)):
             raise ValueError("observation must be finite")
         n = obs2.shape[0]
+        if self.params.shape[0] > 1 and n != self.params.shape[0]:
+            raise ValueError(
+                f"observation must have one row per env row ({self.params.shape[0]}: their tunnel speeds "
+                f"differ), got {n}"
+            )
         if n != self.state.shape[0]:
             self.state = initial_controller_state(n)
             self._out = np.zeros((n, 3))

@@ -136,9 +136,9 @@ def tuned_gains(wind_speed_mps: float, path: str | Path | None = None) -> Cascad
 
 
 def tuned_cascade(env: Any) -> CascadeController:
-    """The cascade with the tuned gains for the env's tunnel speed (a controller factory)."""
-    base = getattr(env, "unwrapped", env)
-    return CascadeController(env, gains=tuned_gains(base.config.wind_speed_mps))
+    """The cascade with the tuned gains for the env's tunnel speed, or each row's (a controller
+    factory)."""
+    return CascadeController(env, gains=tuned_gains)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

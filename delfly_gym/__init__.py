@@ -6,6 +6,11 @@ still in a wind tunnel, precisely enough to film its wake with PIV.
 
 from gymnasium.envs.registration import register, registry
 
+from .kernel_cache import use_source_keyed_cache
+
+# before any kernel is declared: the compiled kernels' cache is keyed by the package's source
+use_source_keyed_cache(["delfly_gym"])
+
 __version__ = "0.1.0"
 
 ENV_ID = "DelFly-PositionHold-v0"

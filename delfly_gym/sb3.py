@@ -23,7 +23,8 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from .envs.vector_position_hold import DelFlyPositionHoldVectorEnv, info_row
+from .envs.position_hold import info_row
+from .envs.vector_position_hold import DelFlyPositionHoldVectorEnv
 
 _INFO_KEYS = ("position_error_m", "piv_ready", "out_of_bounds", "crashed", "battery_empty", "numerical_error")
 
@@ -71,28 +72,50 @@ class SB3VecEnv(VecEnv):
     def close(self) -> None:
         self.venv.close()
 
-    # -- attribute access (every sub-env is the same configuration) ------------------------------
+    # -- attribute access ------------------------------------------------------------------------
     def _indices(self, indices: VecEnvIndices) -> list[int]:
         if indices is None:
             return list(range(self.num_envs))
-        if isinstance(indices, int):
-            return [indices]
-        return list(indices)
+        rows = [indices] if isinstance(indices, (int, np.integer)) else list(indices)
+        for i in rows:
+            if not (isinstance(i, (int, np.integer)) and 0 <= i < self.num_envs):
+                raise ValueError(f"indices must be in [0, {self.num_envs - 1}], got {indices!r}")
+        return [int(i) for i in rows]
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Sub-env ``i``'s value of an attribute: per sub-env for ``config`` and
+        ``wind_speed_mps``, else the vector env's (shared) value."""
+        rows = self._indices(indices)
         if attr_name == "render_mode":
-            return [None for _ in self._indices(indices)]
-        value = getattr(self.venv.template, attr_name)
-        return [value for _ in self._indices(indices)]
+            return [None for _ in rows]
+        if attr_name == "config":
+            configs = self.venv.configs
+            return [configs[i] for i in rows]
+        if attr_name == "wind_speed_mps":
+            speeds = self.venv.wind_speeds_mps
+            return [float(speeds[i]) for i in rows]
+        value = getattr(self.venv, attr_name)
+        return [value for _ in rows]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise AttributeError("the sub-envs of the native vector env share one configuration; build a new one")
+        self._indices(indices)
+        raise AttributeError(
+            f"cannot set {attr_name!r}: the native vector env's settings are fixed at construction; build a new one "
+            "(per-sub-env settings: sequences of num_envs values, e.g. wind_speed_mps=[0.8, 1.2, ...])"
+        )
 
     def env_method(
         self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
     ) -> list:
-        fn = getattr(self.venv.template, method_name)
-        return [fn(*method_args, **method_kwargs) for _ in self._indices(indices)]
+        """Call a method of the vector env for sub-envs ``indices``: ``set_attitude_gains``
+        once with those indices, other methods (conversions shared by every sub-env) once per
+        index."""
+        rows = self._indices(indices)
+        fn = getattr(self.venv, method_name)
+        if method_name == "set_attitude_gains":
+            fn(*method_args, indices=rows, **method_kwargs)
+            return [None for _ in rows]
+        return [fn(*method_args, **method_kwargs) for _ in rows]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._indices(indices)]
@@ -103,7 +126,8 @@ class SB3VecEnv(VecEnv):
 
 def make_sb3_vec_env(num_envs: int = 8, seed: int | None = None, **env_kwargs: Any) -> SB3VecEnv:
     """An SB3 ``VecEnv`` of ``num_envs`` sub-envs in one batch; ``seed`` seeds sub-env ``i``
-    with ``seed + i`` at the first reset (as SB3's ``make_vec_env``)."""
+    with ``seed + i`` at the first reset (as SB3's ``make_vec_env``). ``env_kwargs``: the
+    vector env's, per-sub-env sequences included (``wind_speed_mps=[0.8, 1.2, 2.0, 2.4] * 4``)."""
     venv = SB3VecEnv(
         DelFlyPositionHoldVectorEnv(num_envs=num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs)
     )

@@ -18,7 +18,7 @@ def test_calibrated_turbulence_table_is_the_default():
 
 
 def test_baseline_reproduces_the_paper_steady_state_table():
-    ev = evaluate(CascadeController, wind_speeds_mps=PAPER_SPEEDS_MPS, episodes=10, workers=2, progress=False)
+    ev = evaluate(CascadeController, wind_speeds_mps=PAPER_SPEEDS_MPS, episodes=10, workers=1, progress=False)
     failures = {}
     for s in ev.summaries():
         checks = calibration_checks(s)

@@ -223,3 +223,32 @@ def test_closed_loop_precision_at_1p2_with_every_disturbance_on():
     errors, throttle = _fly(env, c, seed=11, seconds=150.0)
     score = score_flight(errors[int(30 / DT) :], throttle[int(30 / DT) :], DT)
     assert max(score.rms_mm) < 40.0, score
+
+
+def test_the_flown_kernel_is_the_documented_loops(env12):
+    """``cascade_step`` in the correction phase (integrators, filters and the frozen term at
+    zero) commands exactly what the documented loop functions give: guidance PD/PID, the
+    lateral heading law and the speed-thrust inverse."""
+    from baselines.cascade import X_CORRECTING, X_LAST_CAPTURE, X_PREV_V, X_TIME
+
+    ctrl = CascadeController(env12)
+    g, m = ctrl.gains, ctrl.model
+    error, velocity, age = (0.04, -0.03, 0.02), (0.1, -0.05, 0.08), 0.02
+    obs = _obs(error, velocity, age)
+    x = ctrl.state
+    x[:, X_CORRECTING] = 1.0
+    x[:, X_TIME] = 40.0
+    x[:, X_LAST_CAPTURE] = 40.0 - age  # the same sample: no new acceleration measurement
+    v_f, v_u = velocity[0], -velocity[2]
+    x[:, X_PREV_V], x[:, X_PREV_V + 1] = v_f, v_u  # no velocity change: the v_ref error stays 0
+    cmd = ctrl.step(obs)[0]
+    e = [float(v) for v in np.float32(error)]  # what the observation carries, in float64
+    v = [float(x) for x in np.float32(velocity)]
+    dx, dy, dh = -e[0], -e[1], e[2]
+    a_f = guidance_forward(dx, -v[0], g)
+    a_u = guidance_vertical(dh, v[2], g)
+    d_pitch, d_throttle = speed_thrust_inverse(m, a_f, a_u)
+    assert cmd[0] == pytest.approx(m.pitch0_deg + d_pitch, abs=1e-7)  # deg; rounding of m A^-1
+    assert cmd[2] == pytest.approx(m.throttle0_pct + d_throttle, abs=1e-7)
+    d_psi = guidance_lateral(dy, -v[1], dy * DT, 1.2, g)
+    assert cmd[1] == pytest.approx(math.degrees(d_psi), abs=1e-7)

@@ -10,7 +10,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
-from delfly_gym import ENV_ID
+from delfly_gym import DISTURBANCES_OFF, ENV_ID
 from delfly_gym.envs import DelFlyPositionHoldEnv
 
 
@@ -81,15 +81,20 @@ def test_subproc_vec_env_and_gymnasium_vector_envs():
 
 
 def test_reward_terms_sum_to_the_reward():
-    env = gym.make(ENV_ID)
-    env.reset(seed=0)
-    seen_piv = False
+    """In still air from an exact trim the vehicle holds the set-point: the piv term is w_piv
+    exactly when the info says PIV-ready, never within the first 2 s window, and then always."""
+    env = gym.make(ENV_ID, **DISTURBANCES_OFF)
+    env.reset(seed=0, options={"exact_trim": True})
+    window = round(2.0 * env.unwrapped.config.control_rate_hz)
+    ready = []
     for _ in range(200):
         _, r, term, trunc, info = env.step(env.unwrapped.trim_action())
         assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
-        seen_piv |= info["reward_terms"]["piv"] > 0
-        if term or trunc:
-            break
+        assert info["reward_terms"]["piv"] == (1.0 if info["piv_ready"] else 0.0)
+        assert info["reward_terms"]["alive"] == 0.5
+        ready.append(info["piv_ready"])
+        assert not (term or trunc)
+    assert not any(ready[: window - 1]) and all(ready[window:])
     assert set(info["reward_terms"]) == {"piv", "alive", "position", "throttle"}
 
 

@@ -14,17 +14,24 @@ from agents.evaluate import step_metrics
 from baselines import CascadeController
 from delfly_gym import ENV_ID
 from delfly_gym.evaluation import (
+    BatchEnvView,
     Evaluation,
     FlightRecord,
     calibration_checks,
+    commands_of,
     evaluate,
+    fly_batch,
     fly_episode,
     format_comparison,
     format_table,
+    make_batch_env,
     paper_row,
     save_results,
+    steady_state_table,
 )
 from delfly_gym.metrics import score_flight
+from delfly_gym.paper import PAPER
+from delfly_gym.parallel import run_jobs
 from delfly_gym.plots import (
     comparison_figure,
     moving_average,
@@ -89,6 +96,102 @@ def test_sb3_model_and_baseline_go_through_the_same_function(tmp_path):
     assert ev_policy.summaries()[0].keys() == ev_base.summaries()[0].keys()
     table = format_table([ev_base, ev_policy])
     assert "ppo" in table and "baseline" in table
+
+
+def _assert_same_record(a: FlightRecord, b: FlightRecord) -> None:
+    for name in FlightRecord.__dataclass_fields__:
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, np.ndarray):
+            assert x.shape == y.shape and np.array_equal(x, y), name
+        else:
+            assert x == y, name
+
+
+# a test section so small that most of these flights leave it, at different times (seed 2 stays in)
+EARLY_END = {"wind_speed_mps": 2.4, "episode_duration_s": 6.0, "safety_box_m": (0.15, 0.15, 0.15)}
+EARLY_SEEDS = [0, 1, 2, 3]
+
+
+@pytest.mark.parametrize("autoreset_mode", ["NextStep", "SameStep"])
+def test_the_batched_rollout_flies_each_seed_as_the_single_env(autoreset_mode):
+    venv = make_batch_env(ENV_ID, len(EARLY_SEEDS), {**EARLY_END, "autoreset_mode": autoreset_mode})
+    batch = fly_batch(venv, CascadeController(BatchEnvView(venv)), EARLY_SEEDS, settle_s=0.5)
+    venv.close()
+    single = []
+    for s in EARLY_SEEDS:
+        env = gym.make(ENV_ID, **EARLY_END)
+        single.append(fly_episode(env, CascadeController(env), s, settle_s=0.5))
+        env.close()
+    ended_early = [r.terminated for r in single]
+    assert any(ended_early) and not all(ended_early)  # rows that end early beside one flying on
+    assert len({len(r.time_s) for r in single}) == len(single)
+    for a, b in zip(single, batch, strict=True):
+        _assert_same_record(a, b)
+    # and evaluate() scores the same records
+    ev = evaluate(
+        CascadeController,
+        wind_speeds_mps=[2.4],
+        episodes=4,
+        seed=EARLY_SEEDS[0],
+        settle_s=0.5,
+        duration_s=5.5,
+        env_kwargs={"safety_box_m": EARLY_END["safety_box_m"]},
+        keep_records=4,
+        progress=False,
+    )
+    assert ev.speeds[0].scores == [r.score() for r in single]
+    for a, b in zip(single, ev.speeds[0].records, strict=True):
+        _assert_same_record(a, b)
+    assert ev.summaries()[0]["crashes"] == sum(ended_early)
+
+
+def test_batch_env_view_gives_one_rows_spaces_and_the_vector_envs_conversions():
+    venv = make_batch_env(ENV_ID, 3, {"wind_speed_mps": 0.8})
+    view = BatchEnvView(venv)
+    assert view.unwrapped is venv and view.num_envs == 3
+    assert view.observation_space == venv.single_observation_space
+    assert view.action_space == venv.single_action_space
+    assert view.unwrapped.config.wind_speed_mps == 0.8
+    with pytest.raises(ValueError, match="one seed per row"):
+        fly_batch(venv, CascadeController(view), [1, 2])
+    venv.close()
+
+
+@pytest.mark.parametrize("action_mode", ["attitude", "actuator"])
+def test_commands_of_equals_action_to_command(action_mode):
+    env = gym.make(ENV_ID, action_mode=action_mode)
+    actions = np.random.default_rng(0).uniform(-1.3, 1.3, size=(50, 3)).astype(np.float32)
+    expected = np.array([list(env.unwrapped.action_to_command(a).values()) for a in actions])
+    assert np.array_equal(commands_of(env, actions), expected)
+    assert np.array_equal(commands_of(env, actions.reshape(5, 10, 3)), expected.reshape(5, 10, 3))
+    env.close()
+
+
+def test_paper_rows_are_read_by_column_name():
+    raw = json.loads(json.dumps(PAPER.raw))
+    table = raw["table_steady_state"]
+    expected = {v: paper_row(v) for v in (0.8, 1.2, 2.0, 2.4)}
+    assert expected[2.0] == {
+        "rms_mm": [75, 45, 44],
+        "piv_ready_share": 0.03,
+        "attitude_mean_deg": [1.5, 33.8, -3.4],
+        "attitude_std_deg": [2.7, 1.4, 1.5],
+    }
+    # the same table with its columns in another order gives the same rows
+    order = list(reversed(range(len(table["columns"]))))
+    table["columns"] = [table["columns"][k] for k in order]
+    table["rows"] = [[r[k] for k in order] for r in table["rows"]]
+    assert {v: paper_row(v, raw) for v in expected} == expected
+    assert steady_state_table(raw)[1.2]["pitch_deg"] == [50.5, 0.8]
+    table["columns"] = [c if c != "pitch_deg" else "theta" for c in table["columns"]]
+    with pytest.raises(ValueError, match="pitch_deg"):
+        paper_row(1.2, raw)
+
+
+def test_run_jobs_counts_job_sizes():
+    assert run_jobs(abs, [-1, 2, -3], sizes=[10, 10, 10], progress=True) == [1, 2, 3]
+    with pytest.raises(ValueError, match="sizes"):
+        run_jobs(abs, [-1, 2], sizes=[1])
 
 
 def test_load_policy_errors_are_readable(tmp_path):

@@ -114,7 +114,7 @@ def test_reset_state_from_its_drawn_numbers():
     np.testing.assert_array_equal(init.velocity_mps, 0.02 * z[:3])
     c = sim.config
     expected = stationary_turbulence_state(
-        sim._dryden, c.turbulence_intensity * c.wind_speed_mps, z[5 : 5 + N_TURB_STATE]
+        sim.turbulence_filter(0), c.turbulence_intensity * c.wind_speed_mps, z[5 : 5 + N_TURB_STATE]
     )
     np.testing.assert_allclose(sim.state[0, S_TURB : S_TURB + N_TURB_STATE], expected, rtol=1e-14, atol=1e-18)
     trim = init.trim

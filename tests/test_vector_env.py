@@ -108,7 +108,7 @@ def test_seed_lists_masks_and_invalid_input():
     b, _ = DelFlyPositionHoldVectorEnv(num_envs=3).reset(seed=5)
     np.testing.assert_array_equal(a, b)
     v.step(np.zeros((3, 3), dtype=np.float32))
-    before = v.task.obs.copy()
+    before = v.core.task.obs.copy()
     obs, _ = v.reset(seed=[None, 9, None], options={"reset_mask": [False, True, False]})
     np.testing.assert_array_equal(obs[[0, 2]], before[[0, 2]])
     c, _ = DelFlyPositionHoldVectorEnv(num_envs=2).reset(seed=8)

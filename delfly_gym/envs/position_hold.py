@@ -2,79 +2,50 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ..metrics import PIV_THRESHOLD_M, PIV_WINDOW_S
 from ..plant.attitude import AttitudeGains
-from ..plant.dynamics import Q_ROLL, Q_VX, Q_X, S_FLAP_HZ, S_TIME, S_VOLT, P
-from ..plant.simulator import PlantConfig, TunnelSimulator
-from .kernels import (
-    F_BATTERY_EMPTY,
-    F_CRASHED,
-    F_NUMERICAL,
-    F_OUT_OF_BOUNDS,
-    HEADING_HALF_RANGE_DEG,
-    OBS_HIGH,
-    OBS_LOW,
-    PITCH_CENTER_DEG,
-    PITCH_HALF_RANGE_DEG,
-    T_ALIVE,
-    T_PIV,
-    T_POSITION,
-    T_THROTTLE,
-    THROTTLE_CENTER_PCT,
-    THROTTLE_HALF_RANGE_PCT,
-    TaskBatch,
-    trim_actions,
-)
+from ..plant.simulator import TunnelSimulator
+from .core import PositionHoldCore
+from .layout import DEFAULT_REWARD_WEIGHTS, OBS_HIGH, OBS_LOW, OBS_NAMES, ActionMap, info_of_row
 
-DEFAULT_REWARD_WEIGHTS = {"piv": 1.0, "alive": 0.5, "position": 1.0, "throttle": 0.1}
-OBS_NAMES = (
-    "tracked_error_x_m",
-    "tracked_error_y_m",
-    "tracked_error_z_m",
-    "sample_age_s",
-    "velocity_estimate_x_mps",
-    "velocity_estimate_y_mps",
-    "velocity_estimate_z_mps",
-    "ahrs_roll_rad",
-    "ahrs_pitch_rad",
-    "ahrs_yaw_rad",
-    "gyro_p_rad_s",
-    "gyro_q_rad_s",
-    "gyro_r_rad_s",
-    "battery_voltage_v",
-    "previous_action_0",
-    "previous_action_1",
-    "previous_action_2",
-    "tunnel_speed_mps",
-)
+__all__ = ["DEFAULT_REWARD_WEIGHTS", "OBS_NAMES", "DelFlyPositionHoldEnv", "check_set_point", "info_row"]
+
 _ROW0 = np.zeros(1, dtype=np.int64)
+_RENDER_MODES = ("human", "rgb_array")
 
 
-def make_task_batch(
-    n: int, config: PlantConfig, box_m: np.ndarray, weights: dict[str, float], episode_duration_s: float
-) -> TaskBatch:
-    """The task arrays for ``n`` episodes of this env's configuration."""
-    window = max(1, int(round(PIV_WINDOW_S * config.control_rate_hz)))
-    w = np.array([weights["piv"], weights["alive"], weights["position"], weights["throttle"]])
-    scalars = np.array(
-        [
-            PIV_THRESHOLD_M,
-            config.battery_params.critical_voltage_v,
-            1.0 if config.battery else 0.0,
-            config.fixed_voltage_v,
-            config.wind_speed_mps,
-            config.control_dt_s,
-            episode_duration_s,
-        ]
-    )
-    return TaskBatch(n, window, box_m, w, scalars)
+def check_set_point(value: Any, name: str, rows: int | None = None) -> np.ndarray:
+    """A set-point (tunnel frame, m) as float64 (3,), or (rows, 3) where ``rows`` is given;
+    ``ValueError`` naming ``name`` otherwise."""
+    try:
+        sp = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        sp = np.zeros(0)
+    shapes = ((3,),) if rows is None else ((3,), (rows, 3))
+    if sp.shape not in shapes or not np.all(np.isfinite(sp)):
+        extra = "" if rows is None else f" (or one row of three per env, ({rows}, 3))"
+        raise ValueError(f"{name} must be three finite numbers{extra}, got {value!r}")
+    return sp
+
+
+def info_row(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """The single-env info of row ``i`` of a vector info (Python scalars, array copies)."""
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        if k.startswith("_"):
+            continue
+        if isinstance(v, dict):
+            out[k] = info_row(v, i)
+        elif v.ndim == 1:
+            out[k] = v[i].item()
+        else:
+            out[k] = v[i].copy()
+    return out
 
 
 class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -151,86 +122,91 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Arguments
     ``gymnasium.make("delfly_gym:DelFly-PositionHold-v0", wind_speed_mps=1.2, ...)``; every
-    keyword of :class:`~delfly_gym.plant.simulator.PlantConfig` (disturbances, rates, component
-    parameters) plus ``action_mode``, ``episode_duration_s``, ``initial_offset_m``,
-    ``safety_box_m``, ``reward_weights``, ``render_mode``, ``render_width``, ``render_height``.
-    Invalid values raise ``ValueError`` naming the argument and its valid range.
+    keyword of :class:`~delfly_gym.plant.config.PlantConfig` (disturbances, rates, component
+    parameters) plus the task's (:class:`~delfly_gym.envs.core.TaskSettings`: ``action_mode``,
+    ``episode_duration_s``, ``initial_offset_m``, ``safety_box_m``, ``reward_weights``) and
+    ``render_mode``, ``render_width``, ``render_height``. Invalid values raise ``ValueError``
+    naming the argument and its valid range. ``gymnasium.make_vec(..., num_envs=N)`` builds
+    the native vector env, where the per-vehicle settings may be sequences of N values.
+
+    The observation, info and action layouts are declared once in
+    :mod:`delfly_gym.envs.layout` (``OBSERVATION.markdown()`` prints the table above).
 
     ## Version history
     * v0: initial release. Before 1.0 the trajectory a seed gives may change between 0.x
       releases (random streams, sampling rates, re-identified physics: the plant was
       re-identified on the July 2016 flight logs in 0.1); the calibrated statistics are
-      re-checked each time (README "Calibration", "Against real flights").
+      re-checked each time (README "Calibration", "Against real flights"). In 0.2 the single
+      and the vector env became one core (trajectories unchanged bit for bit, checked by
+      ``scripts/digest.py``) and the vector env took per-sub-env settings.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 30}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(_RENDER_MODES), "render_fps": 30}
 
     def __init__(
         self,
         wind_speed_mps: float = 1.2,
-        action_mode: str = "attitude",
-        episode_duration_s: float = 60.0,
-        initial_offset_m: float = 0.05,
-        safety_box_m: tuple[float, float, float] = (1.0, 1.2, 1.2),
-        reward_weights: dict[str, float] | None = None,
         render_mode: str | None = None,
         render_width: int = 640,
         render_height: int = 480,
-        **plant_kwargs: Any,
+        **kwargs: Any,
     ) -> None:
-        if action_mode not in ("attitude", "actuator"):
-            raise ValueError(f"action_mode must be 'attitude' or 'actuator', got {action_mode!r}")
-        if not (isinstance(episode_duration_s, (int, float)) and 0.1 <= episode_duration_s <= 3600.0):
-            raise ValueError(f"episode_duration_s must be in [0.1, 3600], got {episode_duration_s!r}")
-        if not (isinstance(initial_offset_m, (int, float)) and 0.0 <= initial_offset_m <= 0.5):
-            raise ValueError(f"initial_offset_m must be in [0, 0.5], got {initial_offset_m!r}")
-        box = np.asarray(safety_box_m, dtype=np.float64)
-        if box.shape != (3,) or not np.all(np.isfinite(box)) or np.any(box <= 0.05) or np.any(box > 5.0):
-            raise ValueError(f"safety_box_m must be three half-widths in (0.05, 5] m, got {safety_box_m!r}")
-        weights = dict(DEFAULT_REWARD_WEIGHTS)
-        for k, v in (reward_weights or {}).items():
-            if k not in weights:
-                raise ValueError(f"reward_weights keys must be among {sorted(weights)}, got {k!r}")
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"reward_weights[{k!r}] must be finite and >= 0, got {v!r}")
-            weights[k] = float(v)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        unknown = set(plant_kwargs) - set(PlantConfig.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown arguments {sorted(unknown)}")
-        try:
-            self.config = PlantConfig(wind_speed_mps=wind_speed_mps, **plant_kwargs)
-        except TypeError as exc:  # wrong type for a dataclass field
-            raise ValueError(str(exc)) from exc
-        self.action_mode = action_mode
-        self.episode_duration_s = float(episode_duration_s)
-        self.initial_offset_m = float(initial_offset_m)
-        self.safety_box_m = box
-        self.reward_weights = weights
+        if render_mode is not None and render_mode not in _RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {list(_RENDER_MODES)}, got {render_mode!r}")
+        for name, value in (("render_width", render_width), ("render_height", render_height)):
+            if not (isinstance(value, (int, np.integer)) and not isinstance(value, bool) and 16 <= value <= 8192):
+                raise ValueError(f"{name} must be an integer in [16, 8192], got {value!r}")
+        self.core = PositionHoldCore(1, wind_speed_mps=wind_speed_mps, **kwargs)
+        core = self.core
+        self.config = core.config
         self.render_mode = render_mode
         self.render_width = int(render_width)
         self.render_height = int(render_height)
         self.metadata = {**self.metadata, "render_fps": self.config.control_rate_hz}
-
-        self.sim = TunnelSimulator(self.config, num_vehicles=1)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
-        self.task = make_task_batch(1, self.config, box, weights, self.episode_duration_s)
         self._renderer = None
         self._viewer = None
+
+    # -- the configuration ----------------------------------------------------------------------
+    @property
+    def sim(self) -> TunnelSimulator:
+        """The plant (one vehicle)."""
+        return self.core.sim
+
+    @property
+    def action_map(self) -> ActionMap:
+        """Actions to physical commands and back (:class:`~delfly_gym.envs.layout.ActionMap`)."""
+        return self.core.action_map
+
+    @property
+    def action_mode(self) -> str:
+        return self.core.settings.action_mode
+
+    @property
+    def episode_duration_s(self) -> float:
+        return self.core.settings.episode_duration_s
+
+    @property
+    def initial_offset_m(self) -> float:
+        return self.core.settings.initial_offset_m
+
+    @property
+    def safety_box_m(self) -> np.ndarray:
+        return np.asarray(self.core.settings.safety_box_m)
+
+    @property
+    def reward_weights(self) -> dict[str, float]:
+        return dict(self.core.settings.reward_weights)
 
     @property
     def set_point_m(self) -> np.ndarray:
         """The set-point (tunnel frame, m); assigning it takes effect from the next step."""
-        return self.task.set_point[0]
+        return self.core.task.set_point[0]
 
     @set_point_m.setter
     def set_point_m(self, value: np.ndarray) -> None:
-        sp = np.asarray(value, dtype=np.float64)
-        if sp.shape != (3,) or not np.all(np.isfinite(sp)):
-            raise ValueError(f"set_point_m must be three finite numbers, got {value!r}")
-        self.task.set_point[0] = sp
+        self.core.task.set_point[0] = check_set_point(value, "set_point_m")
 
     def set_attitude_gains(self, gains: AttitudeGains) -> None:
         """Change the on-board attitude loop's gains from the next step on (an in-flight
@@ -256,77 +232,24 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         Attitude mode: ``pitch_deg``, ``heading_deg``, ``throttle_pct``. Actuator mode:
         ``elevator_deg``, ``rudder_deg``, ``throttle_pct``. Out-of-range commands are clipped.
         """
-        names = self._command_names()
-        if set(command) != set(names):
-            raise ValueError(
-                f"command_to_action takes exactly {names} in {self.action_mode!r} mode, got {sorted(command)}"
-            )
-        if self.action_mode == "attitude":
-            a0 = (command["pitch_deg"] - PITCH_CENTER_DEG) / PITCH_HALF_RANGE_DEG
-            a1 = command["heading_deg"] / HEADING_HALF_RANGE_DEG
-        else:
-            lim = math.degrees(self.config.servo.limit_rad)
-            a0 = command["elevator_deg"] / lim
-            a1 = command["rudder_deg"] / lim
-        a2 = (command["throttle_pct"] - THROTTLE_CENTER_PCT) / THROTTLE_HALF_RANGE_PCT
-        return np.array([min(max(a, -1.0), 1.0) for a in (a0, a1, a2)], dtype=np.float32)
+        return self.core.action_map.to_action(**command)
 
     def action_to_command(self, action: np.ndarray) -> dict[str, float]:
         """The physical command (deg, %) an action stands for; the inverse of
         :meth:`command_to_action`."""
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(3), -1.0, 1.0)
-        throttle = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * a[2]
-        if self.action_mode == "attitude":
-            return {
-                "pitch_deg": PITCH_CENTER_DEG + PITCH_HALF_RANGE_DEG * a[0],
-                "heading_deg": HEADING_HALF_RANGE_DEG * a[1],
-                "throttle_pct": throttle,
-            }
-        lim = math.degrees(self.config.servo.limit_rad)
-        return {"elevator_deg": lim * a[0], "rudder_deg": lim * a[1], "throttle_pct": throttle}
-
-    def _command_names(self) -> tuple[str, str, str]:
-        if self.action_mode == "attitude":
-            return ("pitch_deg", "heading_deg", "throttle_pct")
-        return ("elevator_deg", "rudder_deg", "throttle_pct")
+        return self.core.action_map.to_command(action)
 
     def trim_action(self) -> np.ndarray:
         """The action that holds the current episode's trim (attitude mode: trim pitch, zero
         heading, trim throttle at the present battery voltage)."""
-        return self.trim_action_of(self.sim, 0)
-
-    def trim_action_of(self, sim: TunnelSimulator, b: int) -> np.ndarray:
-        """The trim action of vehicle ``b`` of a simulator of this env's configuration (the
-        arithmetic of :meth:`command_to_action`, without its argument checks: it runs at every
-        reset)."""
-        return self.trim_actions_of(sim, np.array([b], dtype=np.int64))[0]
-
-    def trim_actions_of(self, sim: TunnelSimulator, rows: np.ndarray) -> np.ndarray:
-        """:meth:`trim_action_of` for vehicles ``rows`` (int64) at once, (len(rows), 3) float32."""
-        trims = [sim.trims[b] for b in rows.tolist()]
-        c = sim.config
-        volt = sim.state[rows, S_VOLT] if c.battery else np.full(len(rows), c.fixed_voltage_v)
-        out = np.empty((len(rows), 3), dtype=np.float32)
-        trim_actions(
-            np.array([trim.pitch_rad for trim in trims]),
-            np.array([trim.flap_hz for trim in trims]),
-            volt,
-            sim.plant[rows, P["drive_gain_hz_per_pct_v"]],
-            c.drive.offset_hz,
-            self.action_mode == "attitude",
-            out,
-        )
-        return out
+        return self.core.trim_actions(_ROW0)[0]
 
     def move_set_point(self, position_m: np.ndarray) -> np.ndarray:
         """Move the set-point (tunnel frame, m) in the middle of an episode, as in the paper's
         step-response test; returns the observation relative to the new set-point."""
-        sp = np.asarray(position_m, dtype=np.float64)
-        if sp.shape != (3,) or not np.all(np.isfinite(sp)):
-            raise ValueError(f"position_m must be three finite numbers, got {position_m!r}")
-        self.set_point_m = sp
-        self.task.observe(self.sim.state, self.sim.link, _ROW0)
-        return self.task.obs[0].copy()
+        self.core.task.set_point[0] = check_set_point(position_m, "position_m")
+        self.core.observe(_ROW0)
+        return self.core.task.obs[0].copy()
 
     # -- Gymnasium API ---------------------------------------------------------------------------
     def reset(
@@ -334,84 +257,27 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = options or {}
-        if "set_point_m" in options:
-            sp = np.asarray(options["set_point_m"], dtype=np.float64)
-            if sp.shape != (3,) or not np.all(np.isfinite(sp)):
-                raise ValueError("options['set_point_m'] must be three finite numbers")
-            self.set_point_m = sp
-        self.sim.reset_vehicle(
-            0,
-            self.np_random,
-            position_offset_m=self.initial_offset_m,
-            exact_trim=bool(options.get("exact_trim", False)),
-        )
-        self.task.begin_episodes(_ROW0, self.trim_actions_of(self.sim, _ROW0))
-        self.task.observe(self.sim.state, self.sim.link, _ROW0)
-        obs = self.task.obs[0].copy()
-        info = self._info()
+        sp = check_set_point(options["set_point_m"], "options['set_point_m']") if "set_point_m" in options else None
+        self.core.reset_rows(_ROW0, [self.np_random], exact_trim=bool(options.get("exact_trim", False)), set_point_m=sp)
+        obs = self.core.task.obs[0].copy()
+        values, flags = self.core.info()
+        info = info_of_row(values[0], flags[0])
         if self.render_mode == "human":
             self.render()
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if type(action) is np.ndarray and action.shape == (3,):
-            a = action
-        else:
-            a = np.asarray(action, dtype=np.float64).reshape(-1)
-            if a.shape != (3,):
-                raise ValueError(f"action must have 3 elements, got shape {np.shape(action)}")
-        a0, a1, a2 = (float(v) for v in a.tolist())
-        if not (math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)):
-            raise ValueError(f"action must be finite, got {a}")
-        a0, a1, a2 = min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0), min(max(a2, -1.0), 1.0)
-        task = self.task
-        act = task.actions[0]
-        act[0], act[1], act[2] = a0, a1, a2
-        throttle = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * a2
-        if self.action_mode == "attitude":
-            self.sim.set_commands(
-                0,
-                math.radians(PITCH_CENTER_DEG + PITCH_HALF_RANGE_DEG * a0),
-                math.radians(HEADING_HALF_RANGE_DEG * a1),
-                throttle,
-            )
-        else:
-            self.sim.set_commands(0, 0.0, 0.0, throttle, elevator=a0, rudder=a1, actuator_mode=True)
-        self.sim.step()
-        task.throttle_pct[0] = throttle
-        task.step(self.sim.summary(), self.sim.state, self.sim.link)
-        info = self._info()
+        a = action if type(action) is np.ndarray and action.dtype.kind == "f" else np.asarray(action, np.float64)
+        if a.size != 3:
+            raise ValueError(f"action must have 3 elements, got shape {np.shape(action)}")
+        try:
+            out = self.core.step(a.reshape(1, 3))
+        except ValueError as exc:
+            raise ValueError(f"action must be finite, got {a}") from exc
+        info = info_of_row(out.info[0], out.info_flags[0])
         if self.render_mode == "human":
             self.render()
-        return task.obs[0].copy(), task.reward[0].item(), task.terminated[0].item(), task.truncated[0].item(), info
-
-    # -- info --------------------------------------------------------------------------------------
-    def _info(self) -> dict[str, Any]:
-        task = self.task
-        q = self.sim.summary()[0]
-        s = self.sim.state[0].tolist()
-        t = task.terms[0].tolist()
-        f = task.flags[0].tolist()
-        return {
-            "position_error_m": q[Q_X : Q_X + 3] - task.set_point[0],
-            "velocity_mps": q[Q_VX : Q_VX + 3].copy(),
-            "attitude_deg": q[Q_ROLL : Q_ROLL + 3] * (180.0 / math.pi),
-            "throttle_pct": task.throttle_pct[0].item(),
-            "flap_frequency_hz": s[S_FLAP_HZ],
-            "battery_voltage_v": s[S_VOLT] if self.config.battery else self.config.fixed_voltage_v,
-            "sim_time_s": s[S_TIME],
-            "piv_ready": task.piv[0].item(),
-            "reward_terms": {
-                "piv": t[T_PIV],
-                "alive": t[T_ALIVE],
-                "position": t[T_POSITION],
-                "throttle": t[T_THROTTLE],
-            },
-            "out_of_bounds": f[F_OUT_OF_BOUNDS],
-            "crashed": f[F_CRASHED],
-            "battery_empty": f[F_BATTERY_EMPTY],
-            "numerical_error": f[F_NUMERICAL],
-        }
+        return out.obs[0], out.reward[0].item(), out.terminated[0].item(), out.truncated[0].item(), info
 
     # -- rendering -------------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

@@ -64,9 +64,17 @@ def flap_frequency_command(
     return f if f < cap else cap
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def throttle_of_frequency(flap_hz: float, voltage_v: float, offset_hz: float, gain: float) -> float:
+    """Inverse of the static map (no limits): the throttle (%) that gives ``flap_hz`` at
+    ``voltage_v`` with the map's ``offset_hz`` and ``gain`` (Hz / (% V)). The one place of this
+    formula: the trim, the env's trim action and the simulator use it."""
+    return (flap_hz - offset_hz) / (gain * voltage_v)
+
+
 def throttle_for_frequency(flap_hz: float, voltage_v: float, params: DriveParams) -> float:
-    """Inverse of the static map: the throttle (%) that gives ``flap_hz`` at ``voltage_v``."""
-    return (flap_hz - params.offset_hz) / (params.gain_hz_per_pct_v * voltage_v)
+    """:func:`throttle_of_frequency` with the drive's parameters."""
+    return throttle_of_frequency(flap_hz, voltage_v, params.offset_hz, params.gain_hz_per_pct_v)
 
 
 @njit(cache=True, error_model="numpy")

@@ -21,8 +21,9 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+from llvmlite import ir
 from numba import carray, njit, types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload, register_jitable
 
 from .actuators import servo_advance, servo_gain
 from .aero import aero_wrench_row, flapping_thrust_row
@@ -210,7 +211,6 @@ rate, and its random numbers were most of a period's."""
 
 # per-vehicle scratch of one control period (see control_period): the AHRS errors' half-angle
 # cosines and sines, the sum of the substeps' cubed flap frequencies, saved free joints, the
-# cosine and sine of the Paparazzi body frame's pitch offset
 # cosine and sine of the Paparazzi body frame's pitch offset, and the board rocking's Euler
 # increments per unit of rocking (per newton of thrust and unit sine of the flap phase) at the
 # attitude of the period's first substep
@@ -218,13 +218,15 @@ rate, and its random numbers were most of a period's."""
 N_SCRATCH = 25
 
 
-@njit(cache=True, error_model="numpy")
+# The three integer helpers are plain Python functions that compiled code inlines
+# (register_jitable): the simulator sizes its arrays with them without loading compiled code.
+@register_jitable
 def turbulence_substeps(n_sub: int) -> int:
     """Physics substeps per turbulence sample: the largest divisor of ``n_sub`` up to 4."""
     return math.gcd(n_sub, TURBULENCE_SUBSTEPS_MAX)
 
 
-@njit(cache=True, error_model="numpy")
+@register_jitable
 def fast_normals(n_sub: int) -> int:
     """The normals of a period that the substeps use (turbulence samples, five each; gyro q
     and r per substep; gyro p once, only the observation reads it): the first of the period's
@@ -232,7 +234,7 @@ def fast_normals(n_sub: int) -> int:
     return (n_sub // turbulence_substeps(n_sub)) * N_TURB_STATE + n_sub * N_GYRO_NOISE + 1
 
 
-@njit(cache=True, error_model="numpy")
+@register_jitable
 def period_normals(n_sub: int) -> int:
     """Standard normals a vehicle draws at the start of a control period: those of the
     substeps (:func:`fast_normals`), then the slow processes'; see :func:`control_period` for
@@ -240,34 +242,36 @@ def period_normals(n_sub: int) -> int:
     return fast_normals(n_sub) + N_SLOW_NOISE
 
 
-def _load_mj_step():
-    """``mj_step`` from MuJoCo's shared library, callable from compiled code, or None."""
+def _load_mj_step_address() -> int:
+    """The address of ``mj_step`` in MuJoCo's shared library (the one the ``mujoco`` module
+    links), or 0 where it cannot be loaded. The kernel receives it as an argument and calls it
+    through :func:`_call_mj_step`, so no address is baked into compiled code and every kernel
+    loads from numba's cache."""
     pkg = Path(mujoco.__file__).parent
     for lib_path in sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib")):
         try:
             lib = ctypes.CDLL(str(lib_path))
         except OSError:
             continue
-        fn = lib.mj_step
-        fn.argtypes = [ctypes.c_size_t, ctypes.c_size_t]
-        fn.restype = None
-        return fn
-    return None
+        return ctypes.cast(lib.mj_step, ctypes.c_void_p).value or 0
+    return 0
 
 
-_MJ_STEP = _load_mj_step()
+_MJ_STEP_ADDR = _load_mj_step_address()
 W_BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
 W_BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
 W_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
-HAVE_COMPILED_STEP = _MJ_STEP is not None and hasattr(mujoco.MjModel, "_address")
+HAVE_COMPILED_STEP = _MJ_STEP_ADDR != 0 and hasattr(mujoco.MjModel, "_address")
 
 
+@njit(cache=True, error_model="numpy")
 def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
     """Fill a plant vector's precomputed constants from its lags, rates, battery RC pair and
     slow processes: per physics step ``dt`` for the servos and the motor, per control period
     ``control_dt`` for the battery (stepped once a period) and the Ornstein-Uhlenbeck
     processes; the same expressions the step functions evaluate, so the numbers are the same
-    bit for bit. Call it whenever those entries change."""
+    bit for bit. Call it whenever those entries change. (Compiled: one call, where a Python
+    body would call, and at a cold start load, four compiled functions.)"""
     pp[P_SERVO_GAIN] = servo_gain(dt, pp[P_SERVO_LAG])
     pp[P_SERVO_MAX_STEP] = pp[P_SERVO_RATE] * dt
     pp[P_MOTOR_DECAY] = motor_decay(dt, pp[P_MOTOR_LAG])
@@ -646,102 +650,130 @@ def draw_noise(stream: np.ndarray, held: np.ndarray, normals: np.ndarray) -> Non
             fill_row(stream, b, normals)
 
 
-def _control_period_body(mj_step_fn):
-    """The fused control period, with ``mj_step_fn(model_addr, data_addr)`` as the integrator."""
+def _call_mj_step(step_addr: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    """``mj_step(model, data)``. In Python (the uncompiled control period) ``model`` and
+    ``data`` are MuJoCo's objects and ``step_addr`` is unused; in compiled code (the overload
+    below) all three are integer addresses."""
+    mujoco.mj_step(model, data)
 
-    def body(
-        model_addr,
-        data_addr,
-        qpos,
-        qvel,
-        qfrc,
-        state,
-        cmd,
-        pp,
-        ap,
-        gains,
-        turb,
-        normals,
-        ring,
-        link,
-        pending,
-        lp,
-        blown,
-        summary,
-        held,
-        scratch,
-        stream,
-        warnings,
-        n_sub,
-        dt,
-        control_dt,
-        max_sends,
-    ):
-        # every array borrowed once: the calls and row views below count no references
-        qpos, qvel, qfrc, state, cmd = borrowed(qpos), borrowed(qvel), borrowed(qfrc), borrowed(state), borrowed(cmd)
-        pp, ap, gains, turb, normals = borrowed(pp), borrowed(ap), borrowed(gains), borrowed(turb), borrowed(normals)
-        ring, link, pending, lp = borrowed(ring), borrowed(link), borrowed(pending), borrowed(lp)
-        blown, summary, held, scratch, stream = (
-            borrowed(blown),
-            borrowed(summary),
-            borrowed(held),
-            borrowed(scratch),
-            borrowed(stream),
+
+@intrinsic
+def _call_void_fn2(typingctx, fn_addr, arg0, arg1):
+    """Call the C function ``void f(void *, void *)`` at the integer address ``fn_addr`` with
+    the integer addresses ``arg0`` and ``arg1``. The address is a runtime value (an argument),
+    not a constant of the compiled code, so a function that calls it can be cached."""
+    if not all(isinstance(t, types.Integer) for t in (fn_addr, arg0, arg1)):
+        return None
+    sig = types.void(fn_addr, arg0, arg1)
+
+    def codegen(context, builder, signature, args):
+        voidptr = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [voidptr, voidptr])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(fn, [builder.inttoptr(args[1], voidptr), builder.inttoptr(args[2], voidptr)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@overload(_call_mj_step)
+def _call_mj_step_compiled(step_addr, model, data):
+    if all(isinstance(t, types.Integer) for t in (step_addr, model, data)):
+
+        def impl(step_addr, model, data):
+            _call_void_fn2(step_addr, model, data)
+
+        return impl
+    return None
+
+
+def _control_period_body(
+    step_addr,
+    model_addr,
+    data_addr,
+    qpos,
+    qvel,
+    qfrc,
+    state,
+    cmd,
+    pp,
+    ap,
+    gains,
+    turb,
+    normals,
+    ring,
+    link,
+    pending,
+    lp,
+    blown,
+    summary,
+    held,
+    scratch,
+    stream,
+    warnings,
+    n_sub,
+    dt,
+    control_dt,
+    max_sends,
+):
+    """The fused control period (see :func:`control_period`), ``mj_step`` through
+    :func:`_call_mj_step`: compiled (``_control_period_compiled``) with ``step_addr``,
+    ``model_addr`` and ``data_addr`` the addresses of ``mj_step``, the MjModel and the MjData;
+    in Python with MuJoCo's objects."""
+    # every array borrowed once: the calls and row views below count no references
+    qpos, qvel, qfrc, state, cmd = borrowed(qpos), borrowed(qvel), borrowed(qfrc), borrowed(state), borrowed(cmd)
+    pp, ap, gains, turb, normals = borrowed(pp), borrowed(ap), borrowed(gains), borrowed(turb), borrowed(normals)
+    ring, link, pending, lp = borrowed(ring), borrowed(link), borrowed(pending), borrowed(lp)
+    blown, summary, held, scratch, stream = (
+        borrowed(blown),
+        borrowed(summary),
+        borrowed(held),
+        borrowed(scratch),
+        borrowed(stream),
+    )
+    draw_noise(stream, held, normals)
+    n_fast = fast_normals(n_sub)
+    slow_processes(state, pp, gains, normals[:, n_fast : n_fast + N_SLOW_NOISE], control_dt, held, scratch)
+    hold_joints(qpos, qvel, held, scratch, False)
+    bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
+    for k in range(n_sub):
+        substep_forces(
+            qpos,
+            qvel,
+            qfrc,
+            state,
+            cmd,
+            pp,
+            ap,
+            gains,
+            turb,
+            normals,
+            ring,
+            link,
+            held,
+            scratch,
+            blown,
+            k,
+            n_sub,
+            dt,
         )
-        draw_noise(stream, held, normals)
-        n_fast = fast_normals(n_sub)
-        slow_processes(state, pp, gains, normals[:, n_fast : n_fast + N_SLOW_NOISE], control_dt, held, scratch)
-        hold_joints(qpos, qvel, held, scratch, False)
-        bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
-        for k in range(n_sub):
-            substep_forces(
-                qpos,
-                qvel,
-                qfrc,
-                state,
-                cmd,
-                pp,
-                ap,
-                gains,
-                turb,
-                normals,
-                ring,
-                link,
-                held,
-                scratch,
-                blown,
-                k,
-                n_sub,
-                dt,
-            )
-            mj_step_fn(model_addr, data_addr)
-        hold_joints(qpos, qvel, held, scratch, True)
-        battery_period(state, pp, held, scratch, n_sub, control_dt)
-        uplink(state, ring, link, pending, lp, stream, pp, held, max_sends)
-        summarize(qpos, qvel, state, summary)
-        whole_batch_bad = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC] != bad_before
-        for b in range(state.shape[0]):
-            if held[b] != 0.0:
-                continue  # put back as it was
-            if blown[b] != 0.0 or whole_batch_bad:
-                blown[b] = 1.0
-                summary[b, Q_FINITE] = 0.0
-        return whole_batch_bad
-
-    return body
+        _call_mj_step(step_addr, model_addr, data_addr)
+    hold_joints(qpos, qvel, held, scratch, True)
+    battery_period(state, pp, held, scratch, n_sub, control_dt)
+    uplink(state, ring, link, pending, lp, stream, pp, held, max_sends)
+    summarize(qpos, qvel, state, summary)
+    whole_batch_bad = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC] != bad_before
+    for b in range(state.shape[0]):
+        if held[b] != 0.0:
+            continue  # put back as it was
+        if blown[b] != 0.0 or whole_batch_bad:
+            blown[b] = 1.0
+            summary[b, Q_FINITE] = 0.0
+    return whole_batch_bad
 
 
-if HAVE_COMPILED_STEP:
-    _mj_step_c = _MJ_STEP
-
-    # a ctypes function pointer cannot be cached: both are compiled once per process (~1 s)
-    @njit(cache=False, error_model="numpy")
-    def _mj_step_compiled(model_addr, data_addr):
-        _mj_step_c(model_addr, data_addr)
-
-    _control_period_compiled = njit(cache=False, error_model="numpy")(_control_period_body(_mj_step_compiled))
-else:  # pragma: no cover - exercised only where MuJoCo's library cannot be loaded
-    _control_period_compiled = None
+# the whole control period as one compiled call; mj_step's address is an argument, so it is cached
+_control_period_compiled = njit(cache=True, error_model="numpy")(_control_period_body)
 
 
 def control_period(
@@ -779,13 +811,10 @@ def control_period(
     """
     if compiled and HAVE_COMPILED_STEP:
         m_addr, d_addr, warnings = addresses or (model._address, data._address, data.warning.number)
-        return bool(_control_period_compiled(m_addr, d_addr, *arrays, warnings, n_sub, dt, control_dt, max_sends))
-
-    def step_fn(_model_addr: object, _data_addr: object) -> None:
-        mujoco.mj_step(model, data)
-
-    body = _control_period_body(step_fn)
-    return bool(body(None, None, *arrays, data.warning.number, n_sub, dt, control_dt, max_sends))
+        return bool(
+            _control_period_compiled(_MJ_STEP_ADDR, m_addr, d_addr, *arrays, warnings, n_sub, dt, control_dt, max_sends)
+        )
+    return bool(_control_period_body(0, model, data, *arrays, data.warning.number, n_sub, dt, control_dt, max_sends))
 
 
 # ---- true state of every vehicle, in one call ----------------------------------------------------

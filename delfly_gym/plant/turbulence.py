@@ -21,11 +21,17 @@ vehicle meets at its station and that scales with airspeed.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
+import tempfile
 from dataclasses import dataclass
+from importlib.util import find_spec
+from pathlib import Path
 
+import numba
 import numpy as np
-import scipy.linalg
 from numba import njit
 
 # Layout of the discretised filter coefficients (shared by the lateral and vertical axes).
@@ -62,6 +68,84 @@ def _second_order_filter(tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return a, b, c
 
 
+def _van_loan(tau: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The second-order filter's transition matrix, discrete noise covariance and stationary
+    state covariance (each (2, 2)) at time step ``dt`` (scipy's matrix exponential and
+    Lyapunov solver)."""
+    import scipy.linalg  # only where the memo misses (numba imports it too, but later)
+
+    a, b, _ = _second_order_filter(tau)
+    n = 2
+    # Van Loan: expm([[-A, B B^T], [0, A^T]] dt) gives Phi and the discrete noise covariance.
+    m = np.zeros((2 * n, 2 * n))
+    m[:n, :n] = -a
+    m[:n, n:] = b @ b.T
+    m[n:, n:] = a.T
+    e = scipy.linalg.expm(m * dt)
+    phi = e[n:, n:].T
+    qd = phi @ e[:n, n:]
+    qd = 0.5 * (qd + qd.T)
+    p_stat = scipy.linalg.solve_discrete_lyapunov(phi, qd)
+    return phi, qd, p_stat
+
+
+_MEMO_VERSION: str | None = None
+
+
+def _memo_version() -> str:
+    """What the memo of :func:`_second_order_discretisation` depends on besides its inputs:
+    this module's source and numpy's and scipy's versions (read from scipy's ``version.py``,
+    without importing scipy)."""
+    global _MEMO_VERSION
+    if _MEMO_VERSION is None:
+        h = hashlib.sha256(Path(__file__).read_bytes())
+        h.update(np.__version__.encode())
+        spec = find_spec("scipy")
+        origin = spec.origin if spec is not None else None
+        h.update(Path(origin).with_name("version.py").read_bytes() if origin else b"no scipy")
+        _MEMO_VERSION = h.hexdigest()[:16]
+    return _MEMO_VERSION
+
+
+def _memo_path(tau: float, dt: float) -> Path:
+    root = Path(numba.config.CACHE_DIR) if numba.config.CACHE_DIR else Path(__file__).parent / "__pycache__"
+    key = hashlib.sha256(f"{_memo_version()} {tau.hex()} {dt.hex()}".encode()).hexdigest()[:24]
+    return root / f"turbulence.dryden-{key}.json"
+
+
+def _second_order_discretisation(tau: float, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_van_loan`, memoised on disk next to numba's cache of this module (the floats
+    stored exactly, as hex), so that a fresh process skips scipy's solve: it wakes scipy's BLAS
+    threads, which then spin for a while and, on a machine with few cores, cost the first
+    reset and steps some 40 ms. Any failure to read or write the memo falls back to computing
+    it."""
+    tau, dt = float(tau), float(dt)
+    names = ("phi", "qd", "p_stat")
+    try:
+        path = _memo_path(tau, dt)
+    except OSError:
+        return _van_loan(tau, dt)
+    try:
+        entries = json.loads(path.read_text())
+        phi, qd, p_stat = (np.array([float.fromhex(x) for x in entries[k]]).reshape(2, 2) for k in names)
+        return phi, qd, p_stat
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    phi, qd, p_stat = _van_loan(tau, dt)
+    text = json.dumps({k: [float(x).hex() for x in v.ravel()] for k, v in zip(names, (phi, qd, p_stat), strict=True)})
+    tmp = None
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)  # atomic: a concurrent process reads the whole file or none
+    except OSError:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+    return phi, qd, p_stat
+
+
 def discretise_dryden(
     sigma_mps: float, length_scale_m: float, wind_speed_mps: float, dt: float, sigma_lateral_mps: float | None = None
 ) -> DrydenDiscretisation:
@@ -74,18 +158,9 @@ def discretise_dryden(
     a_u = math.exp(-dt / tau)
     coef[TU_A] = a_u
     coef[TU_S] = sigma_mps * math.sqrt(1.0 - a_u * a_u)
-    a, b, c = _second_order_filter(tau)
+    _, _, c = _second_order_filter(tau)
     n = 2
-    # Van Loan: expm([[-A, B B^T], [0, A^T]] dt) gives Phi and the discrete noise covariance.
-    m = np.zeros((2 * n, 2 * n))
-    m[:n, :n] = -a
-    m[:n, n:] = b @ b.T
-    m[n:, n:] = a.T
-    e = scipy.linalg.expm(m * dt)
-    phi = e[n:, n:].T
-    qd = phi @ e[:n, n:]
-    qd = 0.5 * (qd + qd.T)
-    p_stat = scipy.linalg.solve_discrete_lyapunov(phi, qd)
+    phi, qd, p_stat = _second_order_discretisation(tau, dt)
     chol = np.linalg.cholesky(qd + 1e-300 * np.eye(n))
     out_var = float(c @ p_stat @ c)
     c_unit = c / math.sqrt(out_var) if out_var > 0.0 else c * 0.0  # unit output variance

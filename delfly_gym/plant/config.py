@@ -1,0 +1,183 @@
+"""The configuration of a simulated tunnel flight: :class:`PlantConfig`, one frozen, validated
+dataclass of every switch, scale and component parameter."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .actuators import AirframeParams, ServoParams
+from .aero import AeroParams
+from .attitude import AttitudeGains
+from .battery import BatteryParams
+from .drive import DriveParams
+from .sensors import AhrsParams, LinkParams
+from .turbulence import tunnel_turbulence_intensity
+
+MIN_WIND_SPEED_MPS = 0.4
+MAX_WIND_SPEED_MPS = 5.0
+MIN_SAMPLES_PER_FLAP = 16
+# The settings that may differ between the vehicles of one simulator (one batch): the tunnel
+# speed (and what defaults from it), the airframe randomisation and the battery's charge.
+PER_VEHICLE_FIELDS = (
+    "wind_speed_mps",
+    "turbulence_intensity",
+    "attitude_gains",
+    "domain_randomization",
+    "initial_charge",
+    "initial_voltage_v",
+)
+
+
+def _check_range(name: str, value: float, lo: float, hi: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Everything that defines the simulated tunnel flight; every disturbance can be switched off
+    (0 / False) or scaled.
+
+    Attributes:
+        wind_speed_mps: tunnel speed V_W, [0.4, 5.0] m/s.
+        control_rate_hz: rate of the outer-loop commands (the tracking uplink runs at 30 Hz
+            regardless), [1, 120] Hz.
+        physics_substeps: physics substeps per control period; the physics rate
+            ``control_rate_hz * physics_substeps`` must give at least 16 samples per flap cycle
+            at the drive's maximum frequency. The on-board attitude loop runs at the physics rate.
+        turbulence_intensity: gust std as a fraction of V_W, [0, 0.2]; None (default) takes
+            the value calibrated for V_W
+            (:func:`~delfly_gym.plant.turbulence.tunnel_turbulence_intensity`).
+        turbulence_length_scale_m: Dryden length scale, [0.01, 10] m (calibrated: 0.5 m).
+        lateral_gust_floor_mps: the open jet's lateral unsteadiness that does not scale with
+            the tunnel speed, [0, 0.5] m/s: the lateral gusts' std is
+            ``sqrt((turbulence_intensity V_W)^2 + floor^2)`` (at 0.8 m/s the jet meanders
+            sideways more than its turbulence intensity says; identified on the flight logs).
+        wind_drift: std of the slow mean-speed drift as a fraction of V_W, [0, 0.2]
+            (calibrated: 0.02).
+        wind_drift_time_s: its correlation time, [0.1, 600] s.
+        link_latency_scale: multiplies the network delay of every packet, [0, 10] (0: none).
+        link_loss_probability: i.i.d. packet loss, [0, 0.9].
+        link_outage_rate_hz: rate of multi-second link outages, [0, 1] per s.
+        sensor_noise: scales marker noise, gyro noise and bias, AHRS errors, [0, 10].
+        battery: simulate the LiPo's sag; False holds ``fixed_voltage_v``.
+        initial_charge: state of charge at reset, [0.05, 1].
+        initial_voltage_v: the loaded battery voltage at reset instead, [3.3, 4.1] V (e.g. a
+            flight log's at control start); the charge is then the one that gives it in trim,
+            and ``initial_charge`` is not used. None (default): from ``initial_charge``.
+        fixed_voltage_v: battery voltage when ``battery`` is False, [3.0, 4.2] V.
+        rocking: scales the flapping harmonic (the airframe's pitch and roll rocking and the
+            autopilot board's rocking on its mount), [0, 5].
+        misalignment: scales the airframe imperfections, [0, 5].
+        domain_randomization: scale of per-episode airframe randomisation, [0, 3] (0: off).
+        aero, airframe, drive, servo, battery_params, ahrs, link: component parameters.
+        attitude_gains: the on-board loop's gains; None selects the paper's set for V_W.
+    """
+
+    wind_speed_mps: float = 1.2
+    control_rate_hz: float = 30.0
+    physics_substeps: int = 16
+    turbulence_intensity: float | None = None
+    turbulence_length_scale_m: float = 0.5
+    lateral_gust_floor_mps: float = 0.015
+    wind_drift: float = 0.02
+    wind_drift_time_s: float = 10.0
+    link_latency_scale: float = 1.0
+    link_loss_probability: float = 0.008
+    link_outage_rate_hz: float = 1.0 / 120.0
+    sensor_noise: float = 1.0
+    battery: bool = True
+    initial_charge: float = 0.85
+    initial_voltage_v: float | None = None
+    fixed_voltage_v: float = 3.7
+    rocking: float = 1.0
+    misalignment: float = 1.0
+    domain_randomization: float = 0.0
+    aero: AeroParams = field(default_factory=AeroParams.fitted)
+    airframe: AirframeParams = field(default_factory=AirframeParams)
+    drive: DriveParams = field(default_factory=DriveParams)
+    servo: ServoParams = field(default_factory=ServoParams)
+    battery_params: BatteryParams = field(default_factory=BatteryParams)
+    ahrs: AhrsParams = field(default_factory=AhrsParams)
+    link: LinkParams = field(default_factory=LinkParams)
+    attitude_gains: AttitudeGains | None = None
+
+    def __post_init__(self) -> None:
+        _check_range("wind_speed_mps", self.wind_speed_mps, MIN_WIND_SPEED_MPS, MAX_WIND_SPEED_MPS)
+        _check_range("control_rate_hz", self.control_rate_hz, 1.0, 120.0)
+        if not (isinstance(self.physics_substeps, (int, np.integer)) and 1 <= self.physics_substeps <= 1000):
+            raise ValueError(f"physics_substeps must be an integer in [1, 1000], got {self.physics_substeps!r}")
+        physics_hz = self.control_rate_hz * self.physics_substeps
+        needed = MIN_SAMPLES_PER_FLAP * self.drive.max_flap_hz
+        if physics_hz < needed:
+            raise ValueError(
+                f"physics_substeps must make control_rate_hz * physics_substeps >= {needed:g} Hz "
+                f"({MIN_SAMPLES_PER_FLAP} samples per flap cycle at {self.drive.max_flap_hz:g} Hz), "
+                f"got {physics_hz:g} Hz"
+            )
+        if self.turbulence_intensity is None:
+            object.__setattr__(self, "turbulence_intensity", tunnel_turbulence_intensity(self.wind_speed_mps))
+        _check_range("turbulence_intensity", self.turbulence_intensity, 0.0, 0.2)
+        _check_range("turbulence_length_scale_m", self.turbulence_length_scale_m, 0.01, 10.0)
+        _check_range("lateral_gust_floor_mps", self.lateral_gust_floor_mps, 0.0, 0.5)
+        _check_range("wind_drift", self.wind_drift, 0.0, 0.2)
+        _check_range("wind_drift_time_s", self.wind_drift_time_s, 0.1, 600.0)
+        _check_range("link_latency_scale", self.link_latency_scale, 0.0, 10.0)
+        _check_range("link_loss_probability", self.link_loss_probability, 0.0, 0.9)
+        _check_range("link_outage_rate_hz", self.link_outage_rate_hz, 0.0, 1.0)
+        _check_range("sensor_noise", self.sensor_noise, 0.0, 10.0)
+        if not isinstance(self.battery, (bool, np.bool_)):
+            raise ValueError(f"battery must be True or False, got {self.battery!r}")
+        _check_range("initial_charge", self.initial_charge, 0.05, 1.0)
+        if self.initial_voltage_v is not None:
+            _check_range("initial_voltage_v", self.initial_voltage_v, 3.3, 4.1)
+            if not self.battery:
+                raise ValueError("initial_voltage_v needs battery=True (with battery=False use fixed_voltage_v)")
+        _check_range("fixed_voltage_v", self.fixed_voltage_v, 3.0, 4.2)
+        _check_range("rocking", self.rocking, 0.0, 5.0)
+        _check_range("misalignment", self.misalignment, 0.0, 5.0)
+        _check_range("domain_randomization", self.domain_randomization, 0.0, 3.0)
+
+    @property
+    def physics_dt_s(self) -> float:
+        return 1.0 / (self.control_rate_hz * self.physics_substeps)
+
+    @property
+    def lateral_gust_std_mps(self) -> float:
+        """The lateral gusts' std (m/s): the turbulence's and the lateral floor's."""
+        return math.hypot(self.turbulence_intensity * self.wind_speed_mps, self.lateral_gust_floor_mps)
+
+    @property
+    def control_dt_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    def gains(self) -> AttitudeGains:
+        """The on-board loop's configuration: ``attitude_gains`` or the paper's set for the
+        tunnel speed, with the tunnel speed's pitch offset where it has none."""
+        g = self.attitude_gains or AttitudeGains.for_wind_speed(self.wind_speed_mps)
+        return g.resolved(self.wind_speed_mps)
+
+
+def check_compatible(configs: Sequence[PlantConfig]) -> None:
+    """Raise ``ValueError`` unless ``configs`` differ only in :data:`PER_VEHICLE_FIELDS` (the
+    vehicles of one simulator share the physics rates, the disturbances and the components)."""
+    first = configs[0]
+    same = {k: getattr(first, k) for k in PER_VEHICLE_FIELDS}
+    for i, c in enumerate(configs[1:], start=1):
+        if not isinstance(c, PlantConfig):
+            raise ValueError(f"configs[{i}] must be a PlantConfig, got {type(c).__name__}")
+        if dataclasses.replace(c, **same) != first:
+            diff = [
+                f.name
+                for f in dataclasses.fields(PlantConfig)
+                if f.name not in PER_VEHICLE_FIELDS and getattr(c, f.name) != getattr(first, f.name)
+            ]
+            raise ValueError(
+                f"the vehicles of one batch may differ only in {', '.join(PER_VEHICLE_FIELDS)}; "
+                f"configs[{i}] differs from configs[0] in {', '.join(diff)}"
+            )

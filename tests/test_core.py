@@ -1,0 +1,170 @@
+"""The one core behind both envs: per-row settings (mixed tunnel speeds in one vector env),
+the named layouts, the action map, the SB3 adapter's indices, and the trajectory digests that
+prove a refactoring changed nothing."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from baselines import CascadeController
+from delfly_gym import ENV_ID
+from delfly_gym.envs import DelFlyPositionHoldEnv, DelFlyPositionHoldVectorEnv
+from delfly_gym.envs.layout import (
+    INFO_KEYS,
+    OBS_HIGH,
+    OBS_LOW,
+    OBS_NAMES,
+    OBSERVATION,
+    ActionMap,
+)
+from delfly_gym.plant.attitude import AttitudeGains
+from delfly_gym.plant.config import PlantConfig, check_compatible
+from delfly_gym.sb3 import make_sb3_vec_env
+
+ROOT = Path(__file__).resolve().parents[1]
+MIXED = {"wind_speed_mps": [0.8, 2.4, 1.2, 2.4], "domain_randomization": [0.0, 1.0, 0.0, 0.5]}
+
+
+def _load_digest_script():
+    spec = importlib.util.spec_from_file_location("digest", ROOT / "scripts" / "digest.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_trajectories_match_the_recorded_digests():
+    """Single and vector envs, nominal and randomised, random actions and the cascade, both
+    auto-reset modes: bit for bit the trajectories recorded in tests/data (re-record with
+    ``python scripts/digest.py --write tests/data/trajectory_digests.json`` after an intended
+    change of the physics or the task, and say why)."""
+    expected = json.loads((ROOT / "tests" / "data" / "trajectory_digests.json").read_text())
+    found = _load_digest_script().digests()
+    assert found == expected
+
+
+def _rollout(env, actions, seed):
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, *_ = env.step(a)
+        out.append(obs)
+    return np.array(out)
+
+
+def test_mixed_speeds_in_one_vector_env_fly_like_single_envs():
+    n, steps = 4, 120
+    venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **MIXED)
+    np.testing.assert_array_equal(venv.unwrapped.wind_speeds_mps, MIXED["wind_speed_mps"])
+    obs, _ = venv.reset(seed=40)
+    trim = venv.unwrapped.trim_actions()
+    rng = np.random.default_rng(1)
+    acts = (trim + 0.1 * rng.uniform(-1, 1, (steps, n, 3))).astype(np.float32)
+    v_obs, ended = [obs], np.full(n, steps + 1)
+    for k, a in enumerate(acts):
+        obs, _, terminated, truncated, _ = venv.step(a)
+        v_obs.append(obs)
+        ended[(terminated | truncated) & (ended > steps)] = k + 2  # compare up to the episode's end
+    v_obs = np.array(v_obs)
+    for i in range(n):
+        single = gym.make(
+            ENV_ID, wind_speed_mps=MIXED["wind_speed_mps"][i], domain_randomization=MIXED["domain_randomization"][i]
+        )
+        m = ended[i]
+        np.testing.assert_array_equal(v_obs[:m, i], _rollout(single, acts[: m - 1, i], 40 + i))
+        assert v_obs[0, i, OBSERVATION.start("tunnel_speed")] == np.float32(MIXED["wind_speed_mps"][i])
+
+
+def test_the_cascade_flies_each_row_at_its_own_speed():
+    n, steps = 4, 90
+    venv = DelFlyPositionHoldVectorEnv(num_envs=n, **MIXED)
+    cascade = CascadeController(venv)
+    assert cascade.params.shape[0] == n
+    obs, _ = venv.reset(seed=3)
+    v_obs = [obs]
+    for _ in range(steps):
+        obs, *_ = venv.step(cascade.predict(obs)[0])
+        v_obs.append(obs)
+    for i in range(n):
+        env = DelFlyPositionHoldEnv(
+            wind_speed_mps=MIXED["wind_speed_mps"][i], domain_randomization=MIXED["domain_randomization"][i]
+        )
+        single = CascadeController(env)
+        obs, _ = env.reset(seed=3 + i)
+        s_obs = [obs]
+        for _ in range(steps):
+            obs, *_ = env.step(single.predict(obs)[0])
+            s_obs.append(obs)
+        np.testing.assert_array_equal(np.array(v_obs)[:, i], np.array(s_obs))
+    with pytest.raises(ValueError, match="one row per env row"):
+        cascade.predict(np.zeros((2, 18), dtype=np.float32))
+
+
+def test_per_row_settings_are_checked():
+    with pytest.raises(ValueError, match="wind_speed_mps must be one value or a sequence of num_envs = 3"):
+        DelFlyPositionHoldVectorEnv(num_envs=3, wind_speed_mps=[0.8, 1.2])
+    with pytest.raises(ValueError, match="wind_speed_mps must be in"):
+        DelFlyPositionHoldVectorEnv(num_envs=2, wind_speed_mps=[0.8, 9.0])
+    with pytest.raises(ValueError, match="control_rate_hz"):  # not a per-vehicle setting
+        DelFlyPositionHoldVectorEnv(num_envs=2, control_rate_hz=[30.0, 60.0])
+    with pytest.raises(ValueError, match="differs from configs\\[0\\] in sensor_noise"):
+        check_compatible([PlantConfig(), PlantConfig(sensor_noise=2.0)])
+    with pytest.raises(ValueError, match="wind_speed_mps must be in"):  # the single env takes one value
+        DelFlyPositionHoldEnv(wind_speed_mps=[0.8])
+    gains = AttitudeGains.for_wind_speed(2.0)
+    v = DelFlyPositionHoldVectorEnv(num_envs=2, attitude_gains=[None, gains])
+    np.testing.assert_array_equal(v.sim.gains[1], gains.resolved(1.2).to_array())
+
+
+def test_the_sb3_adapter_answers_per_index():
+    venv = make_sb3_vec_env(num_envs=4, seed=0, wind_speed_mps=[0.8, 1.2, 2.0, 2.4])
+    assert venv.get_attr("wind_speed_mps", indices=[1, 3]) == [1.2, 2.4]
+    assert [c.wind_speed_mps for c in venv.get_attr("config", indices=2)] == [2.0]
+    assert venv.get_attr("action_mode", indices=[0, 1]) == ["attitude", "attitude"]
+    venv.reset()
+    gains = AttitudeGains.from_firmware(2024, 200, 800, 850, 200, 225)
+    before = venv.venv.sim.gains.copy()
+    assert venv.env_method("set_attitude_gains", gains, indices=[2]) == [None]
+    after = venv.venv.sim.gains
+    np.testing.assert_array_equal(after[[0, 1, 3]], before[[0, 1, 3]])
+    assert not np.array_equal(after[2], before[2])
+    with pytest.raises(ValueError, match="indices must be in"):
+        venv.get_attr("config", indices=[7])
+    with pytest.raises(AttributeError, match="per-sub-env settings"):
+        venv.set_attr("wind_speed_mps", 1.0)
+
+
+def test_the_layouts_are_declared_once():
+    assert len(OBS_NAMES) == OBSERVATION.size == 18 == OBS_LOW.shape[0] == OBS_HIGH.shape[0]
+    assert OBS_NAMES[OBSERVATION.start("battery_voltage")] == "battery_voltage_v"
+    env = DelFlyPositionHoldEnv()
+    np.testing.assert_array_equal(env.observation_space.low, OBS_LOW)
+    obs, info = env.reset(seed=0)
+    assert set(info) == set(INFO_KEYS)
+    # the observation's fields hold what their names say
+    np.testing.assert_allclose(obs[OBSERVATION.slice("previous_action")], env.trim_action())
+    assert obs[OBSERVATION.start("tunnel_speed")] == np.float32(1.2)
+    assert "| 7-9 | `ahrs_attitude` | rad | w->f |" in OBSERVATION.markdown()
+
+
+def test_the_action_map_round_trips_and_checks_its_commands():
+    amap = ActionMap("attitude")
+    a = amap.to_action(pitch_deg=60.0, heading_deg=-9.0, throttle_pct=75.0)
+    np.testing.assert_allclose(a, [1 / 3, -0.2, 0.5], rtol=1e-6)
+    cmd = amap.to_command(a)
+    assert cmd == pytest.approx({"pitch_deg": 60.0, "heading_deg": -9.0, "throttle_pct": 75.0}, rel=1e-6)
+    np.testing.assert_allclose(amap.offset + amap.scale * a, [60.0, -9.0, 75.0], rtol=1e-6)
+    assert amap.to_action(pitch_deg=200.0, heading_deg=0.0, throttle_pct=np.float32(50.0))[0] == 1.0
+    with pytest.raises(ValueError, match="heading_deg must be a finite number"):
+        amap.to_action(pitch_deg=45.0, heading_deg=float("nan"), throttle_pct=50.0)
+    act = ActionMap("actuator", servo_limit_deg=30.0)
+    assert act.to_command(np.array([0.5, -1.0, 0.0])) == {
+        "elevator_deg": 15.0,
+        "rudder_deg": -30.0,
+        "throttle_pct": 50.0,
+    }
+    env = DelFlyPositionHoldEnv(action_mode="actuator")
+    assert env.action_map == ActionMap("actuator", np.degrees(env.config.servo.limit_rad))
