@@ -212,26 +212,15 @@ class PositionHoldCore:
             truncated=np.zeros(n, dtype=np.bool_),
         )
         self.all_rows = np.arange(n, dtype=np.int64)
+        # the simulator's arrays, the same for its life (pickling keeps the shared references);
+        # the summary as it stands: the kernels that need it fresh go through ``plant``
+        self._plant = PlantView(self.sim._summary, self.sim.state, self.sim.link)
 
     @property
     def plant(self) -> PlantView:
         """The simulator's arrays the task reads, the true-state summary brought up to date."""
         self.sim.summary()
         return self._plant
-
-    @property
-    def _plant(self) -> PlantView:
-        # the same arrays for the simulator's life; the summary as it stands
-        view = self.__dict__.get("_plant_view")
-        if view is None:
-            sim = self.sim
-            view = self.__dict__["_plant_view"] = PlantView(sim._summary, sim.state, sim.link)
-        return view
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = self.__dict__.copy()
-        state.pop("_plant_view", None)  # views of the simulator's arrays: rebuilt on use
-        return state
 
     # -- episodes ---------------------------------------------------------------------------------
     def reset_rows(
@@ -251,19 +240,28 @@ class PositionHoldCore:
         )
         start_episodes(rows, init, self._plant, self.task, self.params)  # no summary needed
 
-    def step(self, actions: np.ndarray, held: np.ndarray = _NO_ROWS, hold: np.ndarray | None = None) -> StepOutput:
-        """One control period of every row with ``actions`` (num_rows, 3).
-
-        ``held`` (int64 rows; ``hold`` the same as a bool mask): rows reset at the start of this
-        step, which ignore their action, stay where the reset put them and start afresh
-        (Gymnasium's next-step auto-reset). Raises ``ValueError`` on a non-finite action."""
+    def apply_actions(self, actions: np.ndarray) -> None:
+        """Set every row's commands from ``actions`` (num_rows, 3) for the next :meth:`advance`.
+        Raises ``ValueError`` on a non-finite action (then nothing is written)."""
         bad = apply_actions(actions, self.sim.cmd, self.task, self.params.attitude_mode)
         if bad >= 0:
             raise ValueError(f"actions must be finite, got {actions[bad]} in row {bad}")
+
+    def advance(self, held: np.ndarray = _NO_ROWS, hold: np.ndarray | None = None) -> StepOutput:
+        """One control period of every row with the commands set by :meth:`apply_actions`.
+
+        ``held`` (int64 rows; ``hold`` the same as a bool mask): rows reset since the actions
+        were applied, which ignore their action, stay where the reset put them and start afresh
+        (Gymnasium's next-step auto-reset)."""
         self.sim.step(hold=hold if len(held) else None)
-        out = new_step_output(self.num_rows, N_INFO, N_INFO_FLAGS)
+        out = new_step_output(self.num_rows)
         _call_typed(finish_step, self._plant, held, self.task, self.params, out)  # the step left it fresh
         return out
+
+    def step(self, actions: np.ndarray) -> StepOutput:
+        """:meth:`apply_actions` then :meth:`advance`: one control period of every row."""
+        self.apply_actions(actions)
+        return self.advance()
 
     def info(self, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The info of ``rows`` (default all) as fresh arrays: (len(rows), N_INFO) floats

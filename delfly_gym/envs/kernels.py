@@ -53,6 +53,8 @@ from .layout import (
     I_VOLT,
     IB_END,
     IB_PIV,
+    N_INFO,
+    N_INFO_FLAGS,
     N_OBS,
     O_AGE,
     O_ATTITUDE,
@@ -138,15 +140,16 @@ class StepOutput(NamedTuple):
     info_flags: np.ndarray  # (B, layout.N_INFO_FLAGS) bool (layout.INFO_FLAGS)
 
 
-def new_step_output(n: int, n_info: int, n_flags: int) -> StepOutput:
+def new_step_output(n: int) -> StepOutput:
+    """Fresh output arrays for a step of ``n`` rows."""
     return StepOutput(
         np.empty((n, N_OBS), dtype=np.float32),
         np.empty(n),
         np.empty(n, dtype=np.bool_),
         np.empty(n, dtype=np.bool_),
         np.empty(n, dtype=np.bool_),
-        np.empty((n, n_info)),
-        np.empty((n, n_flags), dtype=np.bool_),
+        np.empty((n, N_INFO)),
+        np.empty((n, N_INFO_FLAGS), dtype=np.bool_),
     )
 
 

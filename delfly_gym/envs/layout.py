@@ -94,7 +94,6 @@ class Layout:
 
 
 _XYZ = ("x", "y", "z")
-PI = float(np.float32(math.pi))
 
 OBSERVATION = Layout(
     "observation",
@@ -224,7 +223,7 @@ def info_of_row(values: np.ndarray, flags: np.ndarray) -> dict:
     info["reward_terms"] = {t: v[I_TERMS + i] for i, t in enumerate(REWARD_TERMS)}
     for k, f in zip(INFO_FLAGS, flags.tolist(), strict=True):
         info[k] = f
-    return {k: info[k] for k in INFO_KEYS}
+    return info  # in INFO_KEYS order: INFO lists its vectors, then its scalars, then the terms
 
 
 # -- the action map ---------------------------------------------------------------------------

@@ -168,13 +168,11 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         # NEXT_STEP: sub-envs whose episode ended last step start over and ignore this action
         pending = self._needs_reset if self.autoreset_mode is AutoresetMode.NEXT_STEP else None
         held = np.flatnonzero(pending) if pending is not None else _NO_ROWS
+        self.core.apply_actions(a)  # raises on a non-finite action before anything is reset
         if len(held):
-            if not np.all(np.isfinite(a)):
-                bad = int(np.flatnonzero(~np.isfinite(a).all(axis=1))[0])
-                raise ValueError(f"actions must be finite, got {a[bad]} in row {bad}")
             pending = pending.copy()
             self._reset_rows(held, [None] * len(held), {})
-        out = self.core.step(a, held, pending)
+        out = self.core.advance(held, pending)
         obs = out.obs
         info = _info_dict(out.info, out.info_flags, masks=True)
         if self.autoreset_mode is AutoresetMode.SAME_STEP and out.done.any():
