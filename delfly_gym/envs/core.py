@@ -42,12 +42,20 @@ _NO_ROWS = np.zeros(0, dtype=np.int64)
 _ENTRY_POINTS: dict[tuple, Any] = {}
 
 
-def _call_typed(kernel: Any, *args: Any) -> Any:
-    """``kernel(*args)`` through the machine code compiled for exactly these argument types,
-    skipping numba's per-call dispatch (about 5 us for the named bundles, per step). Only for
-    arguments whose types the core fixes (its own arrays and bundles): the types are resolved
-    once per distinct signature."""
-    key = (kernel, *(type(a) if isinstance(a, tuple) else (a.dtype, a.ndim) for a in args))
+def _arg_key(a: Any) -> Any:
+    if isinstance(a, np.ndarray):
+        layout = "C" if a.flags.c_contiguous else "F" if a.flags.f_contiguous else "A"
+        return (a.dtype, a.ndim, layout, a.flags.writeable)
+    return type(a)
+
+
+def _call_typed(kernel: Any, varying: tuple, *args: Any) -> Any:
+    """``kernel(*args)`` through the machine code compiled for these argument types, skipping
+    numba's per-call dispatch (about 5 us per call with the named bundles). ``varying``: the
+    arguments whose types may change between calls (arrays from outside the core); the others
+    must be the core's own arrays and bundles, whose types it fixes. Resolved once per key:
+    each varying array's dtype, rank, layout and writeability."""
+    key = (kernel, *map(_arg_key, varying))
     entry = _ENTRY_POINTS.get(key)
     if entry is None:
         result = kernel(*args)  # compiles or loads from the cache, and checks the types
@@ -238,30 +246,34 @@ class PositionHoldCore:
         init = self.sim.reset_vehicles(
             rows, rngs, position_offset_m=self.settings.initial_offset_m, exact_trim=exact_trim
         )
-        start_episodes(rows, init, self._plant, self.task, self.params)  # no summary needed
+        _call_typed(start_episodes, (rows, init), rows, init, self._plant, self.task, self.params)  # no summary needed
 
     def apply_actions(self, actions: np.ndarray) -> None:
         """Set every row's commands from ``actions`` (num_rows, 3) for the next :meth:`advance`.
         Raises ``ValueError`` on a non-finite action (then nothing is written)."""
-        bad = apply_actions(actions, self.sim.cmd, self.task, self.params.attitude_mode)
+        bad = _call_typed(apply_actions, (actions,), actions, self.sim.cmd, self.task, self.params.attitude_mode)
         if bad >= 0:
             raise ValueError(f"actions must be finite, got {actions[bad]} in row {bad}")
 
-    def advance(self, held: np.ndarray = _NO_ROWS, hold: np.ndarray | None = None) -> StepOutput:
+    def advance(
+        self, held: np.ndarray = _NO_ROWS, hold: np.ndarray | None = None, out: StepOutput | None = None
+    ) -> StepOutput:
         """One control period of every row with the commands set by :meth:`apply_actions`.
 
         ``held`` (int64 rows; ``hold`` the same as a bool mask): rows reset since the actions
         were applied, which ignore their action, stay where the reset put them and start afresh
-        (Gymnasium's next-step auto-reset)."""
+        (Gymnasium's next-step auto-reset). ``out``: arrays to write the step's results into
+        (from :func:`~delfly_gym.envs.kernels.new_step_output`; default fresh ones)."""
         self.sim.step(hold=hold if len(held) else None)
-        out = new_step_output(self.num_rows)
-        _call_typed(finish_step, self._plant, held, self.task, self.params, out)  # the step left it fresh
+        if out is None:
+            out = new_step_output(self.num_rows)
+        _call_typed(finish_step, (held,), self._plant, held, self.task, self.params, out)  # the step left it fresh
         return out
 
-    def step(self, actions: np.ndarray) -> StepOutput:
+    def step(self, actions: np.ndarray, out: StepOutput | None = None) -> StepOutput:
         """:meth:`apply_actions` then :meth:`advance`: one control period of every row."""
         self.apply_actions(actions)
-        return self.advance()
+        return self.advance(out=out)
 
     def info(self, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The info of ``rows`` (default all) as fresh arrays: (len(rows), N_INFO) floats
@@ -269,12 +281,12 @@ class PositionHoldCore:
         r = self.all_rows if rows is None else rows
         values = np.empty((len(r), N_INFO))
         flags = np.empty((len(r), N_INFO_FLAGS), dtype=np.bool_)
-        fill_info(r, self.plant, self.task, self.params, values, flags)
+        _call_typed(fill_info, (r,), r, self.plant, self.task, self.params, values, flags)
         return values, flags
 
     def observe(self, rows: np.ndarray) -> None:
         """Recompute the observations of ``rows`` (after a set-point move)."""
-        observe(rows, self._plant, self.task, self.params)
+        _call_typed(observe, (rows,), rows, self._plant, self.task, self.params)
 
     # -- settings in flight -----------------------------------------------------------------------
     def trim_actions(self, rows: np.ndarray) -> np.ndarray:

@@ -5,7 +5,9 @@ info. The single env and the vector env run the same kernels through
 
 Kernels take a few named bundles (:class:`PlantView`, :class:`TaskArrays`, :class:`TaskParams`,
 :class:`StepOutput`) whose fields are documented here once; the column layouts come from
-:mod:`delfly_gym.envs.layout`.
+:mod:`delfly_gym.envs.layout`. Each kernel binds the fields it uses to locals once, before its
+loops: taking an array out of a bundle counts a reference (atomically, in numba), which per row
+and entry cost more than the maths.
 """
 
 from __future__ import annotations
@@ -163,14 +165,14 @@ def apply_actions(actions: np.ndarray, cmd: np.ndarray, task: TaskArrays, attitu
         for i in range(3):
             if not math.isfinite(actions[b, i]):
                 return b
-    clipped = task.actions
+    clipped, throttle_out = task.actions, task.throttle_pct  # fields bound once (see the module note)
     for b in range(n):
         a0 = min(max(np.float64(actions[b, 0]), -1.0), 1.0)
         a1 = min(max(np.float64(actions[b, 1]), -1.0), 1.0)
         a2 = min(max(np.float64(actions[b, 2]), -1.0), 1.0)
         clipped[b, 0], clipped[b, 1], clipped[b, 2] = a0, a1, a2
         throttle = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * a2
-        task.throttle_pct[b] = throttle
+        throttle_out[b] = throttle
         if attitude_mode:
             cmd[b, C_PITCH] = math.radians(PITCH_CENTER_DEG + PITCH_HALF_RANGE_DEG * a0)
             cmd[b, C_HEADING] = math.radians(HEADING_HALF_RANGE_DEG * a1)
@@ -207,48 +209,68 @@ def trim_actions(
 def begin_episodes(rows: np.ndarray, prev: np.ndarray, task: TaskArrays) -> None:
     """Clear the episode bookkeeping of ``rows`` at their reset; row ``rows[j]`` starts from
     the action ``prev[j]`` (float32) and its throttle."""
+    errors, n_steps, prev_action, throttle_pct = task.errors, task.n_steps, task.prev_action, task.throttle_pct
+    terms, flags, piv, reward = task.terms, task.flags, task.piv, task.reward
+    terminated, truncated = task.terminated, task.truncated
     for j in range(rows.shape[0]):
         b = rows[j]
-        task.errors[b] = 0.0
-        task.n_steps[b] = 0
+        errors[b] = 0.0
+        n_steps[b] = 0
         for i in range(3):
-            task.prev_action[b, i] = prev[j, i]
-        task.throttle_pct[b] = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * np.float64(prev[j, 2])
-        task.terms[b] = 0.0
-        task.flags[b] = False
-        task.piv[b] = False
-        task.terminated[b] = False
-        task.truncated[b] = False
-        task.reward[b] = 0.0
+            prev_action[b, i] = prev[j, i]
+        throttle_pct[b] = THROTTLE_CENTER_PCT + THROTTLE_HALF_RANGE_PCT * np.float64(prev[j, 2])
+        terms[b] = 0.0
+        flags[b] = False
+        piv[b] = False
+        terminated[b] = False
+        truncated[b] = False
+        reward[b] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def build_observation(plant: PlantView, task: TaskArrays, params: TaskParams, b: int) -> None:
-    """Row ``b``'s observation, the autopilot's view (see :data:`layout.OBSERVATION`), clipped to
-    the space's bounds; non-finite entries become 0."""
-    link, state, out = plant.link[b], plant.state[b], task.obs[b]
+@njit(cache=True, error_model="numpy", inline="always")
+def build_observation(
+    link: np.ndarray,
+    state: np.ndarray,
+    set_point: np.ndarray,
+    prev_action: np.ndarray,
+    wind_speed_mps: np.ndarray,
+    params: TaskParams,
+    obs: np.ndarray,
+    b: int,
+) -> None:
+    """Row ``b``'s observation into ``obs[b]``, the autopilot's view (see
+    :data:`layout.OBSERVATION`), clipped to the space's bounds; non-finite entries become 0.
+    Takes the batch arrays (not the bundles) and the row: no view or field per row."""
     for i in range(3):
-        out[O_ERROR + i] = link[K_X + i] - task.set_point[b, i]
-        out[O_VELOCITY + i] = link[K_VX + i]
-        a = state[S_EST + i]
-        out[O_ATTITUDE + i] = (a + math.pi) % (2.0 * math.pi) - math.pi
-        out[O_GYRO + i] = state[S_GYRO + i]
-        out[O_PREV_ACTION + i] = task.prev_action[b, i]
-    out[O_AGE] = state[S_TIME] - link[K_T]
-    out[O_VOLTAGE] = state[S_VOLT] if params.battery_on else params.fixed_voltage_v
-    out[O_TUNNEL_SPEED] = task.wind_speed_mps[b]
+        obs[b, O_ERROR + i] = link[b, K_X + i] - set_point[b, i]
+        obs[b, O_VELOCITY + i] = link[b, K_VX + i]
+        a = state[b, S_EST + i]
+        obs[b, O_ATTITUDE + i] = (a + math.pi) % (2.0 * math.pi) - math.pi
+        obs[b, O_GYRO + i] = state[b, S_GYRO + i]
+        obs[b, O_PREV_ACTION + i] = prev_action[b, i]
+    obs[b, O_AGE] = state[b, S_TIME] - link[b, K_T]
+    obs[b, O_VOLTAGE] = state[b, S_VOLT] if params.battery_on else params.fixed_voltage_v
+    obs[b, O_TUNNEL_SPEED] = wind_speed_mps[b]
     for i in range(N_OBS):
-        v = out[i]
+        v = obs[b, i]
         if not math.isfinite(v):
             v = 0.0
-        out[i] = min(max(v, OBS_LOW[i]), OBS_HIGH[i])
+        obs[b, i] = min(max(v, OBS_LOW[i]), OBS_HIGH[i])
 
 
 @njit(cache=True, error_model="numpy")
 def observe(rows: np.ndarray, plant: PlantView, task: TaskArrays, params: TaskParams) -> None:
     """Observations of ``rows`` into ``task.obs``."""
+    link, state, set_point, prev_action, wind, obs = (
+        plant.link,
+        plant.state,
+        task.set_point,
+        task.prev_action,
+        task.wind_speed_mps,
+        task.obs,
+    )
     for r in rows:
-        build_observation(plant, task, params, r)
+        build_observation(link, state, set_point, prev_action, wind, params, obs, r)
 
 
 @njit(cache=True, error_model="numpy")
@@ -271,20 +293,31 @@ def task_step(plant: PlantView, task: TaskArrays, params: TaskParams) -> None:
     the PIV window, the reward and its terms, the termination flags, terminated and truncated,
     the observation (the previous one kept where the state is not finite); ``prev_action``
     becomes ``actions``."""
-    summary, state = plant.summary, plant.state
-    errors, box, weights = task.errors, params.box_m, params.weights
+    summary, state, link = plant.summary, plant.state, plant.link
+    set_point, actions, prev_action, wind, obs = (
+        task.set_point,
+        task.actions,
+        task.prev_action,
+        task.wind_speed_mps,
+        task.obs,
+    )
+    errors, n_steps, terms, flags, reward = task.errors, task.n_steps, task.terms, task.flags, task.reward
+    piv, terminated, truncated = task.piv, task.terminated, task.truncated
+    box, weights = params.box_m, params.weights
+    threshold, critical_v, battery_on = params.piv_threshold_m, params.critical_voltage_v, params.battery_on
+    dt, duration = params.control_dt_s, params.episode_duration_s
     window = errors.shape[1]
     for b in range(summary.shape[0]):
         q = summary[b]
-        task.n_steps[b] += 1
-        n = task.n_steps[b]
+        n_steps[b] += 1
+        n = n_steps[b]
         finite = q[Q_FINITE] == 1.0
         out_of_bounds = crashed = empty = False
         ex = ey = ez = 0.0
         if finite:
-            ex = q[Q_X] - task.set_point[b, 0]
-            ey = q[Q_X + 1] - task.set_point[b, 1]
-            ez = q[Q_X + 2] - task.set_point[b, 2]
+            ex = q[Q_X] - set_point[b, 0]
+            ey = q[Q_X + 1] - set_point[b, 1]
+            ez = q[Q_X + 2] - set_point[b, 2]
             out_of_bounds = abs(ex) > box[0] or abs(ey) > box[1] or abs(ez) > box[2]
             pitch = q[Q_PITCH]
             crashed = (
@@ -292,29 +325,28 @@ def task_step(plant: PlantView, task: TaskArrays, params: TaskParams) -> None:
                 or not (MIN_PITCH_RAD < pitch < MAX_PITCH_RAD)
                 or max(abs(q[Q_VX]), max(abs(q[Q_VX + 1]), abs(q[Q_VX + 2]))) > MAX_SPEED_MPS
             )
-            empty = params.battery_on and state[b, S_VOLT] < params.critical_voltage_v
+            empty = battery_on and state[b, S_VOLT] < critical_v
         row = (n - 1) % window
         errors[b, row, 0], errors[b, row, 1], errors[b, row, 2] = ex, ey, ez
         term = out_of_bounds or crashed or empty or not finite
-        ready = finite and n >= window and rms_below(errors[b], params.piv_threshold_m)
-        d_thr = task.actions[b, 2] - np.float64(task.prev_action[b, 2])
+        ready = finite and n >= window and rms_below(errors[b], threshold)
+        d_thr = actions[b, 2] - np.float64(prev_action[b, 2])
         e2 = ex * ex + ey * ey + ez * ez
         t_piv = weights[T_PIV] * (1.0 if ready else 0.0)
         t_alive = weights[T_ALIVE]
         t_pos = -weights[T_POSITION] * min(e2 / POSITION_SCALE_M**2, 1.0)
         t_thr = -weights[T_THROTTLE] * min((d_thr / THROTTLE_STEP_SCALE) ** 2, 1.0)
-        terms = task.terms
         terms[b, T_PIV], terms[b, T_ALIVE], terms[b, T_POSITION], terms[b, T_THROTTLE] = t_piv, t_alive, t_pos, t_thr
-        task.reward[b] = t_piv + t_alive + t_pos + t_thr
+        reward[b] = t_piv + t_alive + t_pos + t_thr
         for i in range(3):
-            task.prev_action[b, i] = task.actions[b, i]
+            prev_action[b, i] = actions[b, i]
         if finite:
-            build_observation(plant, task, params, b)
-        task.flags[b, F_OUT_OF_BOUNDS], task.flags[b, F_CRASHED] = out_of_bounds, crashed
-        task.flags[b, F_BATTERY_EMPTY], task.flags[b, F_NUMERICAL] = empty, not finite
-        task.piv[b] = ready
-        task.terminated[b] = term
-        task.truncated[b] = (not term) and n * params.control_dt_s >= params.episode_duration_s - 1e-9
+            build_observation(link, state, set_point, prev_action, wind, params, obs, b)
+        flags[b, F_OUT_OF_BOUNDS], flags[b, F_CRASHED] = out_of_bounds, crashed
+        flags[b, F_BATTERY_EMPTY], flags[b, F_NUMERICAL] = empty, not finite
+        piv[b] = ready
+        terminated[b] = term
+        truncated[b] = (not term) and n * dt >= duration - 1e-9
 
 
 @njit(cache=True, error_model="numpy")
@@ -324,21 +356,23 @@ def fill_info(
     """The info of ``rows`` into row j of ``out`` (:data:`layout.INFO` columns) and
     ``out_flags`` (:data:`layout.INFO_FLAGS`)."""
     summary, state = plant.summary, plant.state
+    set_point, throttle_pct, terms, piv, flags = task.set_point, task.throttle_pct, task.terms, task.piv, task.flags
+    battery_on, fixed_v = params.battery_on, params.fixed_voltage_v
     for j in range(rows.shape[0]):
         b = rows[j]
         for i in range(3):
-            out[j, I_POS_ERR + i] = summary[b, Q_X + i] - task.set_point[b, i]
+            out[j, I_POS_ERR + i] = summary[b, Q_X + i] - set_point[b, i]
             out[j, I_VEL + i] = summary[b, Q_VX + i]
             out[j, I_ATT_DEG + i] = summary[b, Q_ROLL + i] * (180.0 / math.pi)
-        out[j, I_THROTTLE] = task.throttle_pct[b]
+        out[j, I_THROTTLE] = throttle_pct[b]
         out[j, I_FLAP_HZ] = state[b, S_FLAP_HZ]
-        out[j, I_VOLT] = state[b, S_VOLT] if params.battery_on else params.fixed_voltage_v
+        out[j, I_VOLT] = state[b, S_VOLT] if battery_on else fixed_v
         out[j, I_TIME] = state[b, S_TIME]
         for i in range(4):
-            out[j, I_TERMS + i] = task.terms[b, i]
-        out_flags[j, IB_PIV] = task.piv[b]
+            out[j, I_TERMS + i] = terms[b, i]
+        out_flags[j, IB_PIV] = piv[b]
         for i in range(4):
-            out_flags[j, IB_END + i] = task.flags[b, i]
+            out_flags[j, IB_END + i] = flags[b, i]
 
 
 @njit(cache=True, error_model="numpy")
@@ -357,9 +391,10 @@ def start_episodes(rows: np.ndarray, init: np.ndarray, plant: PlantView, task: T
         params.attitude_mode,
         prev,
     )
+    trim_action = task.trim_action
     for j in range(rows.shape[0]):
         for i in range(3):
-            task.trim_action[rows[j], i] = prev[j, i]
+            trim_action[rows[j], i] = prev[j, i]
     begin_episodes(rows, prev, task)
     observe(rows, plant, task, params)
 
@@ -372,21 +407,30 @@ def finish_step(plant: PlantView, held: np.ndarray, task: TaskArrays, params: Ta
     ``done``, and the info of every row (:func:`fill_info`). Returns the number of rows done."""
     task_step(plant, task, params)
     if held.shape[0]:
+        trim_action = task.trim_action
         held_actions = np.empty((held.shape[0], 3), dtype=np.float32)
         for j in range(held.shape[0]):
             for i in range(3):
-                held_actions[j, i] = task.trim_action[held[j], i]
+                held_actions[j, i] = trim_action[held[j], i]
         begin_episodes(held, held_actions, task)
         observe(held, plant, task, params)
+    obs, reward, terminated, truncated = task.obs, task.reward, task.terminated, task.truncated
+    obs_out, reward_out, terminated_out, truncated_out, done_out = (
+        out.obs,
+        out.reward,
+        out.terminated,
+        out.truncated,
+        out.done,
+    )
     n_done = 0
-    for b in range(task.obs.shape[0]):
-        for i in range(task.obs.shape[1]):
-            out.obs[b, i] = task.obs[b, i]
-        out.reward[b] = task.reward[b]
-        out.terminated[b] = task.terminated[b]
-        out.truncated[b] = task.truncated[b]
-        out.done[b] = task.terminated[b] or task.truncated[b]
-        if out.done[b]:
+    for b in range(obs.shape[0]):
+        for i in range(obs.shape[1]):
+            obs_out[b, i] = obs[b, i]
+        reward_out[b] = reward[b]
+        terminated_out[b] = terminated[b]
+        truncated_out[b] = truncated[b]
+        done_out[b] = terminated[b] or truncated[b]
+        if done_out[b]:
             n_done += 1
-    fill_info(np.arange(task.obs.shape[0]), plant, task, params, out.info, out.info_flags)
+    fill_info(np.arange(obs.shape[0]), plant, task, params, out.info, out.info_flags)
     return n_done

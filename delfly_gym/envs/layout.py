@@ -192,25 +192,26 @@ IB_PIV = 0
 IB_END = 1  # the END_FLAGS follow
 
 
-def info_dict(values: np.ndarray, flags: np.ndarray) -> dict:
-    """The info of a batch (or of one row, with 1-D arrays) as views of the ``INFO`` float
-    array and the ``INFO_FLAGS`` bool array: each field under its name (size-1 fields as
-    scalars per row), ``reward_terms`` a dict of the terms."""
-    info: dict = {}
-    for f in INFO.fields:
-        s = INFO.slice(f.name)
-        if f.name == "reward_terms":
-            info[f.name] = {t: values[..., s.start + i] for i, t in enumerate(REWARD_TERMS)}
-        else:
-            info[f.name] = values[..., s] if f.size > 1 else values[..., s.start]
-    for i, k in enumerate(INFO_FLAGS):
-        info[k] = flags[..., i]
-    return info
-
-
 INFO_KEYS = tuple(f.name for f in INFO.fields) + INFO_FLAGS
+# how the info is read off its arrays, worked out once: vector fields, scalar fields, the terms
 _VECTOR_FIELDS = tuple((f.name, INFO.slice(f.name)) for f in INFO.fields if f.size > 1 and f.name != "reward_terms")
 _SCALAR_FIELDS = tuple((f.name, INFO.start(f.name)) for f in INFO.fields if f.size == 1)
+_TERM_COLUMNS = tuple((t, I_TERMS + i) for i, t in enumerate(REWARD_TERMS))
+_FLAG_COLUMNS = tuple(enumerate(INFO_FLAGS))
+assert (*(n for n, _ in _VECTOR_FIELDS + _SCALAR_FIELDS), "reward_terms", *INFO_FLAGS) == INFO_KEYS
+
+
+def info_dict(values: np.ndarray, flags: np.ndarray) -> dict:
+    """The info of a batch as views of the (B, N_INFO) float array and the (B, N_INFO_FLAGS)
+    bool array, in :data:`INFO_KEYS` order: each field under its name ((B, 3) or (B,)),
+    ``reward_terms`` a dict of the terms."""
+    info: dict = {name: values[:, s] for name, s in _VECTOR_FIELDS}
+    for name, i in _SCALAR_FIELDS:
+        info[name] = values[:, i]
+    info["reward_terms"] = {t: values[:, i] for t, i in _TERM_COLUMNS}
+    for i, k in _FLAG_COLUMNS:
+        info[k] = flags[:, i]
+    return info
 
 
 def info_of_row(values: np.ndarray, flags: np.ndarray) -> dict:
@@ -220,10 +221,10 @@ def info_of_row(values: np.ndarray, flags: np.ndarray) -> dict:
     info: dict = {name: values[s].copy() for name, s in _VECTOR_FIELDS}
     for name, i in _SCALAR_FIELDS:
         info[name] = v[i]
-    info["reward_terms"] = {t: v[I_TERMS + i] for i, t in enumerate(REWARD_TERMS)}
+    info["reward_terms"] = {t: v[i] for t, i in _TERM_COLUMNS}
     for k, f in zip(INFO_FLAGS, flags.tolist(), strict=True):
         info[k] = f
-    return info  # in INFO_KEYS order: INFO lists its vectors, then its scalars, then the terms
+    return info  # in INFO_KEYS order (checked above)
 
 
 # -- the action map ---------------------------------------------------------------------------

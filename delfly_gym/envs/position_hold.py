@@ -11,6 +11,7 @@ from gymnasium import spaces
 from ..plant.attitude import AttitudeGains
 from ..plant.simulator import TunnelSimulator
 from .core import PositionHoldCore
+from .kernels import new_step_output
 from .layout import DEFAULT_REWARD_WEIGHTS, OBS_HIGH, OBS_LOW, OBS_NAMES, ActionMap, info_of_row
 
 __all__ = ["DEFAULT_REWARD_WEIGHTS", "OBS_NAMES", "DelFlyPositionHoldEnv", "check_set_point", "info_row"]
@@ -165,6 +166,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": self.config.control_rate_hz}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+        self._out = new_step_output(1)  # the step's results, reused (what step returns is copied)
         self._renderer = None
         self._viewer = None
 
@@ -271,13 +273,13 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         if a.size != 3:
             raise ValueError(f"action must have 3 elements, got shape {np.shape(action)}")
         try:
-            out = self.core.step(a.reshape(1, 3))
+            out = self.core.step(a.reshape(1, 3), self._out)
         except ValueError as exc:
             raise ValueError(f"action must be finite, got {a}") from exc
         info = info_of_row(out.info[0], out.info_flags[0])
         if self.render_mode == "human":
             self.render()
-        return out.obs[0], out.reward[0].item(), out.terminated[0].item(), out.truncated[0].item(), info
+        return out.obs[0].copy(), out.reward[0].item(), out.terminated[0].item(), out.truncated[0].item(), info
 
     # -- rendering -------------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:
