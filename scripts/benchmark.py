@@ -4,7 +4,8 @@
 Rows (random actions, resets included, every disturbance on, each measured in its own fresh
 process so that its peak memory is its own): the single env, the native vector env at
 1/16/64/256 sub-envs, SB3's ``SubprocVecEnv`` with 2 workers, Gymnasium's Hopper-v5 as the
-reference, and the bare MuJoCo substep (``mj_step`` in a C loop) of the one-vehicle model and,
+reference, and the bare MuJoCo substep (``mj_step`` in a C loop) of the env's physics model (free
+bodies, no visual geometry: `delfly_gym.plant.mjcf.physics_model`) of one vehicle and,
 per vehicle, of the 64-vehicle model. Steps/s count env steps (sub-env steps for vector envs);
 the real-time factor is simulated seconds per wall second. The rows run in ``--repeats`` (3)
 interleaved rounds and each keeps its fastest round: on a shared machine single runs of a row
@@ -118,9 +119,10 @@ def _subproc(steps: int) -> dict[str, Any]:
 def _bare_mujoco(num_vehicles: int, n: int = 50_000) -> dict[str, Any]:
     import mujoco
 
-    from delfly_gym.plant.simulator import PlantConfig, build_mjcf
+    from delfly_gym.plant.mjcf import physics_model
+    from delfly_gym.plant.simulator import PlantConfig
 
-    model = mujoco.MjModel.from_xml_string(build_mjcf(num_vehicles))
+    model = physics_model(num_vehicles)  # the model the env steps (no visual geometry)
     model.opt.timestep = PlantConfig().physics_dt_s
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)

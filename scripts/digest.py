@@ -145,6 +145,15 @@ CASES: dict[str, tuple[Any, dict[str, Any]]] = {
 }
 
 
+def versions() -> dict[str, str]:
+    """The numerical libraries a digest depends on (another MuJoCo or numpy may round
+    differently: the digests are compared only where these match)."""
+    import mujoco
+    import numba
+
+    return {"mujoco": mujoco.__version__, "numpy": np.__version__, "numba": numba.__version__}
+
+
 def digests(names: list[str] | None = None) -> dict[str, str]:
     """The digest of every case (or of ``names``)."""
     out = {}
@@ -162,12 +171,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     found = digests()
     if args.check:
-        expected = json.loads(args.check.read_text())
-        bad = [k for k in CASES if expected.get(k) != found[k]]
+        recorded = json.loads(args.check.read_text())
+        if recorded["versions"] != versions():
+            print(f"note: recorded with {recorded['versions']}, running {versions()}")
+        bad = [k for k in CASES if recorded["digests"].get(k) != found[k]]
         for k in CASES:
             print(f"{'ok  ' if k not in bad else 'DIFF'} {k}")
         return 1 if bad else 0
-    text = json.dumps(found, indent=2) + "\n"
+    text = json.dumps({"versions": versions(), "digests": found}, indent=2) + "\n"
     if args.write:
         args.write.parent.mkdir(parents=True, exist_ok=True)
         args.write.write_text(text)

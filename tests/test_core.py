@@ -40,10 +40,13 @@ def test_trajectories_match_the_recorded_digests():
     """Single and vector envs, nominal and randomised, random actions and the cascade, both
     auto-reset modes: bit for bit the trajectories recorded in tests/data (re-record with
     ``python scripts/digest.py --write tests/data/trajectory_digests.json`` after an intended
-    change of the physics or the task, and say why)."""
-    expected = json.loads((ROOT / "tests" / "data" / "trajectory_digests.json").read_text())
-    found = _load_digest_script().digests()
-    assert found == expected
+    change of the physics or the task, and say why). Compared where MuJoCo, numpy and numba
+    are the recorded versions."""
+    recorded = json.loads((ROOT / "tests" / "data" / "trajectory_digests.json").read_text())
+    script = _load_digest_script()
+    if recorded["versions"] != script.versions():  # another library may round differently
+        pytest.skip(f"digests recorded with {recorded['versions']}, running {script.versions()}")
+    assert script.digests() == recorded["digests"]
 
 
 def _rollout(env, actions, seed):
@@ -168,3 +171,40 @@ def test_the_action_map_round_trips_and_checks_its_commands():
     }
     env = DelFlyPositionHoldEnv(action_mode="actuator")
     assert env.action_map == ActionMap("actuator", np.degrees(env.config.servo.limit_rad))
+
+
+def test_batches_beyond_one_model_are_sharded_and_fly_the_same(monkeypatch):
+    """A vector env split over several MuJoCo models (here 2 vehicles per model) flies every
+    sub-env exactly as the single env; 8,192 sub-envs (one model of 4,096 does not allocate)."""
+    from delfly_gym.plant import simulator
+
+    monkeypatch.setattr(simulator, "MAX_VEHICLES_PER_MODEL", 2)
+    n, steps = 5, 60
+    venv = DelFlyPositionHoldVectorEnv(
+        num_envs=n,
+        **MIXED | {"wind_speed_mps": [0.8, 2.4, 1.2, 2.4, 2.0]} | {"domain_randomization": [0.0, 1.0, 0.0, 0.5, 1.0]},
+    )
+    assert [(s.lo, s.hi) for s in venv.sim._shards] == [(0, 2), (2, 4), (4, 5)]
+    obs, _ = venv.reset(seed=60)
+    cascade = CascadeController(venv)
+    v_obs, ended = [obs], np.full(n, steps + 1)
+    for k in range(steps):
+        obs, _, terminated, truncated, _ = venv.step(cascade.predict(obs)[0])
+        v_obs.append(obs)
+        ended[(terminated | truncated) & (ended > steps)] = k + 2  # compare up to the episode's end
+    monkeypatch.undo()
+    for i in range(n):
+        cfg = venv.unwrapped.configs[i]
+        env = DelFlyPositionHoldEnv(wind_speed_mps=cfg.wind_speed_mps, domain_randomization=cfg.domain_randomization)
+        single = CascadeController(env)
+        obs, _ = env.reset(seed=60 + i)
+        s_obs = [obs]
+        for _ in range(steps):
+            obs, *_ = env.step(single.predict(obs)[0])
+            s_obs.append(obs)
+        np.testing.assert_array_equal(np.array(v_obs)[: ended[i], i], np.array(s_obs)[: ended[i]])
+    big = DelFlyPositionHoldVectorEnv(num_envs=8192)
+    obs, _ = big.reset(seed=0)
+    obs, reward, terminated, truncated, _ = big.step(big.trim_actions())
+    assert len(big.sim._shards) == 8 and obs.shape == (8192, 18) and np.all(np.isfinite(obs))
+    assert not terminated.any()

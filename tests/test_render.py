@@ -15,3 +15,12 @@ def test_rgb_array_frame_is_not_blank():
     # the vehicle is dark against the backdrop near the image centre
     centre = frame[80:160, 110:210].astype(float)
     assert centre.min() < 60
+
+
+def test_frames_larger_than_the_default_buffer_and_a_physics_model_without_geometry():
+    env = gym.make(ENV_ID, render_mode="rgb_array", render_width=1280, render_height=720)
+    env.reset(seed=0)
+    frame = env.render()
+    env.close()
+    assert frame.shape == (720, 1280, 3) and frame.std() > 5.0
+    assert env.unwrapped.sim.model.ngeom == 0  # visual geometry lives in the render model only

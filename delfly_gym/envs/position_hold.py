@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ..plant.attitude import AttitudeGains
+from ..plant.mjcf import render_model
 from ..plant.simulator import TunnelSimulator
 from .core import PositionHoldCore
 from .kernels import new_step_output
@@ -167,6 +168,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
         self._out = new_step_output(1)  # the step's results, reused (what step returns is copied)
+        self._scene = None  # the render model and its data, built on the first frame
         self._renderer = None
         self._viewer = None
 
@@ -288,11 +290,16 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
             return None
         import mujoco
 
-        mujoco.mj_forward(self.sim.model, self.sim.data)
+        if self._scene is None:  # the whole scene with one vehicle, posed from the physics
+            model = render_model(self.render_width, self.render_height)
+            self._scene = (model, mujoco.MjData(model))
+        model, data = self._scene
+        data.qpos[:7] = self.sim.vehicle_qpos(0)
+        mujoco.mj_forward(model, data)
         if self.render_mode == "rgb_array":
             if self._renderer is None:
-                self._renderer = mujoco.Renderer(self.sim.model, self.render_height, self.render_width)
-            self._renderer.update_scene(self.sim.data, camera="side")
+                self._renderer = mujoco.Renderer(model, self.render_height, self.render_width)
+            self._renderer.update_scene(data, camera="side")
             return self._renderer.render()
         if self._viewer is None:
             import os
@@ -304,7 +311,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
                 raise RuntimeError("render_mode='human' needs a display; use render_mode='rgb_array' headless")
             import mujoco.viewer
 
-            self._viewer = mujoco.viewer.launch_passive(self.sim.model, self.sim.data)
+            self._viewer = mujoco.viewer.launch_passive(model, data)
         self._viewer.sync()
         return None
 
@@ -320,4 +327,5 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         state = self.__dict__.copy()
         state["_renderer"] = None
         state["_viewer"] = None
+        state["_scene"] = None
         return state

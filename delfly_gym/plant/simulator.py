@@ -52,7 +52,7 @@ from .dynamics import (
     summarize,
     turbulence_substeps,
 )
-from .mjcf import build_mjcf
+from .mjcf import physics_model
 from .randomisation import RANDOMISED_AERO, randomise_airframe
 from .reset import (
     INIT_ATTITUDE,
@@ -89,6 +89,36 @@ from .turbulence import N_TURB_COEF, DrydenDiscretisation, discretise_dryden
 
 _P_DRIVE_GAIN = P["drive_gain_hz_per_pct_v"]
 _NO_ROWS = np.zeros(0, dtype=np.int64)
+# vehicles per MuJoCo model: larger batches are split over several models (one model of 4,096
+# free bodies fails to allocate; compiling one costs time quadratic in its bodies)
+MAX_VEHICLES_PER_MODEL = 1024
+
+
+class _Shard:
+    """Vehicles ``lo .. hi - 1`` of a batch: their own MuJoCo model and data, and views of the
+    batch's arrays for their rows."""
+
+    def __init__(self, lo: int, hi: int, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+        self.lo, self.hi = lo, hi
+        self.model, self.data = model, data
+        self.bind()
+
+    def bind(self) -> None:
+        n = self.hi - self.lo
+        self.qpos = self.data.qpos.reshape(n, 7)
+        self.qvel = self.data.qvel.reshape(n, 6)
+        self.qfrc = self.data.qfrc_applied.reshape(n, 6)
+        self.addresses = (
+            (self.model._address, self.data._address, self.data.warning.number) if HAVE_COMPILED_STEP else None
+        )
+
+    def __getstate__(self) -> dict:
+        return {k: getattr(self, k) for k in ("lo", "hi", "model", "data")}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.bind()
+
 
 __all__ = [
     "INIT_ATTITUDE",
@@ -98,6 +128,7 @@ __all__ = [
     "INIT_POSITION",
     "INIT_VELOCITY",
     "INIT_VOLT",
+    "MAX_VEHICLES_PER_MODEL",
     "MAX_WIND_SPEED_MPS",
     "MIN_SAMPLES_PER_FLAP",
     "MIN_WIND_SPEED_MPS",
@@ -109,7 +140,6 @@ __all__ = [
     "PlantConfig",
     "TunnelSimulator",
     "VehicleInit",
-    "build_mjcf",
 ]
 
 
@@ -327,11 +357,15 @@ class TunnelSimulator:
         self.config = configs[0]
         config = self.config
         self.num_vehicles = b = len(configs)
-        self.model = mujoco.MjModel.from_xml_string(build_mjcf(b))
-        self.model.opt.timestep = config.physics_dt_s
-        self.data = mujoco.MjData(self.model)
-        self.body_ids = np.arange(1, b + 1)
-        self._views = (self.data.qpos.reshape(b, 7), self.data.qvel.reshape(b, 6), self.data.qfrc_applied.reshape(b, 6))
+        self._shards = []
+        self._shard_size = size = MAX_VEHICLES_PER_MODEL
+        for lo in range(0, b, size):
+            hi = min(lo + size, b)
+            model = physics_model(hi - lo)
+            model.opt.timestep = config.physics_dt_s
+            self._shards.append(_Shard(lo, hi, model, mujoco.MjData(model)))
+        # the first model and data (the only ones below MAX_VEHICLES_PER_MODEL vehicles)
+        self.model, self.data = self._shards[0].model, self._shards[0].data
 
         lp = link_parameters(config)
         self.link_params = lp
@@ -405,12 +439,8 @@ class TunnelSimulator:
         return self._variants[self.variant[0]].initial_charge
 
     def _bind_compiled(self) -> None:
-        """Addresses of the MuJoCo structures and the live warning counters, for the kernel."""
-        self._compiled_args = (
-            (self.model._address, self.data._address, self.data.warning.number) if HAVE_COMPILED_STEP else None
-        )
-        self._period_arrays = (
-            *self._views,
+        """Each shard's rows of the arrays the period kernel takes (views: no copies)."""
+        arrays = (
             self.state,
             self.cmd,
             self.plant,
@@ -428,30 +458,30 @@ class TunnelSimulator:
             self._scratch,
             self.stream,
         )
+        self._period_arrays = [(sh.qpos, sh.qvel, sh.qfrc, *(a[sh.lo : sh.hi] for a in arrays)) for sh in self._shards]
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        del state["_views"]
-        del state["_compiled_args"]
         del state["_period_arrays"]
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        b = self.num_vehicles
-        self._views = (
-            self.data.qpos.reshape(b, 7),
-            self.data.qvel.reshape(b, 6),
-            self.data.qfrc_applied.reshape(b, 6),
-        )
         self._bind_compiled()
+
+    def vehicle_qpos(self, b: int) -> np.ndarray:
+        """Vehicle ``b``'s free-joint position and orientation in MuJoCo's world (7,): a view."""
+        sh = self._shards[b // self._shard_size]
+        return sh.qpos[b - sh.lo]
 
     # -- parameters -------------------------------------------------------------------------------
     def _apply_inertia(self) -> None:
         inertia = np.array(self.config.airframe.inertia_kgm2)
-        for b, body in enumerate(self.body_ids):
-            self.model.body_mass[body] = self.mass_kg[b]
-            self.model.body_inertia[body] = inertia * (self.mass_kg[b] / self.config.airframe.mass_kg)
+        for sh in self._shards:
+            for b in range(sh.lo, sh.hi):
+                body = b - sh.lo + 1  # body 0 is the world
+                sh.model.body_mass[body] = self.mass_kg[b]
+                sh.model.body_inertia[body] = inertia * (self.mass_kg[b] / self.config.airframe.mass_kg)
 
     def nominal_trim(self, voltage_v: float | None = None, vehicle: int = 0) -> Trim:
         """Trim of the nominal airframe at vehicle ``vehicle``'s tunnel speed and a battery
@@ -558,29 +588,40 @@ class TunnelSimulator:
         if inertia_changed:
             self._apply_inertia()
         self.gains[rows] = self._configured_gains[rows]
-        qpos, qvel, xfrc = self._views
         init = np.empty((n, N_INIT))
-        write_resets(
-            rows,
-            qpos,
-            qvel,
-            xfrc,
-            self.state,
-            self.cmd,
-            self.link,
-            self.ring,
-            self.pending,
-            self.plant,
-            self._blown,
-            self.stream,
-            self._chols,
-            seeds,
-            np.array(trims),
-            bases,
-            self.variant,
-            self.config.servo.limit_rad,
-            init,
-        )
+        numbers = np.array(trims)
+        for sh in self._shards:
+            if len(self._shards) == 1:
+                js, local = slice(None), rows
+            else:
+                js = np.flatnonzero((rows >= sh.lo) & (rows < sh.hi))
+                if not len(js):
+                    continue
+                local = rows[js] - sh.lo
+            part = np.empty((len(local), N_INIT))
+            r = slice(sh.lo, sh.hi)
+            write_resets(
+                local,
+                sh.qpos,
+                sh.qvel,
+                sh.qfrc,
+                self.state[r],
+                self.cmd[r],
+                self.link[r],
+                self.ring[r],
+                self.pending[r],
+                self.plant[r],
+                self._blown[r],
+                self.stream[r],
+                self._chols,
+                seeds[js],
+                numbers[js],
+                bases,
+                self.variant[r],
+                self.config.servo.limit_rad,
+                part,
+            )
+            init[js] = part
         return init
 
     # -- in-flight settings ------------------------------------------------------------------------
@@ -623,24 +664,27 @@ class TunnelSimulator:
         exactly like a single vehicle reset with the same generator. ``hold`` (bool per
         vehicle): vehicles that draw no random numbers and are put back exactly as they were (a
         vector env's sub-envs that were just reset). Returns whether MuJoCo flagged bad values
-        for the whole batch.
+        for a whole model (then every vehicle of that model not held is marked blown; batches
+        beyond ``MAX_VEHICLES_PER_MODEL`` vehicles have several models).
         """
         c = self.config
         held = np.flatnonzero(hold) if hold is not None else _NO_ROWS
         if len(held):
             self._held[held] = 1.0  # the kernel runs nothing for them and puts their joints back
         try:
-            bad = control_period(
-                self.model,
-                self.data,
-                self._period_arrays,
-                c.physics_substeps,
-                c.physics_dt_s,
-                c.control_dt_s,
-                self.max_sends,
-                compiled,
-                self._compiled_args,
-            )
+            bad = False
+            for sh, arrays in zip(self._shards, self._period_arrays, strict=True):
+                bad |= control_period(
+                    sh.model,
+                    sh.data,
+                    arrays,
+                    c.physics_substeps,
+                    c.physics_dt_s,
+                    c.control_dt_s,
+                    self.max_sends,
+                    compiled,
+                    sh.addresses,
+                )
         finally:
             if len(held):
                 self._held[held] = 0.0
@@ -654,7 +698,9 @@ class TunnelSimulator:
         :data:`~delfly_gym.plant.dynamics.Q_X` and the following indices. Computed by the
         step kernel; call :meth:`invalidate_summary` after editing ``data`` by hand."""
         if not self._summary_fresh:
-            summarize(self._views[0], self._views[1], self.state, self._summary)
+            for sh in self._shards:
+                r = slice(sh.lo, sh.hi)
+                summarize(sh.qpos, sh.qvel, self.state[r], self._summary[r])
             self._summary[self._blown != 0.0, Q_FINITE] = 0.0
             self._summary_fresh = True
         return self._summary
