@@ -208,3 +208,25 @@ def test_batches_beyond_one_model_are_sharded_and_fly_the_same(monkeypatch):
     obs, reward, terminated, truncated, _ = big.step(big.trim_actions())
     assert len(big.sim._shards) == 8 and obs.shape == (8192, 18) and np.all(np.isfinite(obs))
     assert not terminated.any()
+
+
+@pytest.mark.parametrize("randomisation", [0.0, 1.0])
+def test_a_reset_does_not_depend_on_earlier_episodes(randomisation):
+    """A reused env reset with seed s flies exactly as a fresh env reset with s, also with
+    domain randomisation (the start voltage once came from the previous episode's trim), and
+    the simulator's caches stay bounded over many randomised episodes."""
+    fresh = DelFlyPositionHoldEnv(domain_randomization=randomisation)
+    used = DelFlyPositionHoldEnv(domain_randomization=randomisation)
+    used.reset(seed=3)
+    for _ in range(30):
+        used.step(used.trim_action())
+    for seed in range(100):
+        used.reset(seed=seed)
+    a = [fresh.reset(seed=7)[0]]
+    b = [used.reset(seed=7)[0]]
+    for _ in range(60):
+        a.append(fresh.step(fresh.trim_action())[0])
+        b.append(used.step(used.trim_action())[0])
+    np.testing.assert_array_equal(np.array(a), np.array(b))
+    variant = used.sim._variants[0]
+    assert len(variant._voltage_cache) <= 2 and len(variant._nominal_resets) <= 1

@@ -249,6 +249,10 @@ class _Variant:
         self._voltage_cache: dict[float, float] = {}
         self._nominal_resets: dict[float, tuple[Trim, tuple[float, ...]]] = {}
         self.initial_charge = self._charge_at_reset()
+        # the nominal airframe's trim at the start voltage of a 13 Hz flight: every reset's
+        # battery voltage is the one that settles at this trim's flap frequency, whatever the
+        # episodes before (a randomised airframe is then trimmed at that voltage)
+        self.start_trim = self.nominal_trim()
         bp = config.battery_params
         r = np.zeros(N_RESET)
         r[R_CHARGE] = self.initial_charge
@@ -415,8 +419,7 @@ class TunnelSimulator:
         self._scratch = np.zeros((b, N_SCRATCH))
         self._summary_fresh = False
         self._bind_compiled()
-        self.trims: list[Trim] = [variants[k].nominal_trim() for k in range(len(variants))]
-        self.trims = [self.trims[k] for k in index]
+        self.trims: list[Trim] = [variants[k].start_trim for k in index]
         self._apply_inertia()
 
     @property
@@ -571,14 +574,14 @@ class TunnelSimulator:
             var = self._variants[self.variant[b]]
             c = var.config
             if c.domain_randomization > 0.0:
-                volt = var.initial_voltage(self.trims[b].flap_hz)
+                volt = var.initial_voltage(var.start_trim.flap_hz)
                 self._randomise(b, rng)
                 inertia_changed = True
                 drive = dataclasses.replace(c.drive, gain_hz_per_pct_v=self.plant[b, _P_DRIVE_GAIN])
                 trim = solve_trim(c.wind_speed_mps, self.aero[b], self.mass_kg[b], volt, drive)
                 numbers = (trim.flap_hz, trim.elevator_rad, volt, trim.pitch_rad, trim.throttle_pct)
             else:  # the vehicle keeps the nominal airframe of construction
-                trim, numbers = var.nominal_reset(self.trims[b].flap_hz)
+                trim, numbers = var.nominal_reset(var.start_trim.flap_hz)
             self.trims[b] = trim
             # the seed of the vehicle's stream for the episode, from which the kernel draws the
             # reset's numbers too (also with exact_trim, which ignores the offsets, so that the
