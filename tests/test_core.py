@@ -199,10 +199,10 @@ def test_batches_beyond_one_model_are_sharded_and_fly_the_same(monkeypatch):
         single = CascadeController(env)
         obs, _ = env.reset(seed=60 + i)
         s_obs = [obs]
-        for _ in range(steps):
+        for _ in range(ended[i] - 1):  # to the episode's end (stepping beyond it raises)
             obs, *_ = env.step(single.predict(obs)[0])
             s_obs.append(obs)
-        np.testing.assert_array_equal(np.array(v_obs)[: ended[i], i], np.array(s_obs)[: ended[i]])
+        np.testing.assert_array_equal(np.array(v_obs)[: ended[i], i], np.array(s_obs))
     big = DelFlyPositionHoldVectorEnv(num_envs=8192)
     obs, _ = big.reset(seed=0)
     obs, reward, terminated, truncated, _ = big.step(big.trim_actions())
@@ -230,3 +230,27 @@ def test_a_reset_does_not_depend_on_earlier_episodes(randomisation):
     np.testing.assert_array_equal(np.array(a), np.array(b))
     variant = used.sim._variants[0]
     assert len(variant._voltage_cache) <= 2 and len(variant._nominal_resets) <= 1
+
+
+def test_stepping_needs_an_episode():
+    env = DelFlyPositionHoldEnv()
+    with pytest.raises(gym.error.ResetNeeded, match="call reset\\(\\) first"):
+        env.step(np.zeros(3, dtype=np.float32))  # the raw class, before any reset
+    env.reset(seed=0)
+    env.sim.data.qpos[2] = -2.0  # 2 m below the set-point: out of the test section
+    env.sim.invalidate_summary()
+    _, _, terminated, _, info = env.step(env.trim_action())
+    assert terminated and info["out_of_bounds"]
+    with pytest.raises(gym.error.ResetNeeded, match="the last episode ended"):
+        env.step(env.trim_action())
+    env.reset(seed=0)
+    env.step(env.trim_action())  # a new episode steps again
+    short = DelFlyPositionHoldEnv(episode_duration_s=0.1)  # 3 steps
+    short.reset(seed=0)
+    for _ in range(3):
+        *_, truncated, _ = short.step(short.trim_action())
+    assert truncated
+    with pytest.raises(gym.error.ResetNeeded):
+        short.step(short.trim_action())
+    with pytest.raises(gym.error.ResetNeeded, match="call reset\\(\\) first"):
+        DelFlyPositionHoldVectorEnv(num_envs=2).step(np.zeros((2, 3), dtype=np.float32))

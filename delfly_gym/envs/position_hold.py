@@ -116,6 +116,8 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
     distributions. ``reset(options={"exact_trim": True})`` starts exactly in trim.
 
     ## Episode end
+    ``step()`` after the end (or before the first ``reset()``) raises
+    ``gymnasium.error.ResetNeeded``.
     Terminated when the vehicle leaves the safety box (``safety_box_m``, default +-1.0 m along
     x_w, +-1.2 m in y_w and z_w: the test section), its attitude leaves the envelope
     (|roll| > 90 deg or pitch outside -30..120 deg), the battery reaches its critical voltage, or
@@ -168,6 +170,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
         self._out = new_step_output(1)  # the step's results, reused (what step returns is copied)
+        self._ended = True  # no episode to step until reset() (then: its end until the next reset)
         self._scene = None  # the render model and its data, built on the first frame
         self._renderer = None
         self._viewer = None
@@ -263,6 +266,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         options = options or {}
         sp = check_set_point(options["set_point_m"], "options['set_point_m']") if "set_point_m" in options else None
         self.core.reset_rows(_ROW0, [self.np_random], exact_trim=bool(options.get("exact_trim", False)), set_point_m=sp)
+        self._ended = False
         obs = self.core.task.obs[0].copy()
         values, flags = self.core.info()
         info = info_of_row(values[0], flags[0])
@@ -271,6 +275,12 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._ended:
+            raise gym.error.ResetNeeded(
+                "step() needs an episode: call reset() first (the last episode ended: terminated or truncated)"
+                if self.core.task.n_steps[0] > 0
+                else "step() needs an episode: call reset() first"
+            )
         a = action if type(action) is np.ndarray and action.dtype.kind == "f" else np.asarray(action, np.float64)
         if a.size != 3:
             raise ValueError(f"action must have 3 elements, got shape {np.shape(action)}")
@@ -279,9 +289,11 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         except ValueError as exc:
             raise ValueError(f"action must be finite, got {a}") from exc
         info = info_of_row(out.info[0], out.info_flags[0])
+        terminated, truncated = out.terminated[0].item(), out.truncated[0].item()
+        self._ended = terminated or truncated
         if self.render_mode == "human":
             self.render()
-        return out.obs[0].copy(), out.reward[0].item(), out.terminated[0].item(), out.truncated[0].item(), info
+        return out.obs[0].copy(), out.reward[0].item(), terminated, truncated, info
 
     # -- rendering -------------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import seeding
@@ -82,6 +83,7 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._seeds: list[int | None] = [None] * self.num_envs
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+        self._started = False  # reset() before the first step (afterwards sub-envs auto-reset)
 
     # -- the configuration ----------------------------------------------------------------------
     @property
@@ -154,10 +156,13 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
                 raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
             seeds = [seeds[i] for i in rows.tolist()]
         self._reset_rows(rows, seeds, options)
+        self._started = True
         return self.core.task.obs.copy(), self._info()
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not self._started:
+            raise gym.error.ResetNeeded("step() needs episodes: call reset() first")
         a = (
             actions
             if isinstance(actions, np.ndarray) and actions.dtype.kind == "f"
