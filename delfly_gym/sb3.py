@@ -23,7 +23,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from .envs.position_hold import info_row
+from .envs.position_hold import check_actions, info_row
 from .envs.vector_position_hold import DelFlyPositionHoldVectorEnv
 
 _INFO_KEYS = ("position_error_m", "piv_ready", "out_of_bounds", "crashed", "battery_empty", "numerical_error")
@@ -53,7 +53,7 @@ class SB3VecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
+        self._actions = check_actions(actions, (self.num_envs, 3), "actions").astype(np.float32, copy=False)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         if self._actions is None:

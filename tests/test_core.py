@@ -109,13 +109,13 @@ def test_the_cascade_flies_each_row_at_its_own_speed():
 def test_per_row_settings_are_checked():
     with pytest.raises(ValueError, match="wind_speed_mps must be one value or a sequence of num_envs = 3"):
         DelFlyPositionHoldVectorEnv(num_envs=3, wind_speed_mps=[0.8, 1.2])
-    with pytest.raises(ValueError, match="wind_speed_mps must be in"):
+    with pytest.raises(ValueError, match="wind_speed_mps must be a number in"):
         DelFlyPositionHoldVectorEnv(num_envs=2, wind_speed_mps=[0.8, 9.0])
     with pytest.raises(ValueError, match="control_rate_hz"):  # not a per-vehicle setting
         DelFlyPositionHoldVectorEnv(num_envs=2, control_rate_hz=[30.0, 60.0])
     with pytest.raises(ValueError, match="differs from configs\\[0\\] in sensor_noise"):
         check_compatible([PlantConfig(), PlantConfig(sensor_noise=2.0)])
-    with pytest.raises(ValueError, match="wind_speed_mps must be in"):  # the single env takes one value
+    with pytest.raises(ValueError, match="wind_speed_mps must be a number in"):  # the single env takes one value
         DelFlyPositionHoldEnv(wind_speed_mps=[0.8])
     gains = AttitudeGains.for_wind_speed(2.0)
     v = DelFlyPositionHoldVectorEnv(num_envs=2, attitude_gains=[None, gains])

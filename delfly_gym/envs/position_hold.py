@@ -15,7 +15,16 @@ from .core import PositionHoldCore
 from .kernels import new_step_output
 from .layout import DEFAULT_REWARD_WEIGHTS, OBS_HIGH, OBS_LOW, OBS_NAMES, ActionMap, info_of_row
 
-__all__ = ["DEFAULT_REWARD_WEIGHTS", "OBS_NAMES", "DelFlyPositionHoldEnv", "check_set_point", "info_row"]
+__all__ = [
+    "DEFAULT_REWARD_WEIGHTS",
+    "OBS_NAMES",
+    "DelFlyPositionHoldEnv",
+    "check_actions",
+    "check_options",
+    "check_set_point",
+    "info_row",
+]
+_OPTIONS = ("set_point_m", "exact_trim")
 
 _ROW0 = np.zeros(1, dtype=np.int64)
 _RENDER_MODES = ("human", "rgb_array")
@@ -33,6 +42,42 @@ def check_set_point(value: Any, name: str, rows: int | None = None) -> np.ndarra
         extra = "" if rows is None else f" (or one row of three per env, ({rows}, 3))"
         raise ValueError(f"{name} must be three finite numbers{extra}, got {value!r}")
     return sp
+
+
+def check_actions(actions: Any, shape: tuple[int, ...], name: str = "action") -> np.ndarray:
+    """``actions`` as a C-contiguous float32 or float64 array of ``shape`` (other real dtypes
+    converted); ``ValueError`` naming ``name`` for another shape, a non-number or a non-finite
+    entry is left to the kernel (which names the row)."""
+    if type(actions) is np.ndarray and actions.dtype in (np.float32, np.float64):
+        a = actions
+    else:
+        try:
+            a = np.asarray(actions)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name} must be real numbers, got {actions!r}") from exc
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"{name} must be real numbers, got {actions!r} (dtype {a.dtype})")
+        a = a.astype(np.float64)
+    if a.shape != shape:
+        if a.size == int(np.prod(shape)) and len(shape) == 1:
+            a = a.reshape(shape)  # e.g. (1, 3) for the single env
+        else:
+            raise ValueError(f"{name} must have shape {shape}, got {np.shape(actions)}")
+    return a if a.flags.c_contiguous else np.ascontiguousarray(a)
+
+
+def check_options(options: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
+    """Reset options as a dict with only ``allowed`` keys (None: empty); ``exact_trim`` a bool."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ValueError(f"options must be a dict with keys among {list(allowed)} or None, got {options!r}")
+    unknown = set(options) - set(allowed)
+    if unknown:
+        raise ValueError(f"options keys must be among {list(allowed)}, got {sorted(map(str, unknown))}")
+    if "exact_trim" in options and not isinstance(options["exact_trim"], (bool, np.bool_)):
+        raise ValueError(f"options['exact_trim'] must be True or False, got {options['exact_trim']!r}")
+    return options
 
 
 def info_row(info: dict[str, Any], i: int) -> dict[str, Any]:
@@ -263,7 +308,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        options = options or {}
+        options = check_options(options, _OPTIONS)
         sp = check_set_point(options["set_point_m"], "options['set_point_m']") if "set_point_m" in options else None
         self.core.reset_rows(_ROW0, [self.np_random], exact_trim=bool(options.get("exact_trim", False)), set_point_m=sp)
         self._ended = False
@@ -281,9 +326,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
                 if self.core.task.n_steps[0] > 0
                 else "step() needs an episode: call reset() first"
             )
-        a = action if type(action) is np.ndarray and action.dtype.kind == "f" else np.asarray(action, np.float64)
-        if a.size != 3:
-            raise ValueError(f"action must have 3 elements, got shape {np.shape(action)}")
+        a = check_actions(action, (3,))
         try:
             out = self.core.step(a.reshape(1, 3), self._out)
         except ValueError as exc:

@@ -18,7 +18,7 @@ from ..plant.config import PlantConfig
 from ..plant.simulator import TunnelSimulator
 from .core import PositionHoldCore
 from .layout import INFO_KEYS, OBS_HIGH, OBS_LOW, ActionMap, info_dict
-from .position_hold import check_set_point, info_row
+from .position_hold import check_actions, check_options, check_set_point, info_row
 
 __all__ = ["DelFlyPositionHoldVectorEnv", "info_row"]
 
@@ -143,19 +143,29 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset every sub-env (or those in ``options["reset_mask"]``)."""
-        options = dict(options or {})
+        options = dict(check_options(options, ("set_point_m", "exact_trim", "reset_mask")))
         mask = options.pop("reset_mask", None)
-        rows = self.core.all_rows if mask is None else np.flatnonzero(np.asarray(mask, dtype=bool))
+        if mask is None:
+            rows = self.core.all_rows
+        else:
+            m = np.asarray(mask)
+            if m.dtype != np.bool_ or m.shape != (self.num_envs,):
+                raise ValueError(
+                    f"options['reset_mask'] must be {self.num_envs} booleans (one per sub-env), got {mask!r}"
+                )
+            rows = np.flatnonzero(m)
+        n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * len(rows)
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(len(rows))]
+        elif _is_seed(seed):
+            seeds = [int(seed) + i for i in rows.tolist()] if mask is not None else [int(seed) + i for i in range(n)]
         else:
-            seeds = list(seed)
-            if len(seeds) != self.num_envs:
-                raise ValueError(f"seed must be an int or a list of {self.num_envs} seeds, got {len(seeds)}")
-            seeds = [seeds[i] for i in rows.tolist()]
-        self._reset_rows(rows, seeds, options)
+            listed = list(seed) if isinstance(seed, (list, tuple, np.ndarray)) else None
+            if listed is None or len(listed) != n or not all(s is None or _is_seed(s) for s in listed):
+                raise ValueError(f"seed must be a non-negative int, None, or a list of {n} of them, got {seed!r}")
+            seeds = [None if listed[i] is None else int(listed[i]) for i in rows.tolist()]
+        if len(rows):
+            self._reset_rows(rows, seeds, options)
         self._started = True
         return self.core.task.obs.copy(), self._info()
 
@@ -163,13 +173,7 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
             raise gym.error.ResetNeeded("step() needs episodes: call reset() first")
-        a = (
-            actions
-            if isinstance(actions, np.ndarray) and actions.dtype.kind == "f"
-            else np.asarray(actions, np.float64)
-        )
-        if a.shape != (self.num_envs, 3):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 3), got {np.shape(actions)}")
+        a = check_actions(actions, (self.num_envs, 3), "actions")
         # NEXT_STEP: sub-envs whose episode ended last step start over and ignore this action
         pending = self._needs_reset if self.autoreset_mode is AutoresetMode.NEXT_STEP else None
         held = np.flatnonzero(pending) if pending is not None else _NO_ROWS
@@ -218,6 +222,10 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
     def trim_actions(self) -> np.ndarray:
         """(num_envs, 3) the action holding each sub-env's trim at its last reset."""
         return self.core.task.trim_action.copy()
+
+
+def _is_seed(seed: Any) -> bool:
+    return isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)) and seed >= 0
 
 
 def _info_dict(values: np.ndarray, flags: np.ndarray, masks: bool) -> dict[str, Any]:

@@ -33,9 +33,26 @@ PER_VEHICLE_FIELDS = (
 )
 
 
+def is_real_number(value: object) -> bool:
+    """A Python or numpy int or float, not a bool."""
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
 def _check_range(name: str, value: float, lo: float, hi: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
-        raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+    if not (is_real_number(value) and math.isfinite(value) and lo <= value <= hi):
+        raise ValueError(f"{name} must be a number in [{lo}, {hi}], got {value!r}")
+
+
+# the component parameter sets and their types
+_COMPONENTS = {
+    "aero": AeroParams,
+    "airframe": AirframeParams,
+    "drive": DriveParams,
+    "servo": ServoParams,
+    "battery_params": BatteryParams,
+    "ahrs": AhrsParams,
+    "link": LinkParams,
+}
 
 
 @dataclass(frozen=True)
@@ -108,10 +125,17 @@ class PlantConfig:
     attitude_gains: AttitudeGains | None = None
 
     def __post_init__(self) -> None:
+        for name, cls in _COMPONENTS.items():
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name} must be of type {cls.__name__}, got {getattr(self, name)!r}")
+        if not (self.attitude_gains is None or isinstance(self.attitude_gains, AttitudeGains)):
+            raise ValueError(f"attitude_gains must be an AttitudeGains or None, got {self.attitude_gains!r}")
         _check_range("wind_speed_mps", self.wind_speed_mps, MIN_WIND_SPEED_MPS, MAX_WIND_SPEED_MPS)
         _check_range("control_rate_hz", self.control_rate_hz, 1.0, 120.0)
-        if not (isinstance(self.physics_substeps, (int, np.integer)) and 1 <= self.physics_substeps <= 1000):
-            raise ValueError(f"physics_substeps must be an integer in [1, 1000], got {self.physics_substeps!r}")
+        n_sub = self.physics_substeps
+        if not (is_real_number(n_sub) and int(n_sub) == n_sub and 1 <= n_sub <= 1000):
+            raise ValueError(f"physics_substeps must be an integer in [1, 1000], got {n_sub!r}")
+        object.__setattr__(self, "physics_substeps", int(n_sub))
         physics_hz = self.control_rate_hz * self.physics_substeps
         needed = MIN_SAMPLES_PER_FLAP * self.drive.max_flap_hz
         if physics_hz < needed:
@@ -142,6 +166,11 @@ class PlantConfig:
         _check_range("rocking", self.rocking, 0.0, 5.0)
         _check_range("misalignment", self.misalignment, 0.0, 5.0)
         _check_range("domain_randomization", self.domain_randomization, 0.0, 3.0)
+        object.__setattr__(self, "battery", bool(self.battery))
+        for f in dataclasses.fields(self):  # numpy scalars as Python floats, one type downstream
+            v = getattr(self, f.name)
+            if f.name != "physics_substeps" and is_real_number(v):
+                object.__setattr__(self, f.name, float(v))
 
     @property
     def physics_dt_s(self) -> float:

@@ -1,0 +1,134 @@
+"""Bad input gets a clear error naming the argument (issue 13): constructor arguments, actions,
+reset options, seeds and masks, for the single env, the vector env and the SB3 adapter."""
+
+import numpy as np
+import pytest
+
+from delfly_gym.envs import DelFlyPositionHoldEnv, DelFlyPositionHoldVectorEnv
+from delfly_gym.plant.attitude import AttitudeGains
+from delfly_gym.sb3 import make_sb3_vec_env
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"wind_speed_mps": np.float32(2.0)},
+        {"wind_speed_mps": np.int64(2)},
+        {"physics_substeps": np.int64(16)},
+        {"turbulence_intensity": np.float64(0.01)},
+        {"episode_duration_s": np.float32(5.0)},
+        {"initial_offset_m": np.float64(0.02)},
+        {"reward_weights": {"piv": np.float32(2.0)}},
+    ],
+)
+def test_numpy_scalars_are_accepted(kwargs):
+    env = DelFlyPositionHoldEnv(**kwargs)
+    assert all(type(v) is float for v in (env.config.wind_speed_mps, env.config.turbulence_intensity))
+    assert type(env.config.physics_substeps) is int
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "named"),
+    [
+        ({"wind_speed_mps": True}, "wind_speed_mps"),
+        ({"sensor_noise": True}, "sensor_noise"),
+        ({"physics_substeps": True}, "physics_substeps"),
+        ({"physics_substeps": 16.5}, "physics_substeps"),
+        ({"episode_duration_s": True}, "episode_duration_s"),
+        ({"aero": "fitted"}, "aero"),
+        ({"servo": None}, "servo"),
+        ({"drive": 3}, "drive"),
+        ({"attitude_gains": {}}, "attitude_gains"),
+        ({"reward_weights": [1, 2]}, "reward_weights"),
+        ({"render_width": 0}, "render_width"),
+        ({"render_height": -5}, "render_height"),
+        ({"render_width": 64.0}, "render_width"),
+        ({"safety_box_m": "big"}, "safety_box_m"),
+    ],
+)
+def test_bad_constructor_arguments_name_themselves(kwargs, named):
+    with pytest.raises(ValueError, match=named):
+        DelFlyPositionHoldEnv(**kwargs)
+
+
+def test_num_envs_must_be_a_positive_integer():
+    for bad in (True, 0, -1, 2.0, "4"):
+        with pytest.raises(ValueError, match="num_envs"):
+            DelFlyPositionHoldVectorEnv(num_envs=bad)
+
+
+@pytest.mark.parametrize(
+    ("action", "message"),
+    [
+        ("abc", "action must be real numbers"),
+        (np.array([0.1, 0.2, 0.3]) + 1j, "action must be real numbers"),
+        ([0.1, 0.2], "action must have shape"),
+        (np.zeros(4), "action must have shape"),
+        ([0.0, float("nan"), 0.0], "action must be finite"),
+        (np.array([np.inf, 0.0, 0.0], dtype=np.float16), "action must be finite"),
+    ],
+)
+def test_bad_actions_raise_and_change_nothing(action, message):
+    env = DelFlyPositionHoldEnv()
+    env.reset(seed=0)
+    before = env.sim.state.copy()
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+    np.testing.assert_array_equal(env.sim.state, before)
+    env.step(np.array([0.1, 0.0, 0.5], dtype=np.float16))  # other real dtypes are converted
+
+
+def test_vector_and_sb3_actions():
+    v = DelFlyPositionHoldVectorEnv(num_envs=3)
+    v.reset(seed=0)
+    v.step(np.zeros((3, 3), dtype=np.float16))  # converted, not "NotImplementedError: float16"
+    for bad, message in (
+        (np.zeros((3, 3)) + 0j, "actions must be real numbers"),
+        (np.zeros(9), "actions must have shape \\(3, 3\\)"),
+        (np.zeros((3, 2)), "actions must have shape"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            v.step(bad)
+    sb3 = make_sb3_vec_env(num_envs=4, seed=0)
+    sb3.reset()
+    with pytest.raises(ValueError, match="actions must have shape \\(4, 3\\)"):
+        sb3.step(np.zeros(12, dtype=np.float32))  # once reshaped silently
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ("garbage", "options must be a dict"),
+        (42, "options must be a dict"),
+        ({"exact_trim": "no"}, "exact_trim'\\] must be True or False"),
+        ({"exact_trimm": True}, "options keys must be among"),
+        ({"set_point_m": [0.0, 0.1]}, "set_point_m"),
+    ],
+)
+def test_bad_reset_options(options, message):
+    with pytest.raises(ValueError, match=message):
+        DelFlyPositionHoldEnv().reset(seed=0, options=options)
+    with pytest.raises(ValueError, match=message):
+        DelFlyPositionHoldVectorEnv(num_envs=2).reset(seed=0, options=options)
+
+
+def test_vector_seeds_and_masks():
+    v = DelFlyPositionHoldVectorEnv(num_envs=3)
+    for bad in (1.5, -1, True, [1, 2], [1, 2, "x"], "7"):
+        with pytest.raises(ValueError, match="seed must be"):
+            v.reset(seed=bad)
+    obs, _ = v.reset(seed=10)
+    for bad in ([True, False], [0, 2], np.array([1, 0, 1])):
+        with pytest.raises(ValueError, match="reset_mask"):
+            v.reset(options={"reset_mask": bad})
+    same, _ = v.reset(options={"reset_mask": np.zeros(3, dtype=bool)})  # nothing to reset
+    np.testing.assert_array_equal(same, obs)
+    # sub-env i reset with an int seed s takes s + i, as Gymnasium's SyncVectorEnv
+    part, _ = v.reset(seed=10, options={"reset_mask": np.array([False, False, True])})
+    np.testing.assert_array_equal(part[2], obs[2])
+
+
+def test_attitude_gains_per_row_must_be_gains():
+    with pytest.raises(ValueError, match="attitude_gains"):
+        DelFlyPositionHoldVectorEnv(num_envs=2, attitude_gains=[None, "x"])
+    DelFlyPositionHoldVectorEnv(num_envs=2, attitude_gains=[None, AttitudeGains.for_wind_speed(2.0)])
