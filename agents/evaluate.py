@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -153,6 +154,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     env_kwargs = {"domain_randomization": args.randomize} if args.randomize else {}
     out = Path(args.out)
+    try:  # before flying anything: an unwritable --out would lose the whole evaluation
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as exc:
+        print(f"error: --out {out} is not a writable folder ({exc.strerror or exc})", file=sys.stderr)
+        return 2
     t0 = time.perf_counter()
     evaluations: list[Evaluation] = []
     for name, factory in controllers:

@@ -33,6 +33,7 @@ from delfly_gym.evaluation import (
     evaluate,
     format_comparison,
     format_table,
+    json_ready,
 )
 
 from .policy import MODELS_DIR, PolicyLoadError, load_policy, normalisation_path
@@ -259,9 +260,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         (dest / "config.json").write_text(json.dumps(info, indent=2, default=str))
     nominal = evaluate_all(dest, args.name, args.episodes, args.workers, 0.0)
     randomized = evaluate_all(dest, args.name, args.episodes, args.workers, RANDOMIZATION_SCALE)
-    (dest / "evaluation.json").write_text(json.dumps([e.to_json() for e in nominal], indent=2, default=float))
+    (dest / "evaluation.json").write_text(
+        json.dumps(json_ready([e.to_json() for e in nominal]), indent=2, allow_nan=False)
+    )
     (dest / "evaluation_randomized.json").write_text(
-        json.dumps([e.to_json() for e in randomized], indent=2, default=float)
+        json.dumps(json_ready([e.to_json() for e in randomized]), indent=2, allow_nan=False)
     )
     card = card_text(args.name, info, nominal, randomized)
     (dest / "MODEL_CARD.md").write_text(card)

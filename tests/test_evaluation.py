@@ -342,3 +342,40 @@ def test_command_line_step_response_and_throttle_creep(tmp_path, capsys):
     assert slope > 0.2, out
     for name in ("step_response_paper_cascade.png", "throttle_creep_paper_cascade.png"):
         assert (tmp_path / name).stat().st_size > 10_000
+
+
+def test_results_are_strict_json_and_read_back(tmp_path):
+    """``evaluation.json`` holds no Infinity/NaN tokens (strict parsers reject them): a
+    never-ready flight's infinite mean wait is null and reads back as inf."""
+    import json
+    import math
+    from pathlib import Path
+
+    from delfly_gym.evaluation import Evaluation, evaluate, save_results
+
+    ev = evaluate(CascadeController, wind_speeds_mps=(2.4,), episodes=2, settle_s=1.0, duration_s=3.0, progress=False)
+    assert any(math.isinf(sc.mean_wait_s) for sc in ev.speeds[0].scores)  # 3 s at 2.4 m/s: never ready
+    jpath, _ = save_results([ev], tmp_path)
+
+    def refuse(token):
+        raise ValueError(f"non-standard JSON token {token}")
+
+    data = json.loads(jpath.read_text(), parse_constant=refuse)
+    back = Evaluation.from_json(data[0])
+    assert [sc.mean_wait_s for sc in back.speeds[0].scores] == [sc.mean_wait_s for sc in ev.speeds[0].scores]
+    np.testing.assert_array_equal(back.speeds[0].attitude_mean_deg, ev.speeds[0].attitude_mean_deg)
+    for shipped in Path(__file__).resolve().parents[1].glob("agents/models/*/evaluation*.json"):
+        json.loads(shipped.read_text(), parse_constant=refuse)
+
+
+def test_an_unwritable_out_folder_fails_before_flying(tmp_path, capsys):
+    import time
+
+    from agents.evaluate import main
+
+    blocked = tmp_path / "a_file"
+    blocked.write_text("not a folder")
+    t = time.perf_counter()
+    assert main(["-c", "baseline", "--out", str(blocked / "sub"), "--no-progress"]) == 2
+    assert time.perf_counter() - t < 5.0  # nothing was flown
+    assert "is not a writable folder" in capsys.readouterr().err

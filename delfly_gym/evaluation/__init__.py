@@ -32,7 +32,7 @@ from .paper import (
     paper_row,
     steady_state_table,
 )
-from .records import Evaluation, FlightRecord, SpeedResult
+from .records import Evaluation, FlightRecord, SpeedResult, json_ready
 from .reports import format_comparison, format_table, save_results
 from .rollout import (
     DEFAULT_SETTLE_S,
@@ -69,6 +69,7 @@ __all__ = [
     "fly_speed",
     "format_comparison",
     "format_table",
+    "json_ready",
     "make_batch_env",
     "paper_row",
     "save_results",

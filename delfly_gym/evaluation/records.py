@@ -15,6 +15,23 @@ from ..metrics import FlightScore, piv_ready_forward, score_flight
 from .paper import paper_row
 
 
+def json_ready(obj: Any) -> Any:
+    """``obj`` with every non-finite float as ``None`` (strict JSON has no ``Infinity`` or
+    ``NaN``; :meth:`Evaluation.from_json` reads them back: a never-ready flight's infinite mean
+    wait, the NaN attitude of a flight that ended before its scored part)."""
+    if isinstance(obj, dict):
+        return {k: json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def _number(value: Any, missing: float) -> float:
+    return missing if value is None else float(value)
+
+
 @dataclass
 class FlightRecord:
     """Time series of one flight, one row per control step (after the step).
@@ -143,14 +160,15 @@ class Evaluation:
             scores = []
             for e in episodes:
                 fields = {k: e[k] for k in FlightScore.__dataclass_fields__}
-                fields["rms_mm"] = tuple(fields["rms_mm"])
+                fields["rms_mm"] = tuple(_number(v, math.nan) for v in fields["rms_mm"])
+                fields["mean_wait_s"] = _number(fields["mean_wait_s"], math.inf)  # never ready
                 scores.append(FlightScore(**fields))
             speeds.append(
                 SpeedResult(
                     float(key),
                     scores,
-                    [tuple(e["attitude_mean_deg"]) for e in episodes],
-                    [tuple(e["attitude_std_deg"]) for e in episodes],
+                    [tuple(_number(v, math.nan) for v in e["attitude_mean_deg"]) for e in episodes],
+                    [tuple(_number(v, math.nan) for v in e["attitude_std_deg"]) for e in episodes],
                 )
             )
         return cls(data["name"], dict(data["settings"]), speeds)

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from .paper import calibration_checks, paper_row
-from .records import Evaluation
+from .records import Evaluation, json_ready
 
 
 def format_table(
@@ -95,7 +95,7 @@ def save_results(evaluations: Sequence[Evaluation], out_dir: str | Path) -> tupl
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jpath, cpath = out / "evaluation.json", out / "evaluation.csv"
-    jpath.write_text(json.dumps([ev.to_json() for ev in evaluations], indent=2, default=float))
+    jpath.write_text(json.dumps(json_ready([ev.to_json() for ev in evaluations]), indent=2, allow_nan=False))
     with cpath.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(
