@@ -368,14 +368,14 @@ def test_results_are_strict_json_and_read_back(tmp_path):
         json.loads(shipped.read_text(), parse_constant=refuse)
 
 
-def test_an_unwritable_out_folder_fails_before_flying(tmp_path, capsys):
-    import time
+def test_an_unwritable_out_folder_fails_before_flying(tmp_path, capsys, monkeypatch):
+    import agents.evaluate as command
 
-    from agents.evaluate import main
+    def fly(*args, **kwargs):
+        raise AssertionError("flew before checking --out")
 
+    monkeypatch.setattr(command, "evaluate", fly)
     blocked = tmp_path / "a_file"
     blocked.write_text("not a folder")
-    t = time.perf_counter()
-    assert main(["-c", "baseline", "--out", str(blocked / "sub"), "--no-progress"]) == 2
-    assert time.perf_counter() - t < 5.0  # nothing was flown
+    assert command.main(["-c", "baseline", "--out", str(blocked / "sub"), "--no-progress"]) == 2
     assert "is not a writable folder" in capsys.readouterr().err
