@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 import time
 from collections.abc import Sequence
@@ -36,22 +35,21 @@ from delfly_gym.evaluation import (
     json_ready,
 )
 
-from .policy import MODELS_DIR, PolicyLoadError, load_policy, normalisation_path
+from .policy import MODELS_DIR, PolicyLoadError, load_policy
+from .portable import export_run, is_portable
 
 RANDOMIZATION_SCALE = 1.0
 
 
 def install(run_dir: Path, dest: Path, use_final: bool = False) -> Path:
-    """Copy a run's best (or final) model, its normalisation and config into ``dest``."""
+    """Write a run's best (or final) model with its normalisation as a portable policy
+    (:mod:`agents.portable`: loads without unpickling) into ``dest``, with the run's config."""
     stem = "model" if use_final else "best_model"
     model = run_dir / f"{stem}.zip"
     if not model.exists():
         raise PolicyLoadError(f"{run_dir} has no {model.name}")
     dest.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(model, dest / "model.zip")
-    stats = normalisation_path(model)
-    if stats is not None:
-        shutil.copyfile(stats, dest / "vecnormalize.pkl")
+    export_run(model, dest)
     info = json.loads((run_dir / "config.json").read_text())
     info["shipped_from"] = {"run_dir": str(run_dir), "model": model.name}
     (dest / "config.json").write_text(json.dumps(info, indent=2, default=str))
@@ -163,7 +161,8 @@ def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], random
             "the run's `best_model.zip` (best periodic evaluation on the PIV-ready share less half the crash fraction)."
             if info.get("shipped_from", {}).get("model") == "best_model.zip"
             else "the run's final `model.zip`."
-        ),
+        )
+        + " It ships as a portable policy (`policy.json` + `policy.pt`), which loads without unpickling.",
         "- Versions: " + ", ".join(f"{k} {v}" for k, v in info.get("versions", {}).items()) + ".",
         "- Hyperparameters (`agents/hyperparams/ppo.yml` plus overrides): "
         + ", ".join(f"{k}={v}" for k, v in hp.items() if k not in ("n_envs", "n_timesteps"))
@@ -242,7 +241,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"wrote {dest / 'MODEL_CARD.md'}")
         return 0
     if args.reevaluate:
-        if not (dest / "model.zip").is_file() or not (dest / "config.json").is_file():
+        if not is_portable(dest) or not (dest / "config.json").is_file():
             print(f"error: no installed policy {args.name!r} in {dest}", file=sys.stderr)
             return 2
     else:

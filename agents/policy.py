@@ -12,11 +12,12 @@ import numpy as np
 
 from baselines import CascadeController
 
+from .portable import SPEC_FILE, PortableFormatError, is_portable, load_portable
 from .residual import CorrectionHold, combine
 
 ALGORITHMS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
 MODELS_DIR = Path(__file__).parent / "models"
-"""The shipped pretrained policies, one directory each (model, normalisation, config, card)."""
+"""The shipped pretrained policies, one directory each (portable policy, config, card)."""
 SHIPPED_POLICY = "ppo_residual"
 """The default shipped policy."""
 
@@ -123,21 +124,58 @@ def normalisation_path(model_path: Path) -> Path | None:
     return None
 
 
-def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None) -> SB3Policy | ResidualPolicy:
-    """Load a saved SB3 model (``.zip``) as a controller for ``env``.
+def _controller(policy: SB3Policy, env: Any, residual: bool, scale: float, where: Path) -> SB3Policy | ResidualPolicy:
+    space = getattr(env, "single_observation_space", None) or getattr(env, "observation_space", None)
+    if env is not None and policy.model.observation_space.shape != space.shape:
+        raise PolicyLoadError(
+            f"{str(where)!r} expects observations of shape {policy.model.observation_space.shape}, "
+            f"the env gives {space.shape}"
+        )
+    if not residual:
+        return policy
+    if env is None:
+        raise PolicyLoadError(f"{str(where)!r} is a residual policy on the cascade baseline: pass the env it flies")
+    return ResidualPolicy(policy, env, scale)
 
-    ``path`` is the model archive or a run directory of ``train.py`` (then its best model,
-    else its final one). Beside the archive ``X.zip``, ``X_vecnormalize.pkl`` or
+
+def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None) -> SB3Policy | ResidualPolicy:
+    """Load a saved policy as a controller for ``env``.
+
+    ``path`` is a portable policy (a directory with ``policy.json`` and ``policy.pt``, see
+    :mod:`agents.portable`: loads without running code from the files; the shipped policies
+    are such), an SB3 model archive (``.zip``), or a run directory of ``train.py`` (then its
+    best model, else its final one). Beside an archive ``X.zip``, ``X_vecnormalize.pkl`` or
     ``vecnormalize.pkl`` hold the observation normalisation, and a ``config.json`` written by
     ``train.py`` names the algorithm and whether the policy is a residual on the cascade
     baseline (which then needs ``env``). Otherwise the algorithm is ``algorithm`` or tried in
     the order of :data:`ALGORITHMS`.
+
+    **An SB3 archive and a normalisation pickle run code from the file when loaded** (they are
+    unpickled): load them only from yourself or people you trust; pass others' policies as
+    portable files (``python -m agents.portable RUN_DIR DEST`` writes one from a run).
 
     Raises:
         PolicyLoadError: the file is missing, not a zip archive, or no algorithm loads it; the
             message says which and why.
     """
     p = Path(path)
+    if is_portable(p):
+        try:
+            network, spec = load_portable(p)
+        except PortableFormatError as exc:
+            raise PolicyLoadError(str(exc)) from exc
+        d = p.parent if p.name == SPEC_FILE else p
+        norm = spec.get("normalisation") or {}
+        policy = SB3Policy(
+            network,
+            norm.get("mean"),
+            norm.get("var"),
+            norm.get("clip_obs", 10.0),
+            norm.get("epsilon", 1e-8),
+            name=d.name,
+        )
+        flying = spec.get("flying", {})
+        return _controller(policy, env, bool(flying.get("residual")), float(flying.get("residual_scale", 0.2)), d)
     if p.is_dir():
         p = p / "best_model.zip" if (p / "best_model.zip").exists() else p / "model.zip"
     if not p.exists():
@@ -176,26 +214,17 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
             clip_obs, eps = vn.clip_obs, vn.epsilon
         except Exception as exc:
             raise PolicyLoadError(f"could not read the normalisation statistics {str(stats)!r}: {exc}") from exc
-    if env is not None and model.observation_space.shape != env.observation_space.shape:
-        raise PolicyLoadError(
-            f"{str(p)!r} expects observations of shape {model.observation_space.shape}, "
-            f"the env gives {env.observation_space.shape}"
-        )
     policy = SB3Policy(
         model, obs_mean, obs_var, clip_obs, eps, name=p.parent.name if p.stem in ("model", "best_model") else p.stem
     )
-    if config.get("residual"):
-        if env is None:
-            raise PolicyLoadError(f"{str(p)!r} is a residual policy on the cascade baseline: pass the env it flies")
-        return ResidualPolicy(policy, env, float(config.get("residual_scale", 0.2)))
-    return policy
+    return _controller(policy, env, bool(config.get("residual")), float(config.get("residual_scale", 0.2)), p)
 
 
 def shipped_policies() -> list[str]:
     """Names of the pretrained policies shipped in ``agents/models``."""
     if not MODELS_DIR.is_dir():
         return []
-    return sorted(d.name for d in MODELS_DIR.iterdir() if (d / "model.zip").exists())
+    return sorted(d.name for d in MODELS_DIR.iterdir() if is_portable(d))
 
 
 def shipped_policy_path(name: str = SHIPPED_POLICY) -> Path:
@@ -205,7 +234,7 @@ def shipped_policy_path(name: str = SHIPPED_POLICY) -> Path:
         PolicyLoadError: no shipped policy has that name.
     """
     path = MODELS_DIR / name
-    if not (path / "model.zip").exists():
+    if not is_portable(path):
         raise PolicyLoadError(f"no shipped policy named {name!r}; shipped: {shipped_policies()}")
     return path
 

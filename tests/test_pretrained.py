@@ -24,7 +24,7 @@ from delfly_gym.evaluation import Evaluation, evaluate, fly_episode, format_comp
 def test_the_shipped_policy_is_there_with_its_card():
     assert SHIPPED_POLICY in shipped_policies()
     d = shipped_policy_path()
-    for name in ("model.zip", "vecnormalize.pkl", "config.json", "MODEL_CARD.md", "evaluation.json"):
+    for name in ("policy.json", "policy.pt", "config.json", "MODEL_CARD.md", "evaluation.json"):
         assert (d / name).exists(), name
     info = json.loads((d / "config.json").read_text())
     assert info["command"].startswith("python train.py") and info["wall_clock_s"]
