@@ -21,7 +21,7 @@ import sys
 import time
 from collections.abc import Sequence
 
-from agents.training import ALGORITHMS, TrainConfig, report, resume, train
+from agents.training import ALGORITHMS, TrainConfig, TrainingInterrupted, report, resume, train
 
 
 def _value(text: str) -> object:
@@ -107,6 +107,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if not args.out:
                 words += ["--out", config.out_dir]
             run_dir, evals = train(config, command=shlex.join(["python", "train.py", *words]))
+    except TrainingInterrupted as exc:
+        print(f"\n{exc}", file=sys.stderr)
+        return 130
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -23,6 +23,7 @@ import json
 import platform
 import re
 import subprocess
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -217,6 +218,32 @@ def _controller_factory(model: Any, venv: VecNormalize | None, config: TrainConf
     return factory
 
 
+BEST_SCORE_FILE = "best_score.json"
+
+
+def read_best_score(run_dir: Path) -> float:
+    """The score of a run's ``best_model.zip`` (-inf where it has none yet)."""
+    path = run_dir / BEST_SCORE_FILE
+    if not (path.is_file() and (run_dir / "best_model.zip").is_file()):
+        return -np.inf
+    try:
+        return float(json.loads(path.read_text())["score"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path} is damaged ({exc}); delete it to let the next evaluation set the best") from exc
+
+
+class TrainingInterrupted(Exception):
+    """Training stopped by Ctrl-C; the model at the stop is saved as a checkpoint."""
+
+    def __init__(self, run_dir: Path, checkpoint: Path) -> None:
+        super().__init__(
+            f"interrupted: the model at the stop is saved as {checkpoint}; continue with "
+            f"python train.py --resume {run_dir}"
+        )
+        self.run_dir = run_dir
+        self.checkpoint = checkpoint
+
+
 class PivEvalCallback(BaseCallback):
     """Every ``eval_freq`` env steps: fly the evaluation episodes (the same code as
     ``python -m agents.evaluate``), log rms, PIV-ready share and crashes, and keep the best model
@@ -226,7 +253,8 @@ class PivEvalCallback(BaseCallback):
         super().__init__()
         self.config = config
         self.run_dir = run_dir
-        self.best = -np.inf
+        # the best score so far, kept across --resume (best_score.json beside best_model.zip)
+        self.best = read_best_score(run_dir)
         self._last = 0
 
     def _on_step(self) -> bool:
@@ -261,6 +289,8 @@ class PivEvalCallback(BaseCallback):
             self.model.save(self.run_dir / "best_model.zip")
             if venv is not None:
                 venv.save(str(self.run_dir / "best_model_vecnormalize.pkl"))
+            best = {"score": score, "num_timesteps": int(self.model.num_timesteps)}
+            (self.run_dir / BEST_SCORE_FILE).write_text(json.dumps(best, indent=2))
         return score
 
 
@@ -394,14 +424,36 @@ def _warm_start(model: Any, path: Path) -> None:
         venv.ret_rms = saved.ret_rms
 
 
-def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
-    """The newest ``model_<steps>_steps.zip`` of a run and its step count."""
-    best = None
+def checkpoints(run_dir: Path) -> list[tuple[Path, int]]:
+    """A run's ``model_<steps>_steps.zip`` checkpoints with their step counts, newest first."""
+    found = []
     for p in (run_dir / "checkpoints").glob("model_*_steps.zip"):
         m = re.fullmatch(r"model_(\d+)_steps\.zip", p.name)
-        if m and (best is None or int(m.group(1)) > best[1]):
-            best = (p, int(m.group(1)))
-    return best
+        if m:
+            found.append((p, int(m.group(1))))
+    return sorted(found, key=lambda c: c[1], reverse=True)
+
+
+def latest_checkpoint(run_dir: Path) -> tuple[Path, int] | None:
+    """The newest ``model_<steps>_steps.zip`` of a run and its step count."""
+    found = checkpoints(run_dir)
+    return found[0] if found else None
+
+
+def save_checkpoint(model: Any, run_dir: Path) -> Path:
+    """Save ``model`` (with its normalisation and replay buffer) as a checkpoint of ``run_dir``
+    named as :class:`CheckpointCallback` names them, so that :func:`resume` finds it."""
+    steps = int(model.num_timesteps)
+    folder = run_dir / "checkpoints"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"model_{steps}_steps.zip"
+    model.save(path)
+    venv = model.get_vec_normalize_env()
+    if venv is not None:
+        venv.save(str(folder / f"model_vecnormalize_{steps}_steps.pkl"))
+    if hasattr(model, "save_replay_buffer") and getattr(model, "replay_buffer", None) is not None:
+        model.save_replay_buffer(folder / f"model_replay_buffer_{steps}_steps.pkl")
+    return path
 
 
 def resume(run_dir: str | Path, timesteps: int | None = None) -> tuple[Path, list[Evaluation]]:
@@ -418,15 +470,30 @@ def resume(run_dir: str | Path, timesteps: int | None = None) -> tuple[Path, lis
     c["wind_speeds_mps"] = tuple(c["wind_speeds_mps"])
     config = TrainConfig(**c)
     total = int(timesteps or info["timesteps"])
-    ckpt = latest_checkpoint(run_dir)
-    if ckpt is None:
+    found = checkpoints(run_dir)
+    if not found:
         raise ValueError(f"{run_dir} has no checkpoint to resume from")
-    path, steps = ckpt
-    env = make_train_env(config, int(info["n_envs"]))
-    stats = path.with_name(f"model_vecnormalize_{steps}_steps.pkl")
-    if stats.exists():
-        env = VecNormalize.load(str(stats), env)
-    model = getattr(sb3, config.algorithm).load(path, env=env, device="cpu", tensorboard_log=str(run_dir))
+    normalized = bool(info.get("hyperparams", {}).get("normalize", False))
+    problems = []
+    for path, steps in found:  # the newest that loads whole
+        stats = path.with_name(f"model_vecnormalize_{steps}_steps.pkl")
+        if normalized and not stats.exists():
+            problems.append(f"{path.name}: its normalisation statistics ({stats.name}) are missing")
+            continue
+        env = make_train_env(config, int(info["n_envs"]))
+        try:
+            if normalized:
+                env = VecNormalize.load(str(stats), env)
+            model = getattr(sb3, config.algorithm).load(path, env=env, device="cpu", tensorboard_log=str(run_dir))
+        except Exception as exc:  # a truncated or damaged checkpoint
+            env.close()
+            problems.append(f"{path.name}: {type(exc).__name__}: {exc}")
+            continue
+        break
+    else:
+        raise ValueError(f"no checkpoint of {run_dir} loads: " + "; ".join(problems))
+    for problem in problems:
+        print(f"warning: skipped checkpoint {problem}", file=sys.stderr)
     buffer = path.with_name(f"model_replay_buffer_{steps}_steps.pkl")
     if buffer.exists() and hasattr(model, "load_replay_buffer"):
         model.load_replay_buffer(buffer)
@@ -436,7 +503,12 @@ def resume(run_dir: str | Path, timesteps: int | None = None) -> tuple[Path, lis
 def _learn_and_finish(model: Any, config: TrainConfig, run_dir: Path, total: int, reset: bool) -> list[Evaluation]:
     """Train up to ``total`` steps, save and evaluate, and append the wall-clock time."""
     t0 = time.perf_counter()
-    evaluator = _learn(model, config, run_dir, total, reset=reset)
+    try:
+        evaluator = _learn(model, config, run_dir, total, reset=reset)
+    except KeyboardInterrupt:
+        checkpoint = save_checkpoint(model, run_dir)
+        _record_wall_clock(run_dir, time.perf_counter() - t0)
+        raise TrainingInterrupted(run_dir, checkpoint) from None
     evals = _finish(model, config, run_dir, evaluator)
     _record_wall_clock(run_dir, time.perf_counter() - t0)
     return evals

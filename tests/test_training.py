@@ -220,3 +220,59 @@ def test_throttle_smoothing_adds_the_hand_computed_penalty():
         ThrottleSmoothingReward(plain, 0.1, scale_pct=0.0)
     with pytest.raises(ValueError, match="weight"):
         ThrottleSmoothingReward(plain, float("nan"))
+
+
+def test_interrupted_training_keeps_its_work(tmp_path, monkeypatch, capsys):
+    """Ctrl-C saves the model (with normalisation) as a checkpoint and names the resume
+    command; --resume keeps the best score, skips a truncated newest checkpoint and one
+    without its normalisation statistics."""
+    from agents import training
+
+    stop_at = 1536
+
+    def interrupt(self):
+        if self.model.num_timesteps >= stop_at:
+            raise KeyboardInterrupt
+        return True
+
+    monkeypatch.setattr(training.TqdmCallback, "_on_step", interrupt)
+    cfg = TrainConfig(
+        timesteps=4096,
+        n_envs=4,
+        out_dir=str(tmp_path / "run"),
+        eval_freq=512,
+        checkpoint_freq=512,
+        hyperparams={"n_steps": 128, "batch_size": 256, "normalize": True},
+        **FAST,
+    )
+    with pytest.raises(training.TrainingInterrupted, match="--resume") as stop:
+        train(cfg)
+    run_dir = tmp_path / "run"
+    assert stop.value.checkpoint == run_dir / "checkpoints" / f"model_{stop_at}_steps.zip"
+    assert (run_dir / "checkpoints" / f"model_vecnormalize_{stop_at}_steps.pkl").exists()
+    assert [s for _, s in training.checkpoints(run_dir)] == [1536, 1024, 512]
+    best = json.loads((run_dir / "best_score.json").read_text())
+    assert training.PivEvalCallback(cfg, run_dir).best == best["score"]  # not -inf after a resume
+    monkeypatch.undo()
+    newest = run_dir / "checkpoints" / "model_1536_steps.zip"
+    newest.write_bytes(newest.read_bytes()[:1000])  # killed while writing
+    (run_dir / "checkpoints" / "model_vecnormalize_1024_steps.pkl").unlink()
+    run_dir, _ = resume(run_dir, timesteps=1024)
+    err = capsys.readouterr().err
+    assert "skipped checkpoint model_1536_steps.zip" in err and "model_vecnormalize_1024_steps.pkl" in err
+    from stable_baselines3 import PPO
+
+    assert PPO.load(run_dir / "model.zip").num_timesteps == 1024  # resumed from 512
+
+
+def test_the_train_command_reports_an_interruption(tmp_path, monkeypatch, capsys):
+    import train as command
+    from agents.training import TrainingInterrupted
+
+    def stopped(config, command=None):
+        raise TrainingInterrupted(tmp_path, tmp_path / "checkpoints" / "model_64_steps.zip")
+
+    monkeypatch.setattr(command, "train", stopped)
+    assert command.main(["--out", str(tmp_path)]) == 130
+    err = capsys.readouterr().err
+    assert "model_64_steps.zip" in err and f"python train.py --resume {tmp_path}" in err
