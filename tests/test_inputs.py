@@ -132,3 +132,32 @@ def test_attitude_gains_per_row_must_be_gains():
     with pytest.raises(ValueError, match="attitude_gains"):
         DelFlyPositionHoldVectorEnv(num_envs=2, attitude_gains=[None, "x"])
     DelFlyPositionHoldVectorEnv(num_envs=2, attitude_gains=[None, AttitudeGains.for_wind_speed(2.0)])
+
+
+@pytest.mark.parametrize(
+    ("component", "field", "value", "named"),
+    [
+        ("drive", "offset_hz", float("nan"), "drive.offset_hz"),
+        ("drive", "max_flap_hz", float("inf"), "drive.max_flap_hz"),  # once blamed physics_substeps
+        ("battery_params", "r1_ohm", float("inf"), "battery_params.r1_ohm"),
+        ("battery_params", "critical_voltage_v", float("nan"), "critical_voltage_v"),
+        ("battery_params", "critical_voltage_v", -1.0, "critical_voltage_v"),
+        ("battery_params", "low_voltage_v", 3.0, "low_voltage_v"),  # below the critical voltage
+        ("servo", "pwm_min_us", float("nan"), "servo.pwm_min_us"),
+        ("servo", "pwm_max_us", -3.0, "pwm_max_us"),
+        ("ahrs", "heading_error_time_s", float("inf"), "ahrs.heading_error_time_s"),
+        ("link", "uplink_rate_hz", float("nan"), "link.uplink_rate_hz"),
+        ("attitude_gains", "ref_zeta", 0.0, "AttitudeGains.ref_zeta"),
+        ("attitude_gains", "ref_omega_rad_s", float("nan"), "AttitudeGains.ref_omega_rad_s"),
+    ],
+)
+def test_bad_component_parameters_name_their_field(component, field, value, named):
+    import dataclasses
+    import re
+
+    from delfly_gym.plant.config import PlantConfig
+
+    base = AttitudeGains.for_wind_speed(1.2) if component == "attitude_gains" else getattr(PlantConfig(), component)
+    # the component's own check names Class.field; PlantConfig's names component.field
+    with pytest.raises(ValueError, match=re.escape(named.split(".")[-1])):
+        DelFlyPositionHoldEnv(**{component: dataclasses.replace(base, **{field: value})})

@@ -33,8 +33,13 @@ class ServoParams:
             raise ValueError(f"limit_rad must be in (0, 60 deg], got {self.limit_rad}")
         if not 0.0 < self.lag_s <= 1.0:
             raise ValueError(f"lag_s must be in (0, 1] s, got {self.lag_s}")
-        if not self.rate_limit_rad_s > 0.0:
-            raise ValueError(f"rate_limit_rad_s must be > 0, got {self.rate_limit_rad_s}")
+        if not (math.isfinite(self.rate_limit_rad_s) and self.rate_limit_rad_s > 0.0):
+            raise ValueError(f"ServoParams.rate_limit_rad_s must be finite and > 0, got {self.rate_limit_rad_s}")
+        if not 500.0 <= self.pwm_min_us < self.pwm_neutral_us < self.pwm_max_us <= 2500.0:
+            raise ValueError(
+                "ServoParams.pwm_min_us < pwm_neutral_us < pwm_max_us must lie in [500, 2500] us, got "
+                f"{self.pwm_min_us!r}, {self.pwm_neutral_us!r}, {self.pwm_max_us!r}"
+            )
 
     def pwm_us(self, command: float) -> float:
         """PWM pulse width (us) of a normalised command in [-1, 1]."""

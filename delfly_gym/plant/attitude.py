@@ -98,8 +98,10 @@ class AttitudeGains:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"AttitudeGains.{name} must be finite and >= 0, got {v!r}")
-        if not self.ref_omega_rad_s > 0.0 or not self.ref_zeta > 0.0 or not self.ref_rate_limit_rad_s > 0.0:
-            raise ValueError("reference-model parameters must be > 0")
+        for name in ("ref_omega_rad_s", "ref_zeta", "ref_rate_limit_rad_s", "integrator_limit"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"AttitudeGains.{name} must be finite and > 0, got {v!r}")
         if self.pitch_offset_rad is not None and not (
             math.isfinite(self.pitch_offset_rad) and 0.0 <= self.pitch_offset_rad <= math.radians(90.0)
         ):

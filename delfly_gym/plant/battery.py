@@ -6,6 +6,7 @@ drawn by the avionics and the flapping drive, ``i = (P_avionics + k f^3) / V``.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -58,6 +59,14 @@ class BatteryParams:
         for name in ("r0_ohm", "avionics_power_w", "drive_power_w_per_hz3"):
             if not getattr(self, name) >= 0.0:
                 raise ValueError(f"BatteryParams.{name} must be >= 0, got {getattr(self, name)}")
+        for f in dataclasses.fields(self):
+            if not math.isfinite(getattr(self, f.name)):
+                raise ValueError(f"BatteryParams.{f.name} must be finite, got {getattr(self, f.name)!r}")
+        if not 3.0 <= self.critical_voltage_v < self.low_voltage_v <= 4.2:
+            raise ValueError(
+                "BatteryParams.critical_voltage_v and low_voltage_v must satisfy 3.0 <= critical < low <= 4.2 V, "
+                f"got {self.critical_voltage_v!r} and {self.low_voltage_v!r}"
+            )
 
 
 @njit(cache=True, error_model="numpy")

@@ -126,8 +126,14 @@ class PlantConfig:
 
     def __post_init__(self) -> None:
         for name, cls in _COMPONENTS.items():
-            if not isinstance(getattr(self, name), cls):
-                raise ValueError(f"{name} must be of type {cls.__name__}, got {getattr(self, name)!r}")
+            component = getattr(self, name)
+            if not isinstance(component, cls):
+                raise ValueError(f"{name} must be of type {cls.__name__}, got {component!r}")
+            for f in dataclasses.fields(component):  # every number finite: checked before use
+                values = getattr(component, f.name)
+                for v in values if isinstance(values, tuple) else (values,):
+                    if not (is_real_number(v) and math.isfinite(v)):
+                        raise ValueError(f"{name}.{f.name} must be a finite number, got {values!r}")
         if not (self.attitude_gains is None or isinstance(self.attitude_gains, AttitudeGains)):
             raise ValueError(f"attitude_gains must be an AttitudeGains or None, got {self.attitude_gains!r}")
         _check_range("wind_speed_mps", self.wind_speed_mps, MIN_WIND_SPEED_MPS, MAX_WIND_SPEED_MPS)

@@ -40,6 +40,9 @@ class DriveParams:
     max_flap_hz_per_v: float = 4.4
 
     def __post_init__(self) -> None:
+        for name in ("offset_hz", "gain_hz_per_pct_v", "motor_lag_s", "max_flap_hz", "max_flap_hz_per_v"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"DriveParams.{name} must be finite, got {getattr(self, name)!r}")
         if not (self.gain_hz_per_pct_v > 0.0):
             raise ValueError(f"gain_hz_per_pct_v must be > 0, got {self.gain_hz_per_pct_v}")
         if not (0.0 < self.motor_lag_s <= 1.0):
