@@ -131,6 +131,11 @@ def _controller(policy: SB3Policy, env: Any, residual: bool, scale: float, where
             f"{str(where)!r} expects observations of shape {policy.model.observation_space.shape}, "
             f"the env gives {space.shape}"
         )
+    actions = getattr(env, "single_action_space", None) or getattr(env, "action_space", None)
+    if env is not None and policy.model.action_space.shape != actions.shape:
+        raise PolicyLoadError(
+            f"{str(where)!r} gives actions of shape {policy.model.action_space.shape}, the env takes {actions.shape}"
+        )
     if not residual:
         return policy
     if env is None:
@@ -186,9 +191,12 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
     cfg_path = p.parent / "config.json"
     if cfg_path.exists():
         try:
-            config = json.loads(cfg_path.read_text()).get("config", {})
+            data = json.loads(cfg_path.read_text())
         except (OSError, ValueError) as exc:
             raise PolicyLoadError(f"could not read {str(cfg_path)!r}: {exc}") from exc
+        config = data.get("config", {}) if isinstance(data, dict) else None
+        if not isinstance(config, dict):
+            raise PolicyLoadError(f"{str(cfg_path)!r} is not a train.py config (a JSON object with a 'config' object)")
     algorithm = algorithm or config.get("algorithm")
     names = (algorithm,) if algorithm else ALGORITHMS
     errors = []
@@ -200,7 +208,9 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
         except Exception as exc:
             errors.append(f"{name}: {type(exc).__name__}: {exc}")
     if model is None:
-        raise PolicyLoadError(f"could not load {str(p)!r} as an SB3 model ({'; '.join(errors)})")
+        reasons = {e.split(": ", 1)[1] for e in errors}
+        why = reasons.pop() if len(reasons) == 1 else "; ".join(errors)  # the same reason once
+        raise PolicyLoadError(f"could not load {str(p)!r} as an SB3 model ({why})")
     obs_mean = obs_var = None
     clip_obs, eps = 10.0, 1e-8
     stats = normalisation_path(p)

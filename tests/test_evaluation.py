@@ -379,3 +379,35 @@ def test_an_unwritable_out_folder_fails_before_flying(tmp_path, capsys, monkeypa
     blocked.write_text("not a folder")
     assert command.main(["-c", "baseline", "--out", str(blocked / "sub"), "--no-progress"]) == 2
     assert "is not a writable folder" in capsys.readouterr().err
+
+
+def test_load_policy_states_a_shared_reason_once_and_checks_the_action_shape(tmp_path):
+    import json
+    import zipfile
+
+    from stable_baselines3 import PPO
+
+    other = tmp_path / "other.zip"
+    with zipfile.ZipFile(other, "w") as z:
+        z.writestr("readme.txt", "not a model")
+    with pytest.raises(PolicyLoadError) as err:
+        load_policy(other)
+    assert str(err.value).count("No data found") <= 1  # once, not once per algorithm tried
+    run = tmp_path / "run"
+    run.mkdir()
+    env = gym.make(ENV_ID)
+    PPO("MlpPolicy", gym.make("Pendulum-v1"), device="cpu").save(run / "model.zip")  # other spaces
+    with pytest.raises(PolicyLoadError, match="expects observations of shape"):
+        load_policy(run, env)
+    (run / "config.json").write_text(json.dumps([1, 2]))
+    with pytest.raises(PolicyLoadError, match=r"is not a train\.py config"):
+        load_policy(run, env)
+    from gymnasium import spaces
+
+    class TwoActions(gym.Wrapper):
+        action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    (run / "config.json").unlink()
+    PPO("MlpPolicy", TwoActions(gym.make(ENV_ID)), device="cpu").save(run / "model.zip")
+    with pytest.raises(PolicyLoadError, match="gives actions of shape \\(2,\\), the env takes \\(3,\\)"):
+        load_policy(run, env)
