@@ -134,11 +134,26 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="processes to split the tunnel speeds over (default 1: each speed's episodes fly as one batch in "
         "this process, which is faster on 2 cores than spawning workers)",
     )
-    p.add_argument("--out", default="results/evaluation", help="output directory (JSON, CSV, PNG)")
+    p.add_argument(
+        "--out",
+        default=None,
+        help="output directory (JSON, CSV, PNG); default a new folder results/evaluation/<date-time> per run",
+    )
+    p.add_argument("--overwrite", action="store_true", help="write into an --out that already holds an evaluation")
     p.add_argument("--no-plots", action="store_true", help="write no figures")
     p.add_argument("--no-extra", action="store_true", help="skip the step-response and throttle-creep flights")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p.parse_args(argv)
+
+
+def new_run_folder(root: Path) -> Path:
+    """A folder name under ``root`` for this run: its date and time (a suffix if taken)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path, k = root / stamp, 1
+    while path.exists():
+        k += 1
+        path = root / f"{stamp}-{k}"
+    return path
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -153,7 +168,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     env_kwargs = {"domain_randomization": args.randomize} if args.randomize else {}
-    out = Path(args.out)
+    out = Path(args.out) if args.out else new_run_folder(Path("results/evaluation"))
+    if (out / "evaluation.json").exists() and not args.overwrite:
+        print(f"error: {out} already holds an evaluation; pass --overwrite or another --out", file=sys.stderr)
+        return 2
     try:  # before flying anything: an unwritable --out would lose the whole evaluation
         out.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=out):

@@ -411,3 +411,21 @@ def test_load_policy_states_a_shared_reason_once_and_checks_the_action_shape(tmp
     PPO("MlpPolicy", TwoActions(gym.make(ENV_ID)), device="cpu").save(run / "model.zip")
     with pytest.raises(PolicyLoadError, match="gives actions of shape \\(2,\\), the env takes \\(3,\\)"):
         load_policy(run, env)
+
+
+def test_a_second_evaluation_does_not_overwrite_the_first(tmp_path, capsys, monkeypatch):
+    import agents.evaluate as command
+
+    args = _short_run(tmp_path, "2.0", "--no-extra", "--no-plots")
+    assert command.main(args) == 0
+    first = (tmp_path / "evaluation.json").read_text()
+    assert command.main(args) == 2  # refused, the first kept
+    assert "already holds an evaluation" in capsys.readouterr().err
+    assert (tmp_path / "evaluation.json").read_text() == first
+    assert command.main([*args, "--overwrite"]) == 0
+    assert not list(tmp_path.glob("*.part"))  # written whole, then renamed
+    monkeypatch.chdir(tmp_path)  # the default: a new folder per run
+    a, b = command.new_run_folder(tmp_path / "r"), None
+    a.mkdir(parents=True)
+    b = command.new_run_folder(tmp_path / "r")
+    assert a != b and b.name.startswith(a.name)

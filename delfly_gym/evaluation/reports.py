@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -95,8 +96,9 @@ def save_results(evaluations: Sequence[Evaluation], out_dir: str | Path) -> tupl
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     jpath, cpath = out / "evaluation.json", out / "evaluation.csv"
-    jpath.write_text(json.dumps(json_ready([ev.to_json() for ev in evaluations]), indent=2, allow_nan=False))
-    with cpath.open("w", newline="") as f:
+    _write_atomically(jpath, json.dumps(json_ready([ev.to_json() for ev in evaluations]), indent=2, allow_nan=False))
+    part = cpath.with_name(cpath.name + ".part")
+    with part.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(
             [
@@ -141,4 +143,12 @@ def save_results(evaluations: Sequence[Evaluation], out_dir: str | Path) -> tupl
                         p["attitude_mean_deg"][1] if p else "",
                     ]
                 )
+    os.replace(part, cpath)
     return jpath, cpath
+
+
+def _write_atomically(path: Path, text: str) -> None:
+    """``path`` written whole or not at all (a partial file, then a rename)."""
+    part = path.with_name(path.name + ".part")
+    part.write_text(text)
+    os.replace(part, path)
