@@ -73,6 +73,10 @@ PAPER_MASS_G = 23.0
 PITCH_LIMITS_DEG = (0.0, 75.0)
 THROTTLE_LIMITS_PCT = (0.0, 100.0)
 HEADING_LIMIT_RAD = math.pi / 4.0
+# the tunnel speeds where the paper's cascade holds the vehicle in the simulator (6 seeded 90 s
+# flights each: no crash at 0.7-2.6 m/s; 3 of 6 crash at 0.65 m/s, 1 of 6 at 2.8 m/s and 5 of 6
+# at 3.2 m/s, leaving the test section along x: the paper's gains and clamped model extrapolated)
+FLYABLE_SPEEDS_MPS = (0.7, 2.6)
 LATERAL_HEADING_SCALE = math.pi / 4.0 / 10.0  # (pi/4) a_lat / (10 V_W)
 
 OBS_SIZE = N_OBS
@@ -381,6 +385,8 @@ class CascadeController:
             ``k_i (v_ref - v)`` (m/s^2 per axis).
         lateral_integrator_limit_deg: anti-windup: bound of the lateral integral term's share of
             the heading offset (deg).
+        extrapolate: fly tunnel speeds outside :data:`FLYABLE_SPEEDS_MPS` (0.7-2.6 m/s) too,
+            where it does not hold the vehicle (refused by default).
 
     Raises:
         ValueError: an env not in attitude action mode, or an argument out of its range.
@@ -397,6 +403,7 @@ class CascadeController:
         stale_after_s: float = 0.25,
         integrator_limit_mps2: float = 3.0,
         lateral_integrator_limit_deg: float = 30.0,
+        extrapolate: bool = False,
     ) -> None:
         base = getattr(env, "unwrapped", env)
         for attr in ("config", "action_map", "action_mode"):
@@ -414,6 +421,15 @@ class CascadeController:
         ):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+        speeds = getattr(base, "wind_speeds_mps", None)
+        all_speeds = np.atleast_1d(speeds if speeds is not None else base.config.wind_speed_mps)
+        lo, hi = FLYABLE_SPEEDS_MPS
+        if not extrapolate and (all_speeds.min() < lo or all_speeds.max() > hi):
+            raise ValueError(
+                f"the paper's cascade holds the vehicle at tunnel speeds {lo}-{hi} m/s (measured: outside, its "
+                "gains and feed-forward, the paper's for 0.8-2.4 m/s, fly it out of the test section within "
+                f"seconds), got {sorted(set(all_speeds.tolist()))}; pass extrapolate=True to fly it anyway"
+            )
         if not (gains is None or isinstance(gains, CascadeGains) or callable(gains)):
             raise ValueError(f"gains must be a CascadeGains, a function of the tunnel speed or None, got {gains!r}")
         if not (model is None or isinstance(model, ClampedModel) or callable(model)):

@@ -254,3 +254,33 @@ def test_stepping_needs_an_episode():
         short.step(short.trim_action())
     with pytest.raises(gym.error.ResetNeeded, match="call reset\\(\\) first"):
         DelFlyPositionHoldVectorEnv(num_envs=2).step(np.zeros((2, 3), dtype=np.float32))
+
+
+def test_the_attitude_envelope_is_judged_on_the_rotation():
+    """A nose tipped back past vertical with the wings level is in the envelope up to 120 deg
+    (its 3-2-1 angles read roll 180, pitch < 90); a vehicle on its back is out."""
+    from delfly_gym.envs.kernels import in_envelope
+    from delfly_gym.plant.rotations import euler_to_quat
+
+    def angles(roll, pitch, yaw):
+        """The 3-2-1 triple MuJoCo's summary reports for this attitude (pitch within +-90)."""
+        w, x, y, z = euler_to_quat(*np.radians([roll, pitch, yaw]))
+        r20 = 2 * (x * z - w * y)
+        r21, r22 = 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+        return np.arctan2(r21, r22), np.arcsin(np.clip(-r20, -1, 1))
+
+    assert in_envelope(*angles(0, 100, 0))  # past vertical by 10 deg: reads roll 180, pitch 80
+    assert abs(np.degrees(angles(0, 100, 0)[0])) > 170
+    assert not in_envelope(*angles(0, 125, 0))
+    assert in_envelope(*angles(85, 45, 10)) and not in_envelope(*angles(95, 45, 10))
+    assert not in_envelope(*angles(180, 45, 0))  # on its back
+    assert not in_envelope(*angles(0, -35, 0)) and in_envelope(*angles(0, -25, 0))
+
+
+def test_the_cascade_refuses_speeds_it_cannot_hold():
+    for speed in (0.5, 3.5):
+        with pytest.raises(ValueError, match=r"holds the vehicle at tunnel speeds 0\.7-2\.6 m/s"):
+            CascadeController(DelFlyPositionHoldEnv(wind_speed_mps=speed))
+    with pytest.raises(ValueError, match=r"\[1\.2, 3\.0\]"):
+        CascadeController(DelFlyPositionHoldVectorEnv(num_envs=2, wind_speed_mps=[1.2, 3.0]))
+    CascadeController(DelFlyPositionHoldEnv(wind_speed_mps=3.5), extrapolate=True)

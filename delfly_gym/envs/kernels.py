@@ -81,7 +81,7 @@ from .layout import (
 POSITION_SCALE_M = 0.1
 THROTTLE_STEP_SCALE = 0.1
 MAX_SPEED_MPS = 20.0
-# the attitude envelope (true attitude): |roll| below 90 deg, pitch in (-30, 120) deg
+# the attitude envelope (true attitude, see in_envelope): |roll| below 90 deg, pitch in (-30, 120) deg
 MAX_ROLL_RAD = math.pi / 2
 MIN_PITCH_RAD = -math.pi / 6
 MAX_PITCH_RAD = 2 * math.pi / 3
@@ -273,6 +273,20 @@ def observe(rows: np.ndarray, plant: PlantView, task: TaskArrays, params: TaskPa
         build_observation(link, state, set_point, prev_action, wind, params, obs, r)
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def in_envelope(roll_rad: float, pitch_rad: float) -> bool:
+    """Whether an attitude (3-2-1 roll and pitch, pitch in [-90, 90] deg) lies in the flight
+    envelope: |roll| <= 90 deg and the nose's pitch in (-30, 120) deg, judged on the rotation.
+
+    Every rotation has two 3-2-1 triples: (roll, pitch, yaw) and (roll -+ 180, +-180 - pitch,
+    yaw + 180). The envelope takes the one with |roll| <= 90 deg, in which a nose tipped back
+    past vertical with the wings level reads as a pitch above 90 deg (not as a roll of 180 deg),
+    and a vehicle on its back as a pitch beyond the limits."""
+    if abs(roll_rad) > MAX_ROLL_RAD:  # the other triple: the pitch beyond +-90 deg
+        pitch_rad = math.copysign(math.pi, pitch_rad) - pitch_rad
+    return MIN_PITCH_RAD < pitch_rad < MAX_PITCH_RAD
+
+
 @njit(cache=True, error_model="numpy")
 def rms_below(errors: np.ndarray, threshold: float) -> bool:
     """Whether the rms over the window's rows is below ``threshold`` in every column (the
@@ -319,11 +333,8 @@ def task_step(plant: PlantView, task: TaskArrays, params: TaskParams) -> None:
             ey = q[Q_X + 1] - set_point[b, 1]
             ez = q[Q_X + 2] - set_point[b, 2]
             out_of_bounds = abs(ex) > box[0] or abs(ey) > box[1] or abs(ez) > box[2]
-            pitch = q[Q_PITCH]
-            crashed = (
-                abs(q[Q_ROLL]) > MAX_ROLL_RAD
-                or not (MIN_PITCH_RAD < pitch < MAX_PITCH_RAD)
-                or max(abs(q[Q_VX]), max(abs(q[Q_VX + 1]), abs(q[Q_VX + 2]))) > MAX_SPEED_MPS
+            crashed = not in_envelope(q[Q_ROLL], q[Q_PITCH]) or (
+                max(abs(q[Q_VX]), max(abs(q[Q_VX + 1]), abs(q[Q_VX + 2]))) > MAX_SPEED_MPS
             )
             empty = battery_on and state[b, S_VOLT] < critical_v
         row = (n - 1) % window
