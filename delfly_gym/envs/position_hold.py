@@ -165,7 +165,8 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
     ``gymnasium.error.ResetNeeded``.
     Terminated when the vehicle leaves the safety box (``safety_box_m``, default +-1.0 m along
     x_w, +-1.2 m in y_w and z_w: the test section), its attitude leaves the envelope
-    (|roll| > 90 deg or pitch outside -30..120 deg), the battery reaches its critical voltage, or
+    (|roll| > 90 deg or pitch outside -30..120 deg, judged on the rotation: a nose tipped back
+    past vertical reads as a pitch above 90 deg), the battery reaches its critical voltage, or
     the simulation blows up (flag ``numerical_error``; the observation stays finite). Truncated
     after ``episode_duration_s`` (default 60 s).
 
