@@ -161,3 +161,12 @@ def test_bad_component_parameters_name_their_field(component, field, value, name
     # the component's own check names Class.field; PlantConfig's names component.field
     with pytest.raises(ValueError, match=re.escape(named.split(".")[-1])):
         DelFlyPositionHoldEnv(**{component: dataclasses.replace(base, **{field: value})})
+
+
+def test_parameters_without_a_steady_flight_say_so():
+    import dataclasses
+
+    from delfly_gym.plant.aero import AeroParams
+
+    with pytest.raises(ValueError, match=r"no steady flight at 1\.2 m/s with these aero, airframe and drive"):
+        DelFlyPositionHoldEnv(aero=dataclasses.replace(AeroParams.fitted(), thrust_f1_n_per_hz=-1.0))

@@ -270,7 +270,13 @@ class _Variant:
         c = self.config
         if voltage_v is None:
             voltage_v = self.initial_voltage(13.0)
-        return solve_trim(c.wind_speed_mps, self.base_aero, c.airframe.mass_kg, voltage_v, c.drive)
+        try:
+            return solve_trim(c.wind_speed_mps, self.base_aero, c.airframe.mass_kg, voltage_v, c.drive)
+        except RuntimeError as exc:  # the configuration, not the solver, is at fault: say so
+            raise ValueError(
+                f"the vehicle has no steady flight at {c.wind_speed_mps:g} m/s with these aero, airframe and "
+                f"drive parameters (the trim solver: {exc}); check the values changed from the defaults"
+            ) from exc
 
     def _charge_at_reset(self) -> float:
         """The state of charge at reset: ``initial_charge``, or the one that gives the nominal
