@@ -7,6 +7,9 @@ still in a wind tunnel, precisely enough to film its wake with PIV.
 from gymnasium.envs.registration import register, registry
 
 from .kernel_cache import use_source_keyed_cache
+from .rendering import select_headless_backend
+
+select_headless_backend()  # before MuJoCo is imported: its OpenGL platform is chosen then
 
 # before any kernel is declared: the compiled kernels' cache is keyed by the package's source
 use_source_keyed_cache(["delfly_gym"])

@@ -24,3 +24,56 @@ def test_frames_larger_than_the_default_buffer_and_a_physics_model_without_geome
     env.close()
     assert frame.shape == (720, 1280, 3) and frame.std() > 5.0
     assert env.unwrapped.sim.model.ngeom == 0  # visual geometry lives in the render model only
+
+
+def _dark_pixels_centroid(frame):
+    """Where the dark vehicle is (the fuselage and tail are near-black; the backdrop is not)."""
+    dark = frame.max(axis=2) < 40
+    ys, xs = np.nonzero(dark[: int(0.7 * frame.shape[0])])  # above the floor
+    return xs.mean() / frame.shape[1], ys.mean() / frame.shape[0]
+
+
+def test_every_camera_draws_and_the_tracking_camera_follows():
+    import pytest
+
+    frames = {}
+    for cam in ("track", "side", "behind", "wide"):
+        env = gym.make(ENV_ID, render_mode="rgb_array", render_width=320, render_height=240, render_camera=cam)
+        env.reset(seed=0)
+        frames[cam] = env.render()
+        assert frames[cam].std() > 5.0, cam
+        env.close()
+    env = gym.make(ENV_ID, render_mode="rgb_array", render_width=320, render_height=240)  # default: track
+    env.reset(seed=0)
+    before = _dark_pixels_centroid(env.render())
+    env.unwrapped.sim.vehicle_qpos(0)[0] += 0.5  # 0.5 m upstream: out of the side view's middle
+    env.unwrapped.sim.vehicle_qpos(0)[2] += 0.3
+    after = _dark_pixels_centroid(env.render())
+    assert abs(after[0] - before[0]) < 0.05 and abs(after[1] - before[1]) < 0.05  # still in place
+    with pytest.raises(ValueError, match="render_camera must be one of"):
+        gym.make(ENV_ID, render_mode="rgb_array", render_camera="top")
+
+
+def test_a_headless_machine_selects_an_offscreen_backend(monkeypatch):
+    import pytest
+
+    from delfly_gym import rendering
+
+    for var in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setattr(rendering.sys, "platform", "linux")
+    monkeypatch.setattr(rendering.sys, "modules", {k: v for k, v in rendering.sys.modules.items() if k != "mujoco"})
+    found = {"EGL": None, "OSMesa": "libOSMesa.so.8"}
+    monkeypatch.setattr(rendering.ctypes.util, "find_library", found.get)
+    assert rendering.select_headless_backend() == "osmesa"  # no EGL: software
+    monkeypatch.delenv("MUJOCO_GL")
+    found["EGL"] = "libEGL.so.1"
+    assert rendering.select_headless_backend() == "egl"
+    assert rendering.select_headless_backend() is None  # yours (now set) is kept
+    monkeypatch.delenv("MUJOCO_GL")
+    found["EGL"] = found["OSMesa"] = None
+    assert rendering.select_headless_backend() is None
+    with pytest.raises(RuntimeError, match="apt install libegl1"):
+        rendering.check_rendering()
+    monkeypatch.setenv("DISPLAY", ":0")
+    assert rendering.select_headless_backend() is None  # a display: MuJoCo's default

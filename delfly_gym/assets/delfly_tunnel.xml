@@ -28,7 +28,11 @@
   </asset>
   <worldbody>
     <light pos="0 -1 2.5" dir="0 0.3 -1"/>
+    <!-- cameras: "track" (in the vehicle, below) follows it; "side" is the paper's figures' view
+         of the set-point from starboard; "behind" looks upstream through the PIV sheet at the
+         wake's side of the vehicle; "wide" shows the whole test section -->
     <camera name="side" pos="0.05 -1.1 0.05" xyaxes="1 0 0 0 0.05 1" fovy="40"/>
+    <camera name="behind" pos="-1.3 0 0.12" xyaxes="0 -1 0 0.09 0 1" fovy="35"/>
     <camera name="wide" pos="-2.2 -2.6 0.9" xyaxes="0.76 -0.65 0 0.2 0.23 0.95" fovy="45"/>
     <geom name="floor" type="plane" pos="0 0 -1.4" size="4 4 0.1" material="floor"/>
     <!-- nozzle exit of the open jet, 2.85 m x 2.85 m, 1.2 m upstream of the set-point -->
@@ -41,6 +45,8 @@
     <!-- vehicle:begin -->
     <body name="delfly" pos="0 0 0">
       <freejoint name="delfly_root"/>
+      <!-- follows the vehicle's position (not its rotation), from starboard and a little above -->
+      <camera name="track" mode="trackcom" pos="0.02 -0.75 0.12" xyaxes="1 0 0 0 0.16 1" fovy="35"/>
       <inertial pos="0 0 0" mass="0.023" diaginertia="3e-5 1.3e-4 1.25e-4"/>
       <geom name="fuselage" type="capsule" fromto="0.06 0 0 -0.17 0 0" size="0.003" material="fuselage" mass="0"/>
       <geom name="wing_ul" type="box" pos="0.01 0.07 -0.012" euler="12 0 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>

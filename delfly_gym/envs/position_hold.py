@@ -9,8 +9,9 @@ import numpy as np
 from gymnasium import spaces
 
 from ..plant.attitude import AttitudeGains
-from ..plant.mjcf import render_model
+from ..plant.mjcf import CAMERAS, render_model
 from ..plant.simulator import TunnelSimulator
+from ..rendering import check_rendering
 from .core import PositionHoldCore
 from .kernels import new_step_output
 from .layout import DEFAULT_REWARD_WEIGHTS, OBS_HIGH, OBS_LOW, OBS_NAMES, ActionMap, info_of_row
@@ -175,12 +176,21 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
     keyword of :class:`~delfly_gym.plant.config.PlantConfig` (disturbances, rates, component
     parameters) plus the task's (:class:`~delfly_gym.envs.core.TaskSettings`: ``action_mode``,
     ``episode_duration_s``, ``initial_offset_m``, ``safety_box_m``, ``reward_weights``) and
-    ``render_mode``, ``render_width``, ``render_height``. Invalid values raise ``ValueError``
+    ``render_mode``, ``render_width``, ``render_height``, ``render_camera``. Invalid values raise ``ValueError``
     naming the argument and its valid range. ``gymnasium.make_vec(..., num_envs=N)`` builds
     the native vector env, where the per-vehicle settings may be sequences of N values.
 
     The observation, info and action layouts are declared once in
     :mod:`delfly_gym.envs.layout` (``OBSERVATION.markdown()`` prints the table above).
+
+    ## Rendering
+    ``render_mode="rgb_array"`` returns ``render_height`` x ``render_width`` (480 x 640) RGB
+    frames; ``"human"`` opens MuJoCo's viewer where a display exists. ``render_camera``:
+    ``"track"`` (default: follows the vehicle from starboard), ``"side"`` (the paper's figures'
+    fixed view of the set-point), ``"behind"`` (upstream through the PIV sheet), ``"wide"``
+    (the test section). Without a display the env selects MuJoCo's EGL backend (else OSMesa)
+    before MuJoCo loads OpenGL; ``MUJOCO_GL`` set by you is kept. The drawing uses a separate
+    render model: the physics model the env steps has no visual geometry.
 
     ## Version history
     * v0: initial release. Before 1.0 the trajectory a seed gives may change between 0.x
@@ -199,6 +209,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None = None,
         render_width: int = 640,
         render_height: int = 480,
+        render_camera: str = "track",
         **kwargs: Any,
     ) -> None:
         if render_mode is not None and render_mode not in _RENDER_MODES:
@@ -210,8 +221,11 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         core = self.core
         self.config = core.config
         self.render_mode = render_mode
+        if render_camera not in CAMERAS:
+            raise ValueError(f"render_camera must be one of {list(CAMERAS)}, got {render_camera!r}")
         self.render_width = int(render_width)
         self.render_height = int(render_height)
+        self.render_camera = render_camera
         self.metadata = {**self.metadata, "render_fps": self.config.control_rate_hz}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
@@ -347,6 +361,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         import mujoco
 
         if self._scene is None:  # the whole scene with one vehicle, posed from the physics
+            check_rendering()
             model = render_model(self.render_width, self.render_height)
             self._scene = (model, mujoco.MjData(model))
         model, data = self._scene
@@ -355,7 +370,7 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode == "rgb_array":
             if self._renderer is None:
                 self._renderer = mujoco.Renderer(model, self.render_height, self.render_width)
-            self._renderer.update_scene(data, camera="side")
+            self._renderer.update_scene(data, camera=self.render_camera)
             return self._renderer.render()
         if self._viewer is None:
             import os

@@ -16,6 +16,9 @@ import mujoco
 
 ASSET = "assets/delfly_tunnel.xml"
 VEHICLE_BODY = "delfly"
+CAMERAS = ("track", "side", "behind", "wide")
+"""The render scene's cameras (see the asset): following the vehicle, the paper's side view,
+upstream through the PIV sheet, the whole test section."""
 
 
 def tunnel_spec() -> mujoco.MjSpec:
