@@ -77,3 +77,31 @@ def test_a_headless_machine_selects_an_offscreen_backend(monkeypatch):
         rendering.check_rendering()
     monkeypatch.setenv("DISPLAY", ":0")
     assert rendering.select_headless_backend() is None  # a display: MuJoCo's default
+
+
+def test_the_wings_flap_and_the_set_point_is_drawn():
+    """The render model poses the four wings from the flap phase (different frames at different
+    phases) and draws the set-point marker where the env's set-point is; the physics model
+    stays the bare free body."""
+    from delfly_gym.plant.mjcf import WING_JOINTS, render_model
+
+    env = gym.make(ENV_ID, render_mode="rgb_array", render_width=320, render_height=240, render_camera="side")
+    env.reset(seed=0, options={"exact_trim": True})
+    base = env.unwrapped
+    from delfly_gym.plant.dynamics import S_FLAP_PHASE
+
+    base.sim.state[0, S_FLAP_PHASE] = 0.0
+    closed = env.render().astype(float)
+    model, data = base._scene
+    opening = [data.qpos[model.joint(j).qposadr[0]] for j in WING_JOINTS]
+    base.sim.state[0, S_FLAP_PHASE] = np.pi
+    opened = env.render().astype(float)
+    wide = [data.qpos[model.joint(j).qposadr[0]] for j in WING_JOINTS]
+    assert all(abs(w) > abs(c) + 0.3 for w, c in zip(wide, opening, strict=True))  # 22 deg more open
+    assert np.abs(opened - closed).mean() > 0.5  # and it shows
+    assert np.allclose(data.mocap_pos[0], 0.0)
+    base.set_point_m = [0.1, 0.0, -0.05]
+    env.render()
+    np.testing.assert_allclose(data.mocap_pos[0], [0.1, 0.0, 0.05])  # MuJoCo's world: z up
+    assert render_model().nmocap == 1 and base.sim.model.nbody == 2 and base.sim.model.nq == 7
+    env.close()

@@ -49,17 +49,48 @@
       <camera name="track" mode="trackcom" pos="0.02 -0.75 0.12" xyaxes="1 0 0 0 0.16 1" fovy="35"/>
       <inertial pos="0 0 0" mass="0.023" diaginertia="3e-5 1.3e-4 1.25e-4"/>
       <geom name="fuselage" type="capsule" fromto="0.06 0 0 -0.17 0 0" size="0.003" material="fuselage" mass="0"/>
-      <geom name="wing_ul" type="box" pos="0.01 0.07 -0.012" euler="12 0 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
-      <geom name="wing_ll" type="box" pos="0.01 0.07 0.012" euler="-12 0 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
-      <geom name="wing_ur" type="box" pos="0.01 -0.07 -0.012" euler="-12 0 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
-      <geom name="wing_lr" type="box" pos="0.01 -0.07 0.012" euler="12 0 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
-      <geom name="htail" type="box" pos="-0.15 0 0" size="0.025 0.07 0.0005" material="tail" mass="0"/>
-      <geom name="fin" type="box" pos="-0.15 0 -0.035" size="0.025 0.0005 0.035" material="tail" mass="0"/>
+      <!-- the X-wing: four wings hinged at the root along the fuselage (render model only: the
+           physics model keeps the free body alone); posed from the flap phase, "upper" = -z -->
+      <body name="wing_upper_starboard" pos="0.03 0 -0.002">
+        <inertial pos="0 0 0" mass="1e-6" diaginertia="1e-12 1e-12 1e-12"/>
+        <joint name="wing_upper_starboard" type="hinge" axis="1 0 0"/>
+        <geom type="box" pos="-0.04 0.07 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
+      </body>
+      <body name="wing_lower_starboard" pos="0.03 0 0.002">
+        <inertial pos="0 0 0" mass="1e-6" diaginertia="1e-12 1e-12 1e-12"/>
+        <joint name="wing_lower_starboard" type="hinge" axis="1 0 0"/>
+        <geom type="box" pos="-0.04 0.07 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
+      </body>
+      <body name="wing_upper_port" pos="0.03 0 -0.002">
+        <inertial pos="0 0 0" mass="1e-6" diaginertia="1e-12 1e-12 1e-12"/>
+        <joint name="wing_upper_port" type="hinge" axis="1 0 0"/>
+        <geom type="box" pos="-0.04 -0.07 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
+      </body>
+      <body name="wing_lower_port" pos="0.03 0 0.002">
+        <inertial pos="0 0 0" mass="1e-6" diaginertia="1e-12 1e-12 1e-12"/>
+        <joint name="wing_lower_port" type="hinge" axis="1 0 0"/>
+        <geom type="box" pos="-0.04 -0.07 0" size="0.04 0.07 0.0004" material="wing" mass="0"/>
+      </body>
+      <!-- the tail: elevator (about y) and rudder (about z) hinged at their leading edges -->
+      <body name="elevator" pos="-0.125 0 0">
+        <inertial pos="0 0 0" mass="1e-6" diaginertia="1e-12 1e-12 1e-12"/>
+        <joint name="elevator" type="hinge" axis="0 1 0"/>
+        <geom type="box" pos="-0.025 0 0" size="0.025 0.07 0.0005" material="tail" mass="0"/>
+      </body>
+      <body name="rudder" pos="-0.125 0 0">
+        <inertial pos="0 0 0" mass="1e-6" diaginertia="1e-12 1e-12 1e-12"/>
+        <joint name="rudder" type="hinge" axis="0 0 1"/>
+        <geom type="box" pos="-0.025 0 -0.035" size="0.025 0.0005 0.035" material="tail" mass="0"/>
+      </body>
       <geom name="marker_nose" type="sphere" pos="0.06 0 0" size="0.004" material="marker" mass="0"/>
       <geom name="marker_tail_l" type="sphere" pos="-0.16 0.06 0" size="0.004" material="marker" mass="0"/>
       <geom name="marker_tail_r" type="sphere" pos="-0.16 -0.06 0" size="0.004" material="marker" mass="0"/>
       <geom name="marker_fin" type="sphere" pos="-0.16 0 -0.065" size="0.004" material="marker" mass="0"/>
     </body>
     <!-- vehicle:end -->
+    <!-- the set-point, moved to the env's set-point when a frame is drawn -->
+    <body name="set_point" mocap="true" pos="0 0 0">
+      <geom name="set_point" type="sphere" size="0.008" rgba="1 0.85 0.1 0.8" contype="0" conaffinity="0"/>
+    </body>
   </worldbody>
 </mujoco>

@@ -9,7 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from ..plant.attitude import AttitudeGains
-from ..plant.mjcf import CAMERAS, render_model
+from ..plant.dynamics import S_ELEV, S_FLAP_PHASE, S_RUDDER
+from ..plant.mjcf import CAMERAS, pose_scene, render_model
 from ..plant.simulator import TunnelSimulator
 from ..rendering import check_rendering
 from .core import PositionHoldCore
@@ -365,8 +366,17 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
             model = render_model(self.render_width, self.render_height)
             self._scene = (model, mujoco.MjData(model))
         model, data = self._scene
-        data.qpos[:7] = self.sim.vehicle_qpos(0)
-        mujoco.mj_forward(model, data)
+        state = self.sim.state[0]
+        sp = self.set_point_m
+        pose_scene(
+            model,
+            data,
+            self.sim.vehicle_qpos(0),
+            state[S_FLAP_PHASE],
+            state[S_ELEV],
+            state[S_RUDDER],
+            np.array([sp[0], -sp[1], -sp[2]]),  # tunnel frame to MuJoCo's world
+        )
         if self.render_mode == "rgb_array":
             if self._renderer is None:
                 self._renderer = mujoco.Renderer(model, self.render_height, self.render_width)

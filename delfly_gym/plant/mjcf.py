@@ -10,9 +10,11 @@ of the physics model when a frame is drawn.
 
 from __future__ import annotations
 
+import math
 from importlib import resources
 
 import mujoco
+import numpy as np
 
 ASSET = "assets/delfly_tunnel.xml"
 VEHICLE_BODY = "delfly"
@@ -42,9 +44,12 @@ def physics_spec(num_vehicles: int) -> mujoco.MjSpec:
     if not (isinstance(num_vehicles, int) and num_vehicles >= 1):
         raise ValueError(f"num_vehicles must be an integer >= 1, got {num_vehicles!r}")
     spec = tunnel_spec()
+    template = spec.body(VEHICLE_BODY)
+    for body in [b for b in spec.bodies if b.name not in ("world", VEHICLE_BODY)]:
+        if body.parent.name in ("world", VEHICLE_BODY):  # the wings, the tail, the set-point marker
+            spec.delete(body)
     for element in (*spec.geoms, *spec.cameras, *spec.lights, *spec.materials, *spec.textures):
         spec.delete(element)
-    template = spec.body(VEHICLE_BODY)
     joint = template.first_joint()
     for i in range(1, num_vehicles):
         body = spec.worldbody.add_body(
@@ -62,3 +67,35 @@ def physics_spec(num_vehicles: int) -> mujoco.MjSpec:
 def physics_model(num_vehicles: int) -> mujoco.MjModel:
     """:func:`physics_spec` compiled."""
     return physics_spec(num_vehicles).compile()
+
+
+# the render model's moving parts, posed from the plant's state
+WING_JOINTS = ("wing_upper_starboard", "wing_lower_starboard", "wing_upper_port", "wing_lower_port")
+# per wing: the sign of its hinge angle that opens it away from the fuselage's X plane
+_WING_SIGNS = (-1.0, 1.0, 1.0, -1.0)
+WING_DIHEDRAL_RAD = math.radians(12.0)
+WING_STROKE_RAD = math.radians(22.0)
+
+
+def pose_scene(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    qpos: np.ndarray,
+    flap_phase_rad: float,
+    elevator_rad: float,
+    rudder_rad: float,
+    set_point_world_m: np.ndarray,
+) -> None:
+    """Pose the render model: the vehicle's free joint ``qpos`` (7, MuJoCo world) from the
+    physics, the four wings opened by ``WING_DIHEDRAL_RAD + WING_STROKE_RAD (1 - cos phase) /
+    2`` (upper and lower pairs clap together at phase 0, the clap-and-peel X), the elevator and
+    rudder deflections, and the set-point marker at ``set_point_world_m`` (MuJoCo world);
+    then the kinematics (``mj_forward``)."""
+    data.qpos[:7] = qpos
+    opening = WING_DIHEDRAL_RAD + WING_STROKE_RAD * 0.5 * (1.0 - math.cos(flap_phase_rad))
+    for name, sign in zip(WING_JOINTS, _WING_SIGNS, strict=True):
+        data.qpos[model.joint(name).qposadr[0]] = sign * opening
+    data.qpos[model.joint("elevator").qposadr[0]] = -elevator_rad  # trailing edge up: nose up
+    data.qpos[model.joint("rudder").qposadr[0]] = rudder_rad
+    data.mocap_pos[model.body("set_point").mocapid[0]] = set_point_world_m
+    mujoco.mj_forward(model, data)
