@@ -143,7 +143,52 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--no-plots", action="store_true", help="write no figures")
     p.add_argument("--no-extra", action="store_true", help="skip the step-response and throttle-creep flights")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="also write videos/: an MP4 of the first seed's flight (10 s after settling) per controller and "
+        "speed, the paper's cascade and the others side by side, and a small GIF of that",
+    )
+    p.add_argument("--video-camera", default="track", help="camera of the videos: track, side, behind or wide")
+    p.add_argument("--video-seconds", type=float, default=10.0, help="length of each video after settling (s)")
     return p.parse_args(argv)
+
+
+def write_videos(
+    controllers: Sequence[tuple[str, ControllerFactory]],
+    speeds: Sequence[float],
+    seed: int,
+    settle_s: float,
+    env_kwargs: dict[str, Any],
+    out: Path,
+    camera: str = "track",
+    length_s: float = 10.0,
+) -> list[Path]:
+    """The videos of ``--video`` (see :mod:`delfly_gym.video`): per controller and speed the
+    same seeded flight, then per speed every controller side by side (MP4, and a half-size GIF
+    of its first 4 s)."""
+    from delfly_gym.video import record_flight, side_by_side, write_video
+
+    written = []
+    for v in speeds:
+        clips = []
+        for name, factory in controllers:
+            frames = record_flight(
+                factory, v, seed, start_s=settle_s, length_s=length_s, camera=camera, label=name, env_kwargs=env_kwargs
+            )
+            written.append(write_video(frames, out / "videos" / f"{_slug(name)}_{v:.1f}.mp4"))
+            clips.append(frames)
+        if len(clips) > 1:
+            both = side_by_side(*clips)
+            written.append(write_video(both, out / "videos" / f"side_by_side_{v:.1f}.mp4"))
+            small = both[: int(4 * 30) : 2, ::2, ::2]  # 4 s at 15 frames/s, half the size
+            written.append(write_video(small, out / "videos" / f"side_by_side_{v:.1f}.gif", fps=15))
+    return written
+
+
+def _slug(name: str) -> str:
+    """A file-name part without spaces or parentheses."""
+    return "".join(c if c.isalnum() or c in "._-" else "_" for c in name).strip("_")
 
 
 def new_run_folder(root: Path) -> Path:
@@ -160,6 +205,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     if args.episodes < 1:
         print("error: --episodes must be >= 1", file=sys.stderr)
+        return 2
+    from delfly_gym.plant.mjcf import CAMERAS
+
+    if args.video_camera not in CAMERAS:
+        print(f"error: --video-camera must be one of {list(CAMERAS)}, got {args.video_camera!r}", file=sys.stderr)
+        return 2
+    if not 0.1 <= args.video_seconds <= 600.0:
+        print(f"error: --video-seconds must be in [0.1, 600], got {args.video_seconds}", file=sys.stderr)
         return 2
     specs = args.controller or (["baseline", "tuned", "policy"] if shipped_policies() else ["baseline"])
     try:
@@ -217,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         for ev in evaluations:
             for s in ev.speeds:
                 if s.records:
-                    slug = ev.name.replace(" ", "_")
+                    slug = _slug(ev.name)
                     figs.append(
                         steady_state_figure(s.records[0], out / f"steady_state_{slug}_{s.wind_speed_mps:.1f}.png")
                     )
@@ -232,7 +285,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from delfly_gym.plots import step_response_figure, throttle_creep_figure, throttle_trend
 
         for name, factory in controllers:
-            slug = name.replace(" ", "_")
+            slug = _slug(name)
             rec, metrics = step_response(factory, args.seed, env_kwargs)
             line = "; ".join(
                 f"{axis}: rise {m['rise_time_s']:.1f} s, overshoot {m['overshoot_pct']:.0f} %" for axis, m in metrics
@@ -255,6 +308,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                         )
                     )
                 )
+    if args.video:
+        videos = write_videos(
+            controllers,
+            args.speeds,
+            args.seed,
+            args.settle,
+            env_kwargs,
+            out,
+            camera=args.video_camera,
+            length_s=args.video_seconds,
+        )
+        print("videos: " + ", ".join(str(v) for v in videos))
     print(f"\nevaluation took {time.perf_counter() - t0:.0f} s")
     return 0
 

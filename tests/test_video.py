@@ -1,0 +1,45 @@
+"""Videos of seeded flights (issue 15): frames with the overlay, MP4 and GIF files, the
+evaluation command's --video."""
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from baselines import CascadeController
+from delfly_gym.video import overlay, record_flight, side_by_side, write_video
+
+
+def test_a_recorded_flight_has_one_frame_per_step_with_its_overlay(tmp_path):
+    frames = record_flight(CascadeController, 1.2, 7, start_s=1.0, length_s=1.0, width=160, height=120, label="paper")
+    assert frames.shape == (31, 120, 160, 3) and frames.dtype == np.uint8  # the step at 1 s and 30 more
+    again = record_flight(CascadeController, 1.2, 7, start_s=1.0, length_s=1.0, width=160, height=120, label="paper")
+    np.testing.assert_array_equal(frames, again)  # the same seeded flight, the same video
+    plain = np.full((120, 160, 3), 90, dtype=np.uint8)
+    assert not np.array_equal(overlay(plain, ["t 1.00 s"], False), plain)
+    green = overlay(plain, ["a", "PIV-ready"], True)
+    assert (green[:, :, 1].astype(int) - green[:, :, 0]).max() > 100  # the ready line is green
+    mp4 = write_video(frames, tmp_path / "v.mp4")
+    gif = write_video(frames[::2], tmp_path / "v.gif", fps=15)
+    assert len(iio.imread(mp4, plugin="FFMPEG")) == len(frames)
+    assert iio.imread(gif, index=None).shape[0] == 16
+    both = side_by_side(frames, frames[:10])
+    assert both.shape == (31, 120, 320, 3) and np.array_equal(both[-1, :, 160:], frames[9])
+    with pytest.raises(ValueError, match=r"\.mp4 or \.gif"):
+        write_video(frames, tmp_path / "v.avi")
+
+
+def test_the_evaluation_writes_the_videos(tmp_path):
+    from agents.evaluate import main
+
+    args = ["-c", "baseline", "-c", "tuned", "--speeds", "1.2", "--episodes", "1", "--settle", "1"]
+    args += ["--duration", "1", "--no-extra", "--no-plots", "--no-progress", "--out", str(tmp_path)]
+    args += ["--video-seconds", "1", "--video"]
+    assert main(args) == 0
+    names = sorted(p.name for p in (tmp_path / "videos").iterdir())
+    assert names == [
+        "paper_cascade_1.2.mp4",
+        "side_by_side_1.2.gif",
+        "side_by_side_1.2.mp4",
+        "tuned_cascade_1.2.mp4",
+    ]
+    assert main([*args[:-1], "--overwrite", "--video", "--video-camera", "top"]) == 2
