@@ -272,7 +272,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if s.records:
                     slug = _slug(ev.name)
                     figs.append(
-                        steady_state_figure(s.records[0], out / f"steady_state_{slug}_{s.wind_speed_mps:.1f}.png")
+                        steady_state_figure(
+                            s.records[0], out / f"steady_state_{slug}_{s.wind_speed_mps:.1f}.png", name=ev.name
+                        )
                     )
         figs.append(comparison_figure(evaluations, out / "comparison.png"))
         if len(evaluations) > 1:
@@ -303,8 +305,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     + ", ".join(
                         str(f)
                         for f in (
-                            step_response_figure(rec, out / f"step_response_{slug}.png"),
-                            throttle_creep_figure(creep, out / f"throttle_creep_{slug}.png"),
+                            step_response_figure(rec, out / f"step_response_{slug}.png", name=name),
+                            throttle_creep_figure(creep, out / f"throttle_creep_{slug}.png", name=name),
                         )
                     )
                 )

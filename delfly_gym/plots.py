@@ -70,13 +70,17 @@ def _error_panels(axes: Sequence[plt.Axes], record: FlightRecord, lim_mm: float 
     return share
 
 
-def steady_state_figure(record: FlightRecord, path: str | Path, title: str | None = None) -> Path:
+def _flight_label(record: FlightRecord, name: str) -> str:
+    return f"{name + ', ' if name else ''}V_W = {record.wind_speed_mps:.1f} m/s, seed {record.seed}"
+
+
+def steady_state_figure(record: FlightRecord, path: str | Path, title: str | None = None, name: str = "") -> Path:
     """Error from the set-point (mm) per axis over the scored part of a flight; PIV-ready
     stretches (the instants from which the next 2 s stay below 25 mm rms in every axis, and
-    those 2 s) drawn thick red."""
+    those 2 s) drawn thick red. ``name``: the controller, for the title."""
     fig, axes = plt.subplots(3, 1, figsize=(10, 6.5), sharex=True)
     share = _error_panels(axes, record)
-    fig.suptitle(title or f"V_W = {record.wind_speed_mps:.1f} m/s: PIV-ready {100 * share:.0f} % of the time")
+    fig.suptitle(title or f"{_flight_label(record, name)}: PIV-ready {100 * share:.0f} % of the time")
     for k, ax in enumerate(axes):
         ax.set_ylabel(f"error {AXES[k]} [mm]")
     axes[-1].set_xlabel("time [s]")
@@ -120,30 +124,36 @@ def trace_comparison_figure(
     return _save(fig, path)
 
 
-def step_response_figure(record: FlightRecord, path: str | Path) -> Path:
-    """Position against the stepped set-point, attitude, throttle and pitch commands."""
-    t = record.time_s
-    pos = (record.error_m + record.set_point_m) * 1e3
-    sp = record.set_point_m * 1e3
+def step_response_figure(record: FlightRecord, path: str | Path, name: str = "", lead_s: float = 5.0) -> Path:
+    """Position against the stepped set-point, attitude, throttle and pitch commands, from
+    ``lead_s`` before the first step (the start transient, which would dwarf the steps, left
+    out). ``name``: the controller, for the title."""
+    moved = np.flatnonzero(np.any(record.set_point_m != record.set_point_m[0], axis=1))
+    first = record.time_s[moved[0]] if len(moved) else record.time_s[0]
+    keep = record.time_s >= first - lead_s
+    t = record.time_s[keep]
+    pos = (record.error_m + record.set_point_m)[keep] * 1e3
+    sp = record.set_point_m[keep] * 1e3
     fig, axes = plt.subplots(6, 1, figsize=(10, 11.5), sharex=True)
-    fig.suptitle(f"Set-point steps at V_W = {record.wind_speed_mps:.1f} m/s")
+    fig.suptitle(f"Set-point steps: {_flight_label(record, name)}")
     for k in range(3):
         ax = axes[k]
         ax.plot(t, pos[:, k], lw=1.0, label="position")
         ax.plot(t, sp[:, k], color="k", lw=1.0, ls="--", label="set-point")
         ax.set_ylabel(f"{AXES[k]} [mm]")
     axes[0].legend(loc="upper right", fontsize=8)
-    att = record.attitude_deg
+    att = record.attitude_deg[keep]
+    command = record.command[keep]
     axes[3].plot(t, att[:, 1], lw=0.6, color="tab:orange", label="pitch")
-    axes[3].plot(t, record.command[:, 0], color="k", lw=0.9, label="pitch command")
+    axes[3].plot(t, command[:, 0], color="k", lw=0.9, label="pitch command")
     axes[3].set_ylabel("pitch [deg]")
     axes[3].legend(loc="upper right", fontsize=8)
     axes[4].plot(t, att[:, 0], lw=0.8, label="roll")
     axes[4].plot(t, att[:, 2], lw=0.8, label="yaw")
-    axes[4].plot(t, record.command[:, 1], color="k", lw=0.8, ls="--", label="heading command")
+    axes[4].plot(t, command[:, 1], color="k", lw=0.8, ls="--", label="heading command")
     axes[4].set_ylabel("roll, yaw [deg]")
     axes[4].legend(loc="upper right", fontsize=8, ncol=3)
-    axes[5].plot(t, record.throttle_pct, lw=0.8, color="tab:red")
+    axes[5].plot(t, command[:, 2], lw=0.8, color="tab:red")
     axes[5].set_ylabel("throttle cmd [%]")
     axes[5].set_xlabel("time [s]")
     for ax in axes:
@@ -176,8 +186,9 @@ def throttle_trend(record: FlightRecord, start_s: float) -> tuple[float, float]:
     return slope, float(v[0] - v[-1])
 
 
-def throttle_creep_figure(record: FlightRecord, path: str | Path, start_s: float = 30.0) -> Path:
-    """Throttle command (raw and 5 s moving average) and battery voltage over the flight."""
+def throttle_creep_figure(record: FlightRecord, path: str | Path, start_s: float = 30.0, name: str = "") -> Path:
+    """Throttle command (raw and 5 s moving average) and battery voltage over the flight.
+    ``name``: the controller, for the title."""
     t = record.time_s
     slope, drop = throttle_trend(record, start_s)
     fig, ax = plt.subplots(figsize=(10, 4.5))
@@ -191,7 +202,7 @@ def throttle_creep_figure(record: FlightRecord, path: str | Path, start_s: float
     ax2.plot(t, record.battery_voltage_v, color="tab:blue", lw=1.2, label="battery voltage")
     ax2.set_ylabel("battery voltage [V]", color="tab:blue")
     ax.set_title(
-        f"Throttle creep at V_W = {record.wind_speed_mps:.1f} m/s: {slope:+.2f} %/min after {start_s:.0f} s, "
+        f"Throttle creep, {_flight_label(record, name)}: {slope:+.2f} %/min after {start_s:.0f} s, "
         f"battery -{drop:.2f} V"
     )
     h1, l1 = ax.get_legend_handles_labels()
