@@ -43,3 +43,16 @@ def test_the_evaluation_writes_the_videos(tmp_path):
         "tuned_cascade_1.2.mp4",
     ]
     assert main([*args[:-1], "--overwrite", "--video", "--video-camera", "top"]) == 2
+
+
+def test_the_live_view_explains_itself_without_a_display(monkeypatch, capsys):
+    from agents import view
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(view, "has_display", lambda: False)
+    assert view.main(["-c", "baseline"]) == 2
+    assert "needs a display" in capsys.readouterr().err
+    monkeypatch.setattr(view, "has_display", lambda: True)
+    assert view.main(["-c", "no/such/model.zip"]) == 2  # a bad controller: a clear error first
+    assert "error:" in capsys.readouterr().err
