@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import shlex
 import sys
 import tempfile
 import time
@@ -43,6 +44,7 @@ from delfly_gym.evaluation import (
     format_table,
     save_results,
 )
+from delfly_gym.evaluation.report import write_report
 
 from .policy import SHIPPED_POLICY, load_policy, load_shipped_policy, shipped_policies
 
@@ -261,6 +263,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("\nPIV-ready share against the paper's cascade")
         print(format_comparison(evaluations))
     jpath, cpath = save_results(evaluations, out)
+    media: list[Path] = []
     print(f"\nwrote {jpath} and {cpath}")
 
     if not args.no_plots:
@@ -283,6 +286,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if len(flights) > 1:
                     figs.append(trace_comparison_figure(flights, out / f"traces_{v.wind_speed_mps:.1f}.png"))
         print("figures: " + ", ".join(str(f) for f in figs))
+        media += figs
     if not args.no_extra:
         from delfly_gym.plots import step_response_figure, throttle_creep_figure, throttle_trend
 
@@ -300,16 +304,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"{drop:.2f} V (paper: throttle creeps up)"
             )
             if not args.no_plots:
-                print(
-                    "figures: "
-                    + ", ".join(
-                        str(f)
-                        for f in (
-                            step_response_figure(rec, out / f"step_response_{slug}.png", name=name),
-                            throttle_creep_figure(creep, out / f"throttle_creep_{slug}.png", name=name),
-                        )
-                    )
-                )
+                extra = [
+                    step_response_figure(rec, out / f"step_response_{slug}.png", name=name),
+                    throttle_creep_figure(creep, out / f"throttle_creep_{slug}.png", name=name),
+                ]
+                media += extra
+                print("figures: " + ", ".join(str(f) for f in extra))
     if args.video:
         videos = write_videos(
             controllers,
@@ -322,6 +322,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             length_s=args.video_seconds,
         )
         print("videos: " + ", ".join(str(v) for v in videos))
+        media += [v for v in videos if v.suffix == ".mp4"]
+    words = list(sys.argv[1:] if argv is None else argv)
+    report = write_report(out, evaluations, shlex.join(["python", "-m", "agents.evaluate", *words]), media)
+    print(f"report: {report}")
     print(f"\nevaluation took {time.perf_counter() - t0:.0f} s")
     return 0
 
