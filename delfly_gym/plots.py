@@ -51,7 +51,8 @@ def _covered(record: FlightRecord) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     covered = np.zeros(len(t), dtype=bool)
     for i in np.flatnonzero(ready):
         covered[i : i + window] = True
-    return t, e, covered, float(ready.mean()) if len(ready) else 0.0
+    # the share as the score counts it (evaluation.json): over the instants a whole 2 s follows
+    return t, e, covered, record.score().piv_ready_share if len(ready) else 0.0
 
 
 def _error_panels(axes: Sequence[plt.Axes], record: FlightRecord, lim_mm: float | None = None) -> float:
@@ -85,17 +86,17 @@ def steady_state_figure(record: FlightRecord, path: str | Path, title: str | Non
         ax.set_ylabel(f"error {AXES[k]} [mm]")
     axes[-1].set_xlabel("time [s]")
     axes[0].plot([], [], color="red", lw=2.2, label="PIV-ready (next 2 s rms < 25 mm in x, y, z)")
-    axes[0].legend(loc="upper right", fontsize=8)
+    axes[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)  # above the data
     fig.tight_layout()
     return _save(fig, path)
 
 
 def trace_comparison_figure(
-    flights: Sequence[tuple[str, FlightRecord]], path: str | Path, span_s: float | None = 60.0
+    flights: Sequence[tuple[str, FlightRecord]], path: str | Path, span_s: float | None = None
 ) -> Path:
     """Several controllers' error traces side by side (one column each, x/y/z rows, one shared
     scale), PIV-ready stretches thick red: the same flight (speed, seed, disturbances) flown
-    by each. ``span_s`` limits the plot to the first seconds of the scored part."""
+    by each, over the whole scored part (``span_s``: its first seconds only)."""
     if not flights:
         raise ValueError("flights must hold at least one (name, record) pair")
     lim = 60.0
@@ -141,18 +142,18 @@ def step_response_figure(record: FlightRecord, path: str | Path, name: str = "",
         ax.plot(t, pos[:, k], lw=1.0, label="position")
         ax.plot(t, sp[:, k], color="k", lw=1.0, ls="--", label="set-point")
         ax.set_ylabel(f"{AXES[k]} [mm]")
-    axes[0].legend(loc="upper right", fontsize=8)
+    axes[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=2, frameon=False)
     att = record.attitude_deg[keep]
     command = record.command[keep]
     axes[3].plot(t, att[:, 1], lw=0.6, color="tab:orange", label="pitch")
     axes[3].plot(t, command[:, 0], color="k", lw=0.9, label="pitch command")
     axes[3].set_ylabel("pitch [deg]")
-    axes[3].legend(loc="upper right", fontsize=8)
+    axes[3].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=2, frameon=False)
     axes[4].plot(t, att[:, 0], lw=0.8, label="roll")
     axes[4].plot(t, att[:, 2], lw=0.8, label="yaw")
     axes[4].plot(t, command[:, 1], color="k", lw=0.8, ls="--", label="heading command")
     axes[4].set_ylabel("roll, yaw [deg]")
-    axes[4].legend(loc="upper right", fontsize=8, ncol=3)
+    axes[4].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=3, frameon=False)
     axes[5].plot(t, command[:, 2], lw=0.8, color="tab:red")
     axes[5].set_ylabel("throttle cmd [%]")
     axes[5].set_xlabel("time [s]")
@@ -207,7 +208,7 @@ def throttle_creep_figure(record: FlightRecord, path: str | Path, start_s: float
     )
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="lower right", fontsize=8)
+    ax.legend(h1 + h2, l1 + l2, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=3, fontsize=8, frameon=False)
     fig.tight_layout()
     return _save(fig, path)
 
@@ -240,6 +241,7 @@ def comparison_figure(evaluations: Sequence[Evaluation], path: str | Path) -> Pa
         ax.set_xlabel("V_W [m/s]")
         ax.set_title(label)
         ax.grid(alpha=0.3, axis="y")
-    axes[0].legend(fontsize=8)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()  # below the panels, off the bars
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0.0, 0.07, 1.0, 1.0))
     return _save(fig, path)

@@ -429,3 +429,22 @@ def test_a_second_evaluation_does_not_overwrite_the_first(tmp_path, capsys, monk
     a.mkdir(parents=True)
     b = command.new_run_folder(tmp_path / "r")
     assert a != b and b.name.startswith(a.name)
+
+
+def test_figure_percentages_are_the_scores():
+    """The PIV-ready share a figure prints is the one evaluation.json holds for that flight."""
+    from delfly_gym.plots import _covered
+
+    ev = evaluate(
+        CascadeController,
+        wind_speeds_mps=(1.2,),
+        episodes=2,
+        settle_s=10,
+        duration_s=20,
+        progress=False,
+        keep_records=2,
+    )
+    s = ev.speeds[0]
+    shares = [_covered(r)[3] for r in s.records]
+    assert shares == [sc.piv_ready_share for sc in s.scores]
+    assert any(0.0 < x < 1.0 for x in shares)  # a flight with ready and unready stretches
