@@ -42,4 +42,10 @@ def check_rendering() -> None:
     """Raise ``RuntimeError`` naming the fix where no offscreen OpenGL can work."""
     if has_display() or os.environ.get("MUJOCO_GL"):
         return
+    found = [backend for backend, library in HEADLESS_BACKENDS if ctypes.util.find_library(library)]
+    if found:  # mujoco was imported before delfly_gym could choose: too late for this process
+        raise RuntimeError(
+            f"rendering without a display needs MUJOCO_GL={found[0]} set before mujoco is imported: "
+            f"export MUJOCO_GL={found[0]}, or import delfly_gym before mujoco"
+        )
     raise RuntimeError(f"rendering needs OpenGL and this machine has no display, EGL or OSMesa: {_FIX}")

@@ -75,6 +75,9 @@ def test_a_headless_machine_selects_an_offscreen_backend(monkeypatch):
     assert rendering.select_headless_backend() is None
     with pytest.raises(RuntimeError, match="apt install libegl1"):
         rendering.check_rendering()
+    found["EGL"] = "libEGL.so.1"  # EGL exists, but mujoco was imported first: say what to set
+    with pytest.raises(RuntimeError, match="MUJOCO_GL=egl set before mujoco is imported"):
+        rendering.check_rendering()
     monkeypatch.setenv("DISPLAY", ":0")
     assert rendering.select_headless_backend() is None  # a display: MuJoCo's default
 
