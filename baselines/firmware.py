@@ -15,6 +15,10 @@ firmware holds it: the airframe file's defines at take-off (``DELFLY_GUIDANCE.LA
   (:meth:`delfly_gym.plant.attitude.AttitudeGains.from_firmware`). The attitude loop runs on the
   vehicle: it is the plant's (the env's ``attitude_gains`` argument and
   ``set_attitude_gains``), not the cascade's.
+
+The AHRS's heading mode (:func:`heading_reset_of_defines`): ``AHRS_USE_GPS_HEADING_ONLY`` 1
+resets the AHRS heading to the tracked heading at every packet (the 11 July flights), the
+plant's ``AhrsParams.heading_reset_on_tracking``.
 """
 
 from __future__ import annotations
@@ -55,6 +59,9 @@ _NAMES: dict[str, tuple[str, str]] = {
     ),
 }
 _BY_DEFINE = {define: name for name, (define, _) in _NAMES.items()}
+HEADING_ONLY_DEFINE = "AHRS.USE_GPS_HEADING_ONLY"
+"""The airframe define ``AHRS_USE_GPS_HEADING_ONLY`` (section AHRS, prefix ``AHRS_``) as a log's
+defines name it."""
 _BY_SETTING = {setting: name for name, (_, setting) in _NAMES.items()}
 ATTITUDE_FIELDS = frozenset({"theta_p", "theta_d", "theta_i", "psi_p", "psi_d", "psi_i", "pitch_offset_deg"})
 
@@ -185,3 +192,21 @@ class FirmwareGains:
         return AttitudeGains.from_firmware(
             self.theta_p, self.theta_d, self.theta_i, self.psi_p, self.psi_d, self.psi_i, pitch_offset_rad=offset
         )
+
+
+def heading_reset_of_defines(defines: Mapping[str, object]) -> bool:
+    """Whether the firmware reset its AHRS heading to the tracked heading at every tracking
+    packet: the airframe define ``AHRS_USE_GPS_HEADING_ONLY`` (:data:`HEADING_ONLY_DEFINE`) 1
+    (or TRUE); 0, FALSE or absent: the complementary blend. See
+    ``delfly_gym.plant.sensors.AhrsParams.heading_reset_on_tracking``.
+
+    Raises:
+        ValueError: the define is neither a number nor TRUE / FALSE (named).
+    """
+    value = defines.get(HEADING_ONLY_DEFINE)
+    if value is None:
+        return False
+    text = str(value).strip().upper()
+    if text in ("TRUE", "FALSE"):
+        return text == "TRUE"
+    return _number(HEADING_ONLY_DEFINE, text) != 0.0

@@ -5,11 +5,13 @@ asked to do: the tunnel speed, the firmware gains at control start (guidance and
 the paper's cascade, the attitude gains to the simulated vehicle's own loop,
 :class:`~baselines.firmware.FirmwareGains`), every in-flight gain change at its logged time
 (the hold flights' yaw D gain 0 -> 200), the set-point schedule, the autonomous (NAV) run, the
-adaptation phase (the speed control's switch to CONTROL, where logged) and the battery voltage
-at control start. :func:`fly_scenario` flies it with :class:`~baselines.CascadeController` in
-``DelFly-PositionHold-v0`` and samples the simulated flight as the telemetry sampled the real
-one (:func:`delfly_gym.flightlogs.sample_like_log`), so that both go through the same
-statistics (:func:`delfly_gym.flightlogs.summarize`). :func:`validate` does so for several
+adaptation phase (the speed control's switch to CONTROL, where logged), the battery voltage
+at control start and the AHRS's heading mode (``AHRS_USE_GPS_HEADING_ONLY``: the 11 July
+firmware reset the heading to the tracking's at every packet). :func:`fly_scenario` flies it
+with :class:`~baselines.CascadeController` in ``DelFly-PositionHold-v0`` and samples the
+simulated flight as the telemetry sampled the real one
+(:func:`delfly_gym.flightlogs.sample_like_log`), so that both go through the same statistics
+(:func:`delfly_gym.flightlogs.summarize`). :func:`validate` does so for several
 seeds per flight and sets every figure beside the log's, with a tolerance.
 
 Timing: the simulated episode starts at the start of the longest NAV run of the log (control
@@ -38,9 +40,10 @@ from delfly_gym.flightlogs import DenseTrace, Flight, FlightSummary, sample_like
 from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL_CONTROL, pprz_from_fuselage
 from delfly_gym.flightlogs.statistics import runs, timeline
 from delfly_gym.parallel import run_jobs
+from delfly_gym.plant.sensors import AhrsParams
 
 from .cascade import CascadeController, SwitchRule
-from .firmware import FirmwareGains
+from .firmware import FirmwareGains, heading_reset_of_defines
 
 BATTERY_READING_STEP_V = 0.1
 """The firmware's battery reading: whole decivolts, truncated."""
@@ -78,6 +81,9 @@ class Scenario:
         initial_voltage_v: the battery voltage at control start: the median of the log's
             readings in the run's first 10 s (truncated to 0.1 V by the firmware) plus half a
             step.
+        ahrs_heading_reset: the airframe define ``AHRS_USE_GPS_HEADING_ONLY``
+            (:func:`~baselines.firmware.heading_reset_of_defines`): the AHRS reset its heading to
+            the tracked heading at every packet (``AhrsParams.heading_reset_on_tracking``).
     """
 
     name: str
@@ -91,6 +97,7 @@ class Scenario:
     setpoint0_m: tuple[float, float, float]
     adaptation_s: float | None
     initial_voltage_v: float
+    ahrs_heading_reset: bool = False
 
     @property
     def duration_s(self) -> float:
@@ -167,16 +174,21 @@ class Scenario:
             setpoint0_m=sp0,  # type: ignore[arg-type]
             adaptation_s=adaptation,
             initial_voltage_v=float(volt),
+            ahrs_heading_reset=heading_reset_of_defines(flight.gains),
         )
 
-    def env_kwargs(self) -> dict[str, Any]:
+    def env_kwargs(self, ahrs: AhrsParams | None = None) -> dict[str, Any]:
         """The env arguments of the scenario (tunnel speed, episode length, the vehicle's
-        attitude gains at control start, the battery at its logged voltage)."""
+        attitude gains at control start, the battery at its logged voltage, the AHRS with the
+        firmware's heading mode: ``ahrs``, default the plant's, with
+        ``heading_reset_on_tracking`` set to :attr:`ahrs_heading_reset`)."""
+        ahrs = dataclasses.replace(ahrs or AhrsParams(), heading_reset_on_tracking=self.ahrs_heading_reset)
         return {
             "wind_speed_mps": self.wind_speed_mps,
             "episode_duration_s": self.duration_s,
             "attitude_gains": self.gains.attitude_gains(),
             "initial_voltage_v": min(max(self.initial_voltage_v, 3.3), 4.1),
+            "ahrs": ahrs,
         }
 
     def switch_rule(self) -> SwitchRule:
@@ -208,10 +220,14 @@ def fly_scenario(
     """Fly ``scenario`` once (seed ``seed``) with the paper's cascade on the scenario's gains.
 
     ``env_kwargs``: further env arguments (plant parameters, disturbances), overriding the
-    scenario's. ``log_flight``: the logged flight, whose flight-plan block numbers and names the
-    simulated flight carries (the statistics' target block) and whose airframe defines it keeps.
+    scenario's; an ``ahrs`` among them keeps the flight's firmware heading mode
+    (:attr:`Scenario.ahrs_heading_reset`: a property of the firmware the flight flew, not of
+    the plant; replace it in the scenario to fly the other). ``log_flight``: the logged
+    flight, whose flight-plan block numbers and names the simulated flight carries (the
+    statistics' target block) and whose airframe defines it keeps.
     """
-    kwargs = {**scenario.env_kwargs(), **(env_kwargs or {})}
+    extra = dict(env_kwargs or {})
+    kwargs = {**scenario.env_kwargs(extra.pop("ahrs", None)), **extra}
     env = gym.make(env_id, **kwargs)
     try:
         return _fly(env, scenario, seed, log_flight)
@@ -467,6 +483,7 @@ class FlightValidation:
             "replayed_s": [self.scenario.start_s, self.scenario.end_s],
             "adaptation_s": self.scenario.adaptation_s,
             "initial_voltage_v": self.scenario.initial_voltage_v,
+            "ahrs_heading_reset": self.scenario.ahrs_heading_reset,
             "gain_changes": [
                 {"t_s": self.scenario.start_s + c.t_s, "variable": c.variable, "value": c.value}
                 for c in self.scenario.gain_changes
@@ -576,7 +593,7 @@ def format_validation(v: FlightValidation) -> str:
     s = v.scenario
     lines = [
         f"### {v.name}: {v.log_summary.kind} at {s.wind_speed_mps:.1f} m/s, {len(v.replays)} seeds, "
-        f"{v.crashes} crashed",
+        f"{v.crashes} crashed" + (", AHRS heading reset at every tracking packet" if s.ahrs_heading_reset else ""),
         "",
         "| quantity | log | simulation mean [10-90 %] | tolerance | ok |",
         "|---|---|---|---|---|",

@@ -6,7 +6,9 @@ from delfly_gym.plant.sensors import (
     K_OUTAGE_UNTIL,
     K_RECEIVED,
     K_T,
+    N_CAPTURE_FIELDS,
     N_LINK_STATE,
+    N_PACKET_FIELDS,
     PENDING_SIZE,
     RING_SIZE,
     LinkParams,
@@ -24,8 +26,8 @@ def _run_link(params: LinkParams, duration_s: float, seed: int = 0, tick_s: floa
     link[K_NEXT_SEND] = 0.01
     link[K_OUTAGE_UNTIL] = -1.0
     link[K_T] = -1.0
-    ring = np.zeros((RING_SIZE, 4))
-    pending = np.full((PENDING_SIZE, 5), np.inf)
+    ring = np.zeros((RING_SIZE, N_CAPTURE_FIELDS))
+    pending = np.full((PENDING_SIZE, N_PACKET_FIELDS), np.inf)
     arrivals, ages = [], []
     next_capture = 0.0
     n = int(duration_s / tick_s)

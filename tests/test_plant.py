@@ -244,6 +244,83 @@ def test_board_rocking_reaches_the_ahrs_at_the_flap_frequency():
     assert amplitude(true[:, 0]) < 0.05 * 0.3 * thrust
 
 
+def _fly_turning_with_heading_reset(reset: bool, bias_std_rad_s: float = 0.0):
+    """A turning flight at 120 Hz control (4 substeps: the 120 Hz captures fall on the period
+    starts, so the summaries hold the true heading at every capture), the link's default
+    latency, no rocking; per period the true heading of frame p at its end, the AHRS heading
+    error, the yaw gyro bias and the link state."""
+    from delfly_gym.flightlogs.flight import pprz_from_fuselage
+    from delfly_gym.plant.dynamics import S_AHRS_ERR, S_GYRO_BIAS
+    from delfly_gym.plant.sensors import AhrsParams
+
+    ahrs = AhrsParams(
+        heading_reset_on_tracking=reset,
+        gyro_bias_std_rad_s=bias_std_rad_s,
+        gyro_bias_time_s=1e4,
+        gyro_noise_std_rad_s=0.0,
+    )
+    off = {**DISTURBANCES_OFF, "link_latency_scale": 1.0, "sensor_noise": 1.0 if bias_std_rad_s else 0.0}
+    env = gym.make(ENV_ID, wind_speed_mps=0.8, ahrs=ahrs, control_rate_hz=120.0, physics_substeps=4, **off).unwrapped
+    env.reset(seed=4, options={"exact_trim": True})
+    offset = env.config.gains().pitch_offset_rad
+    a = env.trim_action().copy()
+    a[1] = 0.5  # a heading command: the vehicle turns
+    rows = []
+    for _ in range(360):
+        q = env.sim.summary()[0]
+        rows.append((q[6:9].copy(), env.sim.state[0].copy(), env.sim.link[0].copy()))
+        env.step(a)
+    q = env.sim.summary()[0]
+    rows.append((q[6:9].copy(), env.sim.state[0].copy(), env.sim.link[0].copy()))
+    heading = pprz_from_fuselage(np.array([r[0] for r in rows]), offset)[:, 2]  # at k / 120 s
+    err = np.array([r[1][S_AHRS_ERR + 2] for r in rows])
+    bias = np.array([r[1][S_GYRO_BIAS + 2] for r in rows])
+    link = np.array([r[2] for r in rows])
+    return heading, err, bias, link
+
+
+@pytest.mark.parametrize("bias_std_rad_s", [0.0, math.radians(5.0)])
+def test_heading_reset_on_tracking_sets_the_ahrs_heading_to_the_packets(bias_std_rad_s):
+    """AhrsParams.heading_reset_on_tracking (the 11 July firmware): right after a packet's
+    arrival the AHRS heading error is the true heading at the packet's capture time less the
+    true heading at its arrival (taken at the newest 120 Hz capture, no rocking here), plus the
+    gyro's yaw bias integrated since; between packets the bias alone drifts it. Off, the heading
+    error stays the OU process (here off: zero)."""
+    from delfly_gym.plant.rotations import wrap_angle
+    from delfly_gym.plant.sensors import K_ARRIVAL, K_RECEIVED, K_T, AhrsParams
+
+    heading, err, bias, link = _fly_turning_with_heading_reset(True, bias_std_rad_s)
+    dt = 1.0 / 120.0
+    rate = np.abs(np.diff(np.unwrap(heading))) / dt
+    assert rate[60:].mean() > 0.2  # it turns (rad/s): the latency shows in the heading
+    resets = 0
+    for k in range(1, len(err)):
+        t_now = k * dt
+        if link[k, K_RECEIVED] == link[k - 1, K_RECEIVED]:  # no packet: the bias drifts it
+            if k > 1:
+                assert err[k] == pytest.approx(err[k - 1] + bias[k] * dt, abs=1e-12)
+            continue
+        t_c, t_a = link[k, K_T], link[k, K_ARRIVAL]
+        i_c = round(t_c / dt)
+        i_q = math.floor(t_a / dt + 1e-6)  # the newest capture at or before the arrival
+        assert abs(t_c - i_c * dt) < 1e-9 and t_c < t_a <= t_now + 1e-9
+        expected = wrap_angle(heading[i_c] - heading[i_q]) + bias[k] * (t_now - i_q * dt)
+        assert err[k] == pytest.approx(expected, abs=1e-9)
+        # the same, as the true heading at the arrival itself (interpolated): within a capture
+        h_a = np.interp(t_a, np.arange(len(heading)) * dt, np.unwrap(heading))
+        assert err[k] == pytest.approx(heading[i_c] - h_a + bias[k] * (t_now - i_q * dt), abs=rate[i_q] * dt + 1e-6)
+        resets += 1
+    assert resets > 80  # every packet (30 Hz over 3 s, none lost)
+    lag = np.abs(err[60:])
+    assert lag.max() > math.radians(0.3)  # the latency's heading error, not nothing
+
+    if bias_std_rad_s == 0.0:
+        _, err_off, _, _ = _fly_turning_with_heading_reset(False)
+        assert np.all(err_off == 0.0)  # off: the OU error (std 0 here), no reset
+        with pytest.raises(ValueError, match="heading_reset_on_tracking must be True or False"):
+            AhrsParams(heading_reset_on_tracking=1)
+
+
 def test_reset_battery_is_settled_at_the_flights_current_and_initial_voltage_is_honoured():
     """A reset starts the polarisation settled (v1 = R1 i: the vehicle flies already) and, with
     initial_voltage_v, at exactly that loaded voltage."""

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from baselines import CascadeController
-from baselines.firmware import FirmwareGains
+from baselines.firmware import FirmwareGains, heading_reset_of_defines
 from baselines.replay import (
     GainChange,
     Scenario,
@@ -21,6 +21,7 @@ from baselines.replay import (
 from delfly_gym.envs.position_hold import DelFlyPositionHoldEnv
 from delfly_gym.flightlogs import read_flight, shipped_flights, summarize
 from delfly_gym.plant.attitude import AttitudeGains
+from delfly_gym.plant.sensors import AhrsParams
 
 HOLD_08 = "16_07_11__20_19_38"
 STEPS_08 = "16_07_13__09_58_39"
@@ -88,6 +89,9 @@ def test_scenario_of_the_hold_flight(hold_flight):
     assert change.t_s == pytest.approx(107.452 - 33.069)  # logged at 107.452 s
     assert change.gains.psi_d == 200.0 and sc.gains.psi_d == 0.0
     assert sc.setpoint_schedule == ()
+    # 11 July's firmware: AHRS_USE_GPS_HEADING_ONLY 1, the heading reset at every packet
+    assert sc.ahrs_heading_reset is True
+    assert sc.env_kwargs()["ahrs"] == AhrsParams(heading_reset_on_tracking=True)
 
 
 def test_scenario_of_a_step_flight(step_flight):
@@ -97,6 +101,35 @@ def test_scenario_of_a_step_flight(step_flight):
     # the set-point moved 0.5 m right at 133.552 s and back at 164.335 s (DELFLY_GUIDANCE sp_y)
     assert t1 == pytest.approx(133.552 - 81.959) and t2 == pytest.approx(164.335 - 81.959)
     assert p1 == pytest.approx((0.0, 0.5 - 0.0098876953125, 0.0)) and p2 == pytest.approx((0.0, 0.0, 0.0))
+    # 13 July's firmware: AHRS_USE_GPS_HEADING_ONLY 0, the complementary blend (the plant's default)
+    assert sc.ahrs_heading_reset is False
+    assert sc.env_kwargs()["ahrs"] == AhrsParams()
+
+
+def test_the_ahrs_heading_mode_comes_from_the_airframe_defines(hold_flight, step_flight, monkeypatch):
+    """AHRS_USE_GPS_HEADING_ONLY (section AHRS) sets AhrsParams.heading_reset_on_tracking for
+    the replay: 1 on 11 July, 0 on 13 July, absent means off; a caller's ``ahrs`` keeps it."""
+    assert hold_flight.gains["AHRS.USE_GPS_HEADING_ONLY"] == "1"
+    assert step_flight.gains["AHRS.USE_GPS_HEADING_ONLY"] == "0"
+    assert heading_reset_of_defines(hold_flight.gains) and not heading_reset_of_defines(step_flight.gains)
+    assert not heading_reset_of_defines({}) and heading_reset_of_defines({"AHRS.USE_GPS_HEADING_ONLY": "TRUE"})
+    with pytest.raises(ValueError, match=r"AHRS\.USE_GPS_HEADING_ONLY"):
+        heading_reset_of_defines({"AHRS.USE_GPS_HEADING_ONLY": "sometimes"})
+    made = []
+
+    class Made(Exception):
+        pass
+
+    def make(env_id, **kwargs):
+        made.append(kwargs)
+        raise Made
+
+    monkeypatch.setattr("baselines.replay.gym.make", make)
+    rocking = AhrsParams(mount_rocking_yaw_rad_per_n=0.1)
+    for flight, reset in ((hold_flight, True), (step_flight, False)):
+        with pytest.raises(Made):
+            fly_scenario(Scenario.from_flight(flight), seed=0, env_kwargs={"ahrs": rocking})
+        assert made[-1]["ahrs"] == dataclasses.replace(rocking, heading_reset_on_tracking=reset)
 
 
 def test_replay_applies_gain_changes_and_steps_at_their_times(step_flight, monkeypatch):

@@ -131,6 +131,10 @@ class PlantConfig:
                 raise ValueError(f"{name} must be of type {cls.__name__}, got {component!r}")
             for f in dataclasses.fields(component):  # every number finite: checked before use
                 values = getattr(component, f.name)
+                if f.type in (bool, "bool"):  # a switch (AhrsParams.heading_reset_on_tracking)
+                    if not isinstance(values, bool):
+                        raise ValueError(f"{name}.{f.name} must be True or False, got {values!r}")
+                    continue
                 for v in values if isinstance(values, tuple) else (values,):
                     if not (is_real_number(v) and math.isfinite(v)):
                         raise ValueError(f"{name}.{f.name} must be a finite number, got {values!r}")

@@ -39,7 +39,15 @@ from .rotations import (
     quat_of_half_angles,
     quat_to_matrix_entries,
 )
-from .sensors import K_NEXT_CAPTURE, link_update, ou_advance, ou_coefficients, record_capture_row
+from .sensors import (
+    K_NEXT_CAPTURE,
+    K_RECEIVED,
+    heading_reset_error,
+    link_update,
+    ou_advance,
+    ou_coefficients,
+    record_capture_row,
+)
 from .streams import fill_row
 from .turbulence import N_TURB_STATE, turbulence_step_row
 
@@ -141,6 +149,7 @@ PLANT_FIELDS: tuple[str, ...] = (
     "mount_rocking_roll_rad_per_n",
     "mount_rocking_pitch_rad_per_n",
     "mount_rocking_yaw_rad_per_n",
+    "ahrs_heading_reset",  # 1.0: AhrsParams.heading_reset_on_tracking (the AHRS heading reset at every packet)
     # derived from the entries above and the physics step by derive_plant (per-substep constants)
     "servo_gain",
     "servo_max_step_rad",
@@ -201,6 +210,7 @@ P_GYRO_NOISE = P["gyro_noise_std_rad_s"]
 P_CAPTURE_PERIOD = P["capture_period_s"]
 P_MARKER_SCALE = P["marker_noise_scale"]
 P_MOUNT_ROCK = P["mount_rocking_roll_rad_per_n"]  # roll, pitch, yaw: three consecutive entries
+P_AHRS_HDG_RESET = P["ahrs_heading_reset"]
 
 N_GYRO_NOISE = 2  # per substep: gyro q and r (the attitude loop's rates)
 N_SLOW_NOISE = 7  # per period: wind drift, AHRS errors (3), gyro biases (3)
@@ -297,7 +307,9 @@ def slow_processes(
 ) -> None:
     """Once per control period: tunnel mean-speed drift, AHRS errors and gyro biases (OU); the
     cosines and sines of half the AHRS errors and of the Paparazzi frame's pitch offset into
-    ``scratch`` for the substeps."""
+    ``scratch`` for the substeps. With the heading reset (``P_AHRS_HDG_RESET``) the heading
+    error is not an OU process: the gyro's yaw bias drifts it over the period (the uplink
+    resets it at each packet, :func:`uplink`); its normal is drawn and left unused."""
     for b in range(state.shape[0]):
         if held[b] != 0.0:
             continue
@@ -308,9 +320,13 @@ def slow_processes(
         s[S_DRIFT] = ou_advance(s[S_DRIFT], p[P_DRIFT_DECAY], p[P_DRIFT_GAIN], n[0])
         s[S_AHRS_ERR] = ou_advance(s[S_AHRS_ERR], p[P_AHRS_ROLL_DECAY], p[P_AHRS_ROLL_GAIN], n[1])
         s[S_AHRS_ERR + 1] = ou_advance(s[S_AHRS_ERR + 1], p[P_AHRS_PITCH_DECAY], p[P_AHRS_PITCH_GAIN], n[2])
-        s[S_AHRS_ERR + 2] = ou_advance(s[S_AHRS_ERR + 2], p[P_AHRS_HDG_DECAY], p[P_AHRS_HDG_GAIN], n[3])
         for i in range(3):
             s[S_GYRO_BIAS + i] = ou_advance(s[S_GYRO_BIAS + i], p[P_GYRO_BIAS_DECAY], p[P_GYRO_BIAS_GAIN], n[4 + i])
+        if p[P_AHRS_HDG_RESET] != 0.0:  # the period's yaw-gyro bias drifts the reset heading
+            s[S_AHRS_ERR + 2] += s[S_GYRO_BIAS + 2] * dt
+        else:
+            s[S_AHRS_ERR + 2] = ou_advance(s[S_AHRS_ERR + 2], p[P_AHRS_HDG_DECAY], p[P_AHRS_HDG_GAIN], n[3])
+        for i in range(3):
             e = 0.5 * s[S_AHRS_ERR + i]
             scratch[b, X_ERR_HALF + 2 * i] = math.cos(e)
             scratch[b, X_ERR_HALF + 2 * i + 1] = math.sin(e)
@@ -398,9 +414,7 @@ def substep_forces(
             qpos[b, 3], qpos[b, 4], qpos[b, 5], qpos[b, 6]
         )
         t = state[b, S_TIME]
-        if t >= link[b, K_NEXT_CAPTURE] - 1e-9:
-            record_capture_row(ring, link, b, t, qpos[b, 0], -qpos[b, 1], -qpos[b, 2])
-            link[b, K_NEXT_CAPTURE] += pp[b, P_CAPTURE_PERIOD]
+        captured = t >= link[b, K_NEXT_CAPTURE] - 1e-9  # a tracking capture (recorded below)
 
         if turb_sample:
             gu, gv, gw = turbulence_step_row(state, b, S_TURB, turb, normals, i_turb, 1.0)
@@ -454,6 +468,7 @@ def substep_forces(
         # flapping thrust), plus the slow errors; as half-angle cosines and sines (what the
         # firmware's quaternions need)
         cr, sr, cp, sp, cy, sy = half_angles_of_mujoco_entries(p00, p10, p20, r21, p22)
+        cy_fus, sy_fus = cy, sy  # the fuselage's heading (frame p's yaw), as the tracking sees it
         rock = pp[b, P_ROCKING] * flapping_thrust_row(u, f, ap, b)
         if k == 0:  # the rotation's Euler increments per unit, at this period's attitude
             m_roll, m_pitch, m_yaw = body_rotation_to_euler(
@@ -475,6 +490,12 @@ def substep_forces(
             cr, sr = add_small_half_angle(cr, sr, a * scratch[b, X_ROCK_EULER])
             cp, sp = add_small_half_angle(cp, sp, a * scratch[b, X_ROCK_EULER + 1])
             cy, sy = add_small_half_angle(cy, sy, a * scratch[b, X_ROCK_EULER + 2])
+        if captured:  # the tracking capture: position, the fuselage's and the board's headings
+            heading_fus = heading_board = 0.0  # only the heading reset reads them
+            if pp[b, P_AHRS_HDG_RESET] != 0.0:
+                heading_fus, heading_board = 2.0 * math.atan2(sy_fus, cy_fus), 2.0 * math.atan2(sy, cy)
+            record_capture_row(ring, link, b, t, qpos[b, 0], -qpos[b, 1], -qpos[b, 2], heading_fus, heading_board)
+            link[b, K_NEXT_CAPTURE] += pp[b, P_CAPTURE_PERIOD]
         cr, sr = add_half_angles(cr, sr, scratch[b, X_ERR_HALF], scratch[b, X_ERR_HALF + 1])
         cp, sp = add_half_angles(cp, sp, scratch[b, X_ERR_HALF + 2], scratch[b, X_ERR_HALF + 3])
         cy, sy = add_half_angles(cy, sy, scratch[b, X_ERR_HALF + 4], scratch[b, X_ERR_HALF + 5])
@@ -593,12 +614,20 @@ def uplink(
     max_sends: int,
 ) -> None:
     """The tracking uplink of every vehicle not ``held`` up to its current time (its random
-    numbers from its stream, as each packet is sent)."""
+    numbers from its stream, as each packet is sent). With the AHRS heading reset
+    (``P_AHRS_HDG_RESET``), a vehicle that received a packet has its heading error set to the
+    newest packet's reset (:func:`~delfly_gym.plant.sensors.heading_reset_error`) plus the gyro's
+    yaw bias integrated since then; it applies from the next period."""
     for b in range(state.shape[0]):
         if held[b] == 0.0:
+            received = link[b, K_RECEIVED]
             link_update(
                 link[b], ring[b], pending[b], state[b, S_TIME], lp[b], stream, b, pp[b, P_MARKER_SCALE], max_sends
             )
+            if pp[b, P_AHRS_HDG_RESET] != 0.0 and link[b, K_RECEIVED] != received:
+                e, t_reset = heading_reset_error(ring[b], link[b])
+                if not math.isnan(e):
+                    state[b, S_AHRS_ERR + 2] = e + state[b, S_GYRO_BIAS + 2] * (state[b, S_TIME] - t_reset)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

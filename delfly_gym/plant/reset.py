@@ -29,7 +29,7 @@ from .dynamics import (
     write_estimate,
 )
 from .rotations import euler_to_quat
-from .sensors import K_NEXT_CAPTURE, K_NEXT_SEND, K_OUTAGE_UNTIL, K_RECEIVED, K_T, K_X
+from .sensors import K_ARRIVAL, K_HEADING, K_NEXT_CAPTURE, K_NEXT_SEND, K_OUTAGE_UNTIL, K_RECEIVED, K_T, K_X
 from .streams import next_normal, next_uniform, seed_row
 from .turbulence import N_TURB_STATE, fill_stationary_state
 
@@ -40,6 +40,7 @@ _P_DRIFT_STD = P["drift_std"]
 _P_AHRS_ROLL_STD = P["ahrs_roll_std_rad"]
 _P_AHRS_PITCH_STD = P["ahrs_pitch_std_rad"]
 _P_AHRS_HDG_STD = P["ahrs_heading_std_rad"]
+_P_AHRS_HDG_RESET = P["ahrs_heading_reset"]
 _P_GYRO_BIAS_STD = P["gyro_bias_std_rad_s"]
 
 # the scalars of a reset (see write_reset)
@@ -196,7 +197,9 @@ def write_reset(
     s[S_DRIFT] = pp[_P_DRIFT_STD] * n[0]
     s[S_AHRS_ERR] = pp[_P_AHRS_ROLL_STD] * n[1]
     s[S_AHRS_ERR + 1] = pp[_P_AHRS_PITCH_STD] * n[2]
-    s[S_AHRS_ERR + 2] = pp[_P_AHRS_HDG_STD] * n[3]
+    # with the heading reset at every packet the last packet just reset it (the vehicle holds
+    # its attitude): no heading error; else the OU process's stationary draw
+    s[S_AHRS_ERR + 2] = 0.0 if pp[_P_AHRS_HDG_RESET] != 0.0 else pp[_P_AHRS_HDG_STD] * n[3]
     for i in range(3):
         s[S_GYRO_BIAS + i] = pp[_P_GYRO_BIAS_STD] * n[4 + i]
     # the first observation: the AHRS's estimate of the Paparazzi body frame (roll 0, the pitch
@@ -236,6 +239,7 @@ def write_reset(
     link[K_NEXT_CAPTURE] = 0.0
     link[K_T] = v[R_LAST_SAMPLE_T]
     link[K_X], link[K_X + 1], link[K_X + 2] = init[0], init[1], init[2]
+    link[K_HEADING], link[K_ARRIVAL] = init[8], v[R_LAST_SAMPLE_T]  # frame p's yaw at roll 0
     link[K_RECEIVED] = 1.0
     ring[:] = 0.0
     pending[:] = np.inf

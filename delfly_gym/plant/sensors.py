@@ -4,12 +4,16 @@ it over the ground station's 30 Hz WiFi link.
 AHRS: the attitude estimate is the true attitude plus slow errors, Ornstein-Uhlenbeck processes
 in roll, pitch and heading. The heading error is the larger and slower one: gyro integration
 drifts and the tracking system's heading corrects it only partly. Gyro rates are the true rates
-plus a slowly wandering bias and white noise (flapping vibration through the foam mount).
+plus a slowly wandering bias and white noise (flapping vibration through the foam mount). With
+``AhrsParams.heading_reset_on_tracking`` (the 11 July 2016 firmware) the heading is instead
+reset to the tracked heading at every packet's arrival and propagated by the gyros in between.
 
 Link: OptiTrack captures the marker centroid at 120 Hz with marker noise and a fixed camera
-latency. The ground station sends the newest capture at ~30 Hz (small send jitter); each packet
-suffers a random delay (minimum plus log-normal), is lost with a fixed probability, and all
-packets are lost during rare outages (a two-state process, exponential durations). The autopilot
+latency, and the rigid body's heading (the yaw of the Paparazzi body frame, exact: OptiTrack's
+rigid-body heading is sub-degree accurate, and the link model has no heading noise). The
+ground station sends the newest capture at ~30 Hz (small send jitter); each packet suffers a
+random delay (minimum plus log-normal), is lost with a fixed probability, and all packets are
+lost during rare outages (a two-state process, exponential durations). The autopilot
 keeps the newest capture it has received, so the sample it uses is delayed by the camera latency,
 the capture quantisation, the network delay and the hold until the next packet.
 """
@@ -43,6 +47,32 @@ class AhrsParams:
     accelerometers' gravity reference of a complementary filter on a board shaken by the
     flapping is biased by the vibration and its level), pitch 0.3 deg over 5 s, heading
     3 deg over 450 s (tracking heading corrects it only partly).
+
+    ``heading_reset_on_tracking``: the firmware's ``AHRS_USE_GPS_HEADING_ONLY`` define
+    (``ahrs_int_cmpl_quat``, Paparazzi; the airframe file's AHRS section). False (define 0 or
+    absent, the 13 July 2016 flights): the slow complementary blend of the gyro heading with the
+    tracking's (time constants ~5 s and ~28 s), which the heading error above (3 deg, 450 s)
+    stands for. True (define 1, the 11 July 2016 flights): on every tracking packet received on
+    board (~30 Hz) ``ahrs_icq_realign_heading(course)`` rotates the estimate about the vertical
+    so that its heading equals the packet's tracked heading outright, and between packets the
+    gyros alone propagate it. The model: at a packet's arrival ``t_a`` the heading error is set
+    to ``psi_track(t_c) - psi_board(t_a)``, the tracked heading at the packet's capture time
+    ``t_c`` (the 3-2-1 yaw of the fuselage's Paparazzi body frame, without the board's rocking,
+    which the tracking does not see; no heading noise) less the board's heading then (the same
+    yaw with the board's rocking), wrapped; then it grows by the board's yaw-axis gyro bias
+    integrated (the Euler heading rate of a bias in a nearly level frame p; the gyro noise's
+    integral, ~0.02 deg per packet interval, is left out) until the next packet. The estimate,
+    the board's true heading plus that error, is then ``psi_track(t_c)`` plus the board's
+    rotation since ``t_a``: the flap-frequency rocking enters as rock(now) - rock(t_a), and the
+    yaw loop's P and I terms see the tracked heading sampled at 30 Hz with its latency. The
+    reset is a rotation about the vertical, i.e. a change of the 3-2-1 yaw alone (the kernel adds
+    the error to the estimate's yaw); the roll and pitch errors keep their OU processes. Timing:
+    the kernel delivers packets at the end of each control period, so a reset takes effect from
+    the next period with the value the firmware's estimate has then (the board's heading taken at
+    the newest 120 Hz capture at or before the arrival). With it on, ``heading_error_std_rad``
+    and ``heading_error_time_s`` are not used, and a reset vehicle starts with no heading error
+    (its last packet just reset it). Evidence: the 11 July logs' on-board heading spread is
+    8.8 / 5.0 deg (0.8 / 1.2 m/s) where replays with the blend give 4.0 / 3.4.
     """
 
     roll_error_std_rad: float = math.radians(2.5)
@@ -57,10 +87,15 @@ class AhrsParams:
     mount_rocking_roll_rad_per_n: float = -0.17
     mount_rocking_pitch_rad_per_n: float = 0.0
     mount_rocking_yaw_rad_per_n: float = 0.20
+    heading_reset_on_tracking: bool = False
 
     def __post_init__(self) -> None:
         for k, v in self.__dict__.items():
-            if k.startswith("mount_rocking_"):
+            if k == "heading_reset_on_tracking":
+                if not isinstance(v, (bool, np.bool_)):
+                    raise ValueError(f"AhrsParams.{k} must be True or False, got {v!r}")
+                object.__setattr__(self, k, bool(v))
+            elif k.startswith("mount_rocking_"):
                 if not (math.isfinite(v) and abs(v) <= 2.0):
                     raise ValueError(f"AhrsParams.{k} must be finite and within +-2 rad/N, got {v!r}")
             elif not (math.isfinite(v) and v >= 0.0):
@@ -137,8 +172,10 @@ class LinkParams:
 ) = range(12)
 N_LINK_PARAMS = 12
 
-# Link state: next send time, outage end, the newest received sample and the one before,
-# the velocity estimate, packet counters, the capture ring's write index and count.
+# Link state: next send time, outage end, the newest received sample (capture time, position,
+# tracked heading (0 unless the AHRS heading reset is on, see N_CAPTURE_FIELDS), arrival time on
+# board) and the one before, the velocity estimate, packet counters, the capture ring's write
+# index and count.
 (
     K_NEXT_SEND,
     K_OUTAGE_UNTIL,
@@ -146,6 +183,8 @@ N_LINK_PARAMS = 12
     K_X,
     K_Y,
     K_Z,
+    K_HEADING,
+    K_ARRIVAL,
     K_PREV_T,
     K_PREV_X,
     K_PREV_Y,
@@ -158,27 +197,63 @@ N_LINK_PARAMS = 12
     K_RING_HEAD,
     K_RING_COUNT,
     K_NEXT_CAPTURE,
-) = range(18)
-N_LINK_STATE = 18
+) = range(20)
+N_LINK_STATE = 20
 RING_SIZE = 64  # captures kept (0.53 s at 120 Hz)
 PENDING_SIZE = 8  # packets in flight
 NOISE_PER_SEND = 8  # normals per packet: 3 marker, delay, jitter, and 3 uniforms (loss, outage, duration)
 
+# A capture in the ring (RING_SIZE, N_CAPTURE_FIELDS): time, true tunnel-frame position, the
+# fuselage's heading (the yaw of its Paparazzi body frame: what the tracking sees) and the
+# autopilot board's (the same with its rocking on the mount: what the gyros follow). The two
+# headings are for the AHRS heading reset (AhrsParams.heading_reset_on_tracking) and the kernel
+# writes them only for a vehicle that has it (else 0: two atan2 a capture saved)
+(CAP_T, CAP_X, CAP_Y, CAP_Z, CAP_HEADING, CAP_BOARD_HEADING) = range(6)
+N_CAPTURE_FIELDS = 6
+# A packet in flight (PENDING_SIZE, N_PACKET_FIELDS): arrival time (inf: an empty slot), capture
+# time, measured position, tracked heading
+(PK_ARRIVAL, PK_T, PK_X, PK_Y, PK_Z, PK_HEADING) = range(6)
+N_PACKET_FIELDS = 6
+
 
 @njit(cache=True, error_model="numpy")
-def record_capture(ring: np.ndarray, link: np.ndarray, t: float, x: float, y: float, z: float) -> None:
-    """Store one true capture (time, tunnel-frame position) in the ring buffer."""
-    record_capture_row(ring.reshape(1, RING_SIZE, 4), link.reshape(1, -1), 0, t, x, y, z)
+def record_capture(
+    ring: np.ndarray,
+    link: np.ndarray,
+    t: float,
+    x: float,
+    y: float,
+    z: float,
+    heading: float = 0.0,
+    board_heading: float = 0.0,
+) -> None:
+    """Store one true capture (time, tunnel-frame position, fuselage and board headings) in the
+    ring buffer."""
+    record_capture_row(
+        ring.reshape(1, RING_SIZE, N_CAPTURE_FIELDS), link.reshape(1, -1), 0, t, x, y, z, heading, board_heading
+    )
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def record_capture_row(ring: np.ndarray, link: np.ndarray, b: int, t: float, x: float, y: float, z: float) -> None:
+def record_capture_row(
+    ring: np.ndarray,
+    link: np.ndarray,
+    b: int,
+    t: float,
+    x: float,
+    y: float,
+    z: float,
+    heading: float,
+    board_heading: float,
+) -> None:
     """:func:`record_capture` on row ``b`` of the batch's ring buffers and link states."""
     h = int(link[b, K_RING_HEAD])
-    ring[b, h, 0] = t
-    ring[b, h, 1] = x
-    ring[b, h, 2] = y
-    ring[b, h, 3] = z
+    ring[b, h, CAP_T] = t
+    ring[b, h, CAP_X] = x
+    ring[b, h, CAP_Y] = y
+    ring[b, h, CAP_Z] = z
+    ring[b, h, CAP_HEADING] = heading
+    ring[b, h, CAP_BOARD_HEADING] = board_heading
     link[b, K_RING_HEAD] = (h + 1) % RING_SIZE
     if link[b, K_RING_COUNT] < RING_SIZE:
         link[b, K_RING_COUNT] += 1
@@ -190,13 +265,30 @@ def _newest_capture_before(ring: np.ndarray, link: np.ndarray, t: float) -> int:
     h = int(link[K_RING_HEAD])
     for k in range(1, n + 1):
         i = (h - k) % RING_SIZE
-        if ring[i, 0] <= t + 1e-12:
+        if ring[i, CAP_T] <= t + 1e-12:
             return i
     return -1
 
 
 @njit(cache=True, error_model="numpy")
-def _deliver(link: np.ndarray, t_c: float, x: float, y: float, z: float, p: np.ndarray) -> None:
+def heading_reset_error(ring: np.ndarray, link: np.ndarray) -> tuple[float, float]:
+    """The AHRS heading error right after the newest received packet reset the heading (see
+    ``AhrsParams.heading_reset_on_tracking``): its tracked heading less the board's heading at
+    its arrival (the newest capture at or before it), wrapped to [-pi, pi); and the time of
+    that capture (from which the gyro bias drifts the estimate). ``(nan, nan)`` where the ring
+    holds no capture that old."""
+    i = _newest_capture_before(ring, link, link[K_ARRIVAL])
+    if i < 0:
+        return math.nan, math.nan
+    e = link[K_HEADING] - ring[i, CAP_BOARD_HEADING]
+    e = (e + math.pi) % (2.0 * math.pi) - math.pi
+    return e, ring[i, CAP_T]
+
+
+@njit(cache=True, error_model="numpy")
+def _deliver(
+    link: np.ndarray, t_a: float, t_c: float, x: float, y: float, z: float, heading: float, p: np.ndarray
+) -> None:
     if t_c <= link[K_T]:
         return  # out of order: the autopilot keeps the newest sample
     if link[K_RECEIVED] > 0:
@@ -214,6 +306,7 @@ def _deliver(link: np.ndarray, t_c: float, x: float, y: float, z: float, p: np.n
                 link[K_VX], link[K_VY], link[K_VZ] = vx, vy, vz
     link[K_PREV_T], link[K_PREV_X], link[K_PREV_Y], link[K_PREV_Z] = link[K_T], link[K_X], link[K_Y], link[K_Z]
     link[K_T], link[K_X], link[K_Y], link[K_Z] = t_c, x, y, z
+    link[K_HEADING], link[K_ARRIVAL] = heading, t_a
     link[K_RECEIVED] += 1
 
 
@@ -234,9 +327,10 @@ def link_update(
 
     Each send draws :data:`NOISE_PER_SEND` random numbers from row ``b`` of ``stream`` (see
     :mod:`~delfly_gym.plant.streams`): five standard normals (marker noise x3, delay, jitter),
-    then three uniforms in [0, 1) (loss, outage, outage duration). ``pending`` is a
-    (PENDING_SIZE, 5) array of packets in flight (arrival time, capture time, x, y, z), empty
-    slots with arrival = inf.
+    then three uniforms in [0, 1) (loss, outage, outage duration). ``ring`` is the
+    (RING_SIZE, N_CAPTURE_FIELDS) capture ring (the CAP_* columns), ``pending`` the
+    (PENDING_SIZE, N_PACKET_FIELDS) packets in flight (the PK_* columns), empty slots with
+    arrival = inf.
     """
     period = 1.0 / p[L_UPLINK_RATE]
     k = 0
@@ -265,26 +359,36 @@ def link_update(
         # a free slot (or the oldest packet, which would be superseded anyway)
         slot = 0
         for j in range(PENDING_SIZE):
-            if pending[j, 0] == np.inf:
+            if pending[j, PK_ARRIVAL] == np.inf:
                 slot = j
                 break
-            if pending[j, 1] < pending[slot, 1]:
+            if pending[j, PK_T] < pending[slot, PK_T]:
                 slot = j
-        pending[slot, 0] = t_send + delay
-        pending[slot, 1] = ring[i, 0]
-        pending[slot, 2] = ring[i, 1] + sigma * n_x
-        pending[slot, 3] = ring[i, 2] + sigma * n_y
-        pending[slot, 4] = ring[i, 3] + sigma * n_z
+        pending[slot, PK_ARRIVAL] = t_send + delay
+        pending[slot, PK_T] = ring[i, CAP_T]
+        pending[slot, PK_X] = ring[i, CAP_X] + sigma * n_x
+        pending[slot, PK_Y] = ring[i, CAP_Y] + sigma * n_y
+        pending[slot, PK_Z] = ring[i, CAP_Z] + sigma * n_z
+        pending[slot, PK_HEADING] = ring[i, CAP_HEADING]
     # deliver in order of arrival
     while True:
         best = -1
         for j in range(PENDING_SIZE):
-            if pending[j, 0] <= t_now and (best < 0 or pending[j, 0] < pending[best, 0]):
+            if pending[j, PK_ARRIVAL] <= t_now and (best < 0 or pending[j, PK_ARRIVAL] < pending[best, PK_ARRIVAL]):
                 best = j
         if best < 0:
             break
-        _deliver(link, pending[best, 1], pending[best, 2], pending[best, 3], pending[best, 4], p)
-        pending[best, 0] = np.inf
+        _deliver(
+            link,
+            pending[best, PK_ARRIVAL],
+            pending[best, PK_T],
+            pending[best, PK_X],
+            pending[best, PK_Y],
+            pending[best, PK_Z],
+            pending[best, PK_HEADING],
+            p,
+        )
+        pending[best, PK_ARRIVAL] = np.inf
 
 
 @njit(cache=True, error_model="numpy")

@@ -82,7 +82,15 @@ from .reset import (
     R_YAW_STD,
     write_resets,
 )
-from .sensors import N_LINK_PARAMS, N_LINK_STATE, PENDING_SIZE, RING_SIZE, LinkParams
+from .sensors import (
+    N_CAPTURE_FIELDS,
+    N_LINK_PARAMS,
+    N_LINK_STATE,
+    N_PACKET_FIELDS,
+    PENDING_SIZE,
+    RING_SIZE,
+    LinkParams,
+)
 from .streams import N_STREAM_STATE, stream_seed
 from .trim import Trim, solve_trim
 from .turbulence import N_TURB_COEF, DrydenDiscretisation, discretise_dryden
@@ -218,6 +226,7 @@ def plant_vector(config: PlantConfig) -> np.ndarray:
         "mount_rocking_roll_rad_per_n": c.ahrs.mount_rocking_roll_rad_per_n,
         "mount_rocking_pitch_rad_per_n": c.ahrs.mount_rocking_pitch_rad_per_n,
         "mount_rocking_yaw_rad_per_n": c.ahrs.mount_rocking_yaw_rad_per_n,
+        "ahrs_heading_reset": 1.0 if c.ahrs.heading_reset_on_tracking else 0.0,
     }
     for k, v in values.items():
         pp[P[k]] = v
@@ -406,9 +415,9 @@ class TunnelSimulator:
         self._reset_bases = np.array([v.reset_scalars for v in variants])
         self.link_p = np.tile(lp.to_array(), (b, 1))
         assert self.link_p.shape[1] == N_LINK_PARAMS
-        self.ring = np.zeros((b, RING_SIZE, 4))
+        self.ring = np.zeros((b, RING_SIZE, N_CAPTURE_FIELDS))
         self.link = np.zeros((b, N_LINK_STATE))
-        self.pending = np.full((b, PENDING_SIZE, 5), np.inf)
+        self.pending = np.full((b, PENDING_SIZE, N_PACKET_FIELDS), np.inf)
         self.max_sends = int(math.ceil(lp.uplink_rate_hz / config.control_rate_hz * 1.3)) + 2
         # each vehicle's random numbers for one control period (see dynamics.control_period),
         # drawn in the kernel from the vehicle's own stream, seeded from its generator at reset
