@@ -1,6 +1,6 @@
 """Train a learned controller for DelFly-PositionHold-v0 and compare it with the paper's cascade.
 
-    python train.py                                   # residual PPO at 1.2 m/s on its defaults (~2 min)
+    python train.py                                   # residual PPO at the paper's four speeds, its defaults (~3 min)
     python train.py --algorithm SAC --speeds 0.8 1.2 2.0 2.4 --timesteps 500000 --out runs/sac
     python train.py --no-residual --timesteps 5000000   # the whole action, from scratch
     python train.py --resume runs/ppo                 # continue an interrupted run
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import json
 import shlex
 import sys
 import time
@@ -55,7 +56,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--throttle-smoothing",
         type=float,
         default=d.throttle_smoothing,
-        help="weight of the training penalty on throttle activity (agents/shaping.py; 0: off)",
+        help="weight of the training penalty on throttle activity (agents/shaping.py; default %(default)s; 0: off)",
     )
     p.add_argument("--out", default=None, help="run directory (default runs/<algo>_<date-time>)")
     p.add_argument("--episode-duration", type=float, default=d.episode_duration_s, help="training episode, s")
@@ -66,6 +67,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--randomize", type=float, default=0.0, help="domain-randomisation scale while training")
     p.add_argument(
         "--init-from", default=None, metavar="MODEL_ZIP", help="start from this saved model's weights (warm start)"
+    )
+    p.add_argument(
+        "--torch-threads", type=int, default=None, help="torch threads for the network (default: the usable cores)"
     )
     p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE", help="override a hyperparameter")
     p.add_argument("--resume", metavar="RUN_DIR", default=None, help="continue this run from its last checkpoint")
@@ -101,6 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 checkpoint_freq=args.checkpoint_freq,
                 hyperparams=overrides,
                 init_from=args.init_from,
+                torch_threads=args.torch_threads,
                 env_kwargs={"domain_randomization": args.randomize} if args.randomize else {},
             )
             words = list(sys.argv[1:] if argv is None else argv)
@@ -115,7 +120,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     print()
     print(report(evals))
-    print(f"\nrun directory: {run_dir}")
+    info = json.loads((run_dir / "config.json").read_text())
+    print(f"\ntraining throughput: {info['env_steps_per_s']:,.0f} env steps/s (collecting and learning)")
+    print(f"run directory: {run_dir}")
     return 0
 
 

@@ -57,7 +57,8 @@ CREEP_FLIGHT_S = 180.0
 
 
 def controller_factory(spec: str) -> tuple[str, ControllerFactory]:
-    """A (name, factory) for ``baseline`` or the path of a saved SB3 model / run directory."""
+    """A (name, factory) for ``baseline``, ``tuned``, ``policy`` (or a shipped policy's name), the
+    path of a saved SB3 model / run directory, or ``package.module:factory``."""
     if spec.lower() in BASELINE_NAMES:
         return "paper cascade", CascadeController
     if spec.lower() in TUNED_NAMES:
@@ -66,12 +67,51 @@ def controller_factory(spec: str) -> tuple[str, ControllerFactory]:
         name = SHIPPED_POLICY if spec.lower() in SHIPPED_NAMES else spec
         return f"{name} (shipped)", functools.partial(load_shipped_policy, name=name)
     path = Path(spec)
+    if ":" in spec and not path.exists():
+        return spec, imported_factory(spec)
     env = gym.make(ENV_ID)
     try:
         load_policy(path, env)  # fail early, with a readable message, before any flying
     finally:
         env.close()
     return path.stem if path.suffix else path.name, functools.partial(load_policy, path)
+
+
+def imported_factory(spec: str) -> ControllerFactory:
+    """The ``factory`` named by ``package.module:factory`` (``env -> controller``, the
+    controller with the baseline's ``reset()`` / ``predict(obs, state, episode_start,
+    deterministic)``), imported and tried once on a single env so that a wrong name or a
+    factory that fails says so before any flying. Importing runs the module's code: name only
+    modules you trust."""
+    import importlib
+
+    module_name, _, attr = spec.partition(":")
+    if not module_name or not attr:
+        raise ValueError(f"a controller given as module:factory needs both parts, got {spec!r}")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"cannot import {module_name!r} for controller {spec!r}: {exc}") from exc
+    factory = module
+    for part in attr.split("."):
+        factory = getattr(factory, part, None)
+        if factory is None:
+            raise ValueError(f"{module_name!r} has no {attr!r} (controller {spec!r})")
+    if not callable(factory):
+        raise ValueError(f"controller {spec!r} is not callable (a factory env -> controller)")
+    env = gym.make(ENV_ID)
+    try:
+        controller = factory(env)
+    except Exception as exc:
+        raise ValueError(f"controller factory {spec!r} failed on an env: {type(exc).__name__}: {exc}") from exc
+    finally:
+        env.close()
+    for method in ("reset", "predict"):
+        if not callable(getattr(controller, method, None)):
+            raise ValueError(
+                f"controller factory {spec!r} returned {type(controller).__name__}, which has no {method}()"
+            )
+    return factory
 
 
 def step_metrics(record: FlightRecord, t_step_s: float, axis: int, amplitude_m: float, start_m: float) -> dict:
@@ -118,7 +158,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--controller",
         action="append",
         help="'baseline' (the paper's cascade), 'tuned' (the cascade with simulator-tuned gains), 'policy' "
-        "(the shipped pretrained policy, or a shipped policy's name) or a saved SB3 model / run directory; "
+        "(the shipped pretrained policy, or a shipped policy's name), a saved SB3 model / run directory, or "
+        "package.module:factory (any factory env -> controller with reset() and predict(); importing runs its code); "
         "repeat to compare (default: baseline, tuned and policy)",
     )
     p.add_argument("--speeds", type=float, nargs="+", default=list(PAPER_SPEEDS_MPS), help="tunnel speeds, m/s")

@@ -20,11 +20,13 @@ from __future__ import annotations
 import ast
 import dataclasses
 import json
+import os
 import platform
 import re
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,7 +38,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
 from baselines import CascadeController
 from delfly_gym import ENV_ID
-from delfly_gym.evaluation import Evaluation, evaluate, format_table, save_results
+from delfly_gym.evaluation import PAPER_SPEEDS_MPS, Evaluation, evaluate, format_table, save_results
 from delfly_gym.sb3 import make_sb3_vec_env
 
 from .policy import ResidualPolicy, SB3Policy, normalisation_path
@@ -54,7 +56,8 @@ class TrainConfig:
 
     Attributes:
         algorithm: ``PPO`` (default), ``SAC`` or ``TD3``.
-        wind_speeds_mps: tunnel speeds; the sub-envs are split evenly between them (a mix).
+        wind_speeds_mps: tunnel speeds; the sub-envs are split evenly between them (a mix in
+            one native vector env; default the paper's four).
         timesteps: total env steps (None: the hyperparameter file's ``n_timesteps``).
         n_envs: sub-envs in all (None: the hyperparameter file's ``n_envs``).
         seed: training seed (sub-env seeds start there).
@@ -63,7 +66,9 @@ class TrainConfig:
             policy needs millions of steps to stay in the test section).
         residual_scale: that bound, in action units.
         throttle_smoothing: weight of the training-only penalty on the throttle's deviation
-            from its 2 s running mean, per 1 % squared (:mod:`agents.shaping`; 0: off).
+            from its 2 s running mean, per 1 % squared (:mod:`agents.shaping`; 0: off). The
+            default 0.1 keeps the policy's throttle std within the competition's 1.5x the
+            paper's controller's (without it, 2.1-2.4x at 1.2-2.4 m/s after 3 M steps).
         out_dir: the run directory.
         episode_duration_s: training episode length (s).
         eval_freq: env steps between evaluations (0: none).
@@ -75,25 +80,29 @@ class TrainConfig:
             normalisation statistics beside it, the run starts from (a warm start, e.g. a
             curriculum on the reward weights); None: a fresh network.
         env_kwargs: further env arguments (e.g. ``domain_randomization``).
+        torch_threads: torch's intra-op threads for the network (None: the cores this process
+            may run on). The env steps in this process too, between network calls, so the
+            threads do not compete with it; on 2 cores 2 threads beat 1 by ~7 % at 64 envs.
     """
 
     algorithm: str = "PPO"
-    wind_speeds_mps: tuple[float, ...] = (1.2,)
+    wind_speeds_mps: tuple[float, ...] = PAPER_SPEEDS_MPS
     timesteps: int | None = None
     n_envs: int | None = None
     seed: int = 0
     residual: bool = True
     residual_scale: float = DEFAULT_RESIDUAL_SCALE
-    throttle_smoothing: float = 0.0
+    throttle_smoothing: float = 0.1
     out_dir: str = "runs/ppo_residual"
     episode_duration_s: float = 30.0
-    eval_freq: int = 50_000
+    eval_freq: int = 500_000
     eval_episodes: int = 3
     eval_duration_s: float = 60.0
-    checkpoint_freq: int = 50_000
+    checkpoint_freq: int = 500_000
     hyperparams: dict[str, Any] = field(default_factory=dict)
     init_from: str | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    torch_threads: int | None = None
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -113,6 +122,12 @@ class TrainConfig:
                 raise ValueError(f"{name} must be >= 0")
         if self.eval_episodes < 1:
             raise ValueError(f"eval_episodes must be >= 1, got {self.eval_episodes}")
+        if self.torch_threads is not None and not (
+            isinstance(self.torch_threads, int | np.integer)
+            and not isinstance(self.torch_threads, bool)
+            and self.torch_threads >= 1
+        ):
+            raise ValueError(f"torch_threads must be an integer >= 1 or None, got {self.torch_threads!r}")
         if self.init_from is not None and not Path(self.init_from).is_file():
             raise ValueError(f"init_from must be a saved model file, got {self.init_from!r}")
 
@@ -181,27 +196,6 @@ def make_train_env(config: TrainConfig, n_envs: int) -> VecEnv:
 
 
 # -- callbacks -------------------------------------------------------------------------------------
-class TqdmCallback(BaseCallback):
-    """A progress bar over the run's env steps."""
-
-    def __init__(self, total: int) -> None:
-        super().__init__()
-        self.total = total
-        self.bar = None
-
-    def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=self.total, initial=self.model.num_timesteps, unit="step", desc="training")
-
-    def _on_step(self) -> bool:
-        self.bar.update(self.model.num_timesteps - self.bar.n)
-        return True
-
-    def _on_training_end(self) -> None:
-        self.bar.close()
-
-
 def _controller_factory(model: Any, venv: VecNormalize | None, config: TrainConfig):
     """``env -> controller`` for the current model (normalisation frozen at call time)."""
     if venv is not None:
@@ -232,6 +226,15 @@ def read_best_score(run_dir: Path) -> float:
         raise ValueError(f"{path} is damaged ({exc}); delete it to let the next evaluation set the best") from exc
 
 
+def evaluation_score(evaluation: Evaluation) -> float:
+    """The score that picks a run's best model (and a sweep's best trial): the mean PIV-ready
+    share over the speeds, a crash costing half an episode."""
+    sums = evaluation.summaries()
+    piv = float(np.mean([s["piv_ready_share"] for s in sums]))
+    crashes = sum(s["crashes"] for s in sums)
+    return piv - 0.5 * crashes / sum(s["episodes"] for s in sums)
+
+
 class TrainingInterrupted(Exception):
     """Training stopped by Ctrl-C; the model at the stop is saved as a checkpoint."""
 
@@ -249,21 +252,35 @@ class PivEvalCallback(BaseCallback):
     ``python -m agents.evaluate``), log rms, PIV-ready share and crashes, and keep the best model
     on the PIV-ready share less half the crash fraction."""
 
-    def __init__(self, config: TrainConfig, run_dir: Path) -> None:
+    def __init__(
+        self, config: TrainConfig, run_dir: Path, on_evaluation: Callable[[float, int], None] | None = None
+    ) -> None:
         super().__init__()
         self.config = config
         self.run_dir = run_dir
+        # called with (score, env steps) after each periodic evaluation (a sweep's pruning)
+        self.on_evaluation = on_evaluation
         # the best score so far, kept across --resume (best_score.json beside best_model.zip)
         self.best = read_best_score(run_dir)
         self._last = 0
+        self.eval_time_s = 0.0  # wall-clock spent in evaluations, left out of the throughput
 
     def _on_step(self) -> bool:
         if self.config.eval_freq and self.model.num_timesteps - self._last >= self.config.eval_freq:
             self._last = self.model.num_timesteps
-            self.evaluate_now()
+            score = self.evaluate_now()
+            if self.on_evaluation is not None:
+                self.on_evaluation(score, int(self.model.num_timesteps))
         return True
 
     def evaluate_now(self) -> float:
+        t0 = time.perf_counter()
+        try:
+            return self._evaluate()
+        finally:
+            self.eval_time_s += time.perf_counter() - t0
+
+    def _evaluate(self) -> float:
         venv = self.model.get_vec_normalize_env()
         ev = evaluate(
             _controller_factory(self.model, venv, self.config),
@@ -277,8 +294,7 @@ class PivEvalCallback(BaseCallback):
         sums = ev.summaries()
         piv = float(np.mean([s["piv_ready_share"] for s in sums]))
         crashes = sum(s["crashes"] for s in sums)
-        # the score that picks the best model: PIV-ready share, a crash costing half an episode
-        score = piv - 0.5 * crashes / sum(s["episodes"] for s in sums)
+        score = evaluation_score(ev)
         self.logger.record("eval/piv_ready_share", piv)
         self.logger.record("eval/crashes", crashes)
         self.logger.record("eval/score", score)
@@ -294,8 +310,58 @@ class PivEvalCallback(BaseCallback):
         return score
 
 
+class ThroughputCallback(BaseCallback):
+    """A progress bar over the run's env steps, with the training throughput beside it.
+
+    The throughput counts the env steps this ``learn`` call made over its wall-clock time less
+    the periodic evaluations' (``evaluator.eval_time_s``): collecting and learning, the figure
+    ``config.json`` records as ``env_steps_per_s``. The bar's own rate includes the pauses for
+    evaluation."""
+
+    def __init__(self, total: int, evaluator: PivEvalCallback | None = None) -> None:
+        super().__init__()
+        self.total = total
+        self.evaluator = evaluator
+        self.bar = None
+        self.start_steps = 0
+        self.start_s = 0.0
+        self._shown_s = 0.0
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        self.start_steps = int(self.model.num_timesteps)
+        self.start_s = time.perf_counter()
+        self.bar = tqdm(total=self.total, initial=self.start_steps, unit="step", desc="training")
+
+    def stats(self) -> dict[str, float]:
+        """Steps, wall-clock, evaluation time and env steps/s of this ``learn`` call so far."""
+        wall = time.perf_counter() - self.start_s
+        evaluating = self.evaluator.eval_time_s if self.evaluator is not None else 0.0
+        steps = int(self.model.num_timesteps) - self.start_steps
+        learning = max(wall - evaluating, 1e-9)
+        return {
+            "env_steps": steps,
+            "wall_s": round(wall, 1),
+            "evaluation_s": round(evaluating, 1),
+            "env_steps_per_s": round(steps / learning, 1) if steps else 0.0,
+        }
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.model.num_timesteps - self.bar.n)
+        now = time.perf_counter()
+        if now - self._shown_s >= 1.0:
+            self._shown_s = now
+            self.bar.set_postfix_str(f"{self.stats()['env_steps_per_s']:,.0f} env steps/s learning", refresh=False)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.set_postfix_str(f"{self.stats()['env_steps_per_s']:,.0f} env steps/s learning")
+        self.bar.close()
+
+
 # -- the run ---------------------------------------------------------------------------------------
-def _build_model(config: TrainConfig, env: VecEnv, hp: dict[str, Any], tb_dir: Path) -> Any:
+def _build_model(config: TrainConfig, env: VecEnv, hp: dict[str, Any], tb_dir: Path | None) -> Any:
     import stable_baselines3 as sb3
     from stable_baselines3.common.noise import NormalActionNoise
 
@@ -310,10 +376,26 @@ def _build_model(config: TrainConfig, env: VecEnv, hp: dict[str, Any], tb_dir: P
         env,
         seed=config.seed,
         device="cpu",
-        tensorboard_log=str(tb_dir),
+        tensorboard_log=None if tb_dir is None else str(tb_dir),
         verbose=0,
         **kwargs,
     )
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _set_torch_threads(config: TrainConfig) -> int:
+    import torch
+
+    threads = int(config.torch_threads or usable_cores())
+    torch.set_num_threads(threads)
+    return threads
 
 
 def _resolved(config: TrainConfig) -> tuple[dict[str, Any], int, int]:
@@ -334,6 +416,8 @@ def _write_config(
         "hyperparams": hp,
         "n_envs": n_envs,
         "timesteps": total,
+        "torch_threads": torch.get_num_threads(),
+        "cpu_cores": usable_cores(),
         "git_revision": git_revision(),
         "versions": {
             "python": platform.python_version(),
@@ -345,7 +429,7 @@ def _write_config(
     (run_dir / "config.json").write_text(json.dumps(info, indent=2, default=str))
 
 
-def _learn(model: Any, config: TrainConfig, run_dir: Path, total: int, reset: bool) -> PivEvalCallback:
+def _learn(model: Any, config: TrainConfig, run_dir: Path, total: int, reset: bool, meter: ThroughputCallback) -> None:
     n_envs = model.get_env().num_envs
     ckpt = CheckpointCallback(
         save_freq=max(1, config.checkpoint_freq // n_envs) if config.checkpoint_freq else 10**12,
@@ -354,15 +438,13 @@ def _learn(model: Any, config: TrainConfig, run_dir: Path, total: int, reset: bo
         save_vecnormalize=True,
         save_replay_buffer=config.algorithm != "PPO",
     )
-    evaluator = PivEvalCallback(config, run_dir)
     remaining = max(0, total - model.num_timesteps)
     model.learn(
         remaining,
-        callback=CallbackList([ckpt, evaluator, TqdmCallback(total)]),
+        callback=CallbackList([ckpt, meter.evaluator, meter]),
         reset_num_timesteps=reset,
         tb_log_name="tb",
     )
-    return evaluator
 
 
 def _finish(model: Any, config: TrainConfig, run_dir: Path, evaluator: PivEvalCallback) -> list[Evaluation]:
@@ -388,22 +470,36 @@ def _finish(model: Any, config: TrainConfig, run_dir: Path, evaluator: PivEvalCa
     return [ev_base, ev_policy]
 
 
-def train(config: TrainConfig, command: str | None = None) -> tuple[Path, list[Evaluation]]:
+def train(
+    config: TrainConfig, command: str | None = None, on_evaluation: Callable[[float, int], None] | None = None
+) -> tuple[Path, list[Evaluation]]:
     """Train from scratch into ``config.out_dir``; returns the run directory and the final
-    evaluations (baseline, policy). ``command``: the command line to record in the config."""
+    evaluations (baseline, policy). ``command``: the command line to record in the config.
+    ``on_evaluation(score, env_steps)``: called after each periodic evaluation (an exception
+    it raises, e.g. a sweep's pruning, ends the run there)."""
     run_dir = Path(config.out_dir)
     if (run_dir / "config.json").exists():
         raise ValueError(f"{run_dir} already holds a run; resume it or choose another out_dir")
     run_dir.mkdir(parents=True, exist_ok=True)
     hp, n_envs, total = _resolved(config)
+    _set_torch_threads(config)
     _write_config(run_dir, config, hp, n_envs, total, command)
+    model = build_model(config, tensorboard_dir=run_dir)
+    return run_dir, _learn_and_finish(model, config, run_dir, total, reset=True, on_evaluation=on_evaluation)
+
+
+def build_model(config: TrainConfig, tensorboard_dir: Path | None = None) -> Any:
+    """The untrained SB3 model of ``config`` on its training env (normalised as the
+    hyperparameter file says; warm-started where ``init_from`` is set), as :func:`train` builds
+    it. ``tensorboard_dir``: where its logs go (None: none)."""
+    hp, n_envs, _ = _resolved(config)
     env = make_train_env(config, n_envs)
     if hp.get("normalize", False):
         env = VecNormalize(env, norm_obs=True, norm_reward=config.algorithm == "PPO", gamma=hp.get("gamma", 0.99))
-    model = _build_model(config, env, hp, run_dir)
+    model = _build_model(config, env, hp, tensorboard_dir)
     if config.init_from is not None:
         _warm_start(model, Path(config.init_from))
-    return run_dir, _learn_and_finish(model, config, run_dir, total, reset=True)
+    return model
 
 
 def _warm_start(model: Any, path: Path) -> None:
@@ -470,6 +566,7 @@ def resume(run_dir: str | Path, timesteps: int | None = None) -> tuple[Path, lis
     c["wind_speeds_mps"] = tuple(c["wind_speeds_mps"])
     config = TrainConfig(**c)
     total = int(timesteps or info["timesteps"])
+    _set_torch_threads(config)
     found = checkpoints(run_dir)
     if not found:
         raise ValueError(f"{run_dir} has no checkpoint to resume from")
@@ -500,24 +597,44 @@ def resume(run_dir: str | Path, timesteps: int | None = None) -> tuple[Path, lis
     return run_dir, _learn_and_finish(model, config, run_dir, total, reset=False)
 
 
-def _learn_and_finish(model: Any, config: TrainConfig, run_dir: Path, total: int, reset: bool) -> list[Evaluation]:
-    """Train up to ``total`` steps, save and evaluate, and append the wall-clock time."""
+def _learn_and_finish(
+    model: Any,
+    config: TrainConfig,
+    run_dir: Path,
+    total: int,
+    reset: bool,
+    on_evaluation: Callable[[float, int], None] | None = None,
+) -> list[Evaluation]:
+    """Train up to ``total`` steps, save and evaluate, and record the session's wall-clock time
+    and throughput in ``config.json``."""
     t0 = time.perf_counter()
+    meter = ThroughputCallback(total, PivEvalCallback(config, run_dir, on_evaluation))
     try:
-        evaluator = _learn(model, config, run_dir, total, reset=reset)
+        _learn(model, config, run_dir, total, reset, meter)
     except KeyboardInterrupt:
         checkpoint = save_checkpoint(model, run_dir)
-        _record_wall_clock(run_dir, time.perf_counter() - t0)
+        _record_session(run_dir, time.perf_counter() - t0, meter)
         raise TrainingInterrupted(run_dir, checkpoint) from None
-    evals = _finish(model, config, run_dir, evaluator)
-    _record_wall_clock(run_dir, time.perf_counter() - t0)
+    learned = meter.stats() if meter.bar is not None else None
+    evals = _finish(model, config, run_dir, meter.evaluator)
+    _record_session(run_dir, time.perf_counter() - t0, meter, learned)
     return evals
 
 
-def _record_wall_clock(run_dir: Path, seconds: float) -> None:
+def _record_session(
+    run_dir: Path, seconds: float, meter: ThroughputCallback, learned: dict[str, float] | None = None
+) -> None:
+    """Append a training session (a ``train`` or a ``resume``) to ``config.json``: its whole
+    wall-clock (``wall_clock_s``, with the final evaluation) and, under ``sessions``, its env
+    steps, learning and evaluation times and throughput; ``env_steps_per_s`` is the latest
+    session's (collecting and learning, the periodic evaluations left out)."""
+    if learned is None:
+        learned = meter.stats() if meter.bar is not None else {"env_steps": 0, "env_steps_per_s": 0.0}
     cfg_path = run_dir / "config.json"
     info = json.loads(cfg_path.read_text())
     info.setdefault("wall_clock_s", []).append(round(seconds, 1))
+    info.setdefault("sessions", []).append(learned)
+    info["env_steps_per_s"] = learned["env_steps_per_s"]
     cfg_path.write_text(json.dumps(info, indent=2, default=str))
 
 

@@ -448,3 +448,61 @@ def test_figure_percentages_are_the_scores():
     shares = [_covered(r)[3] for r in s.records]
     assert shares == [sc.piv_ready_share for sc in s.scores]
     assert any(0.0 < x < 1.0 for x in shares)  # a flight with ready and unready stretches
+
+
+def test_competition_checks_by_hand():
+    from dataclasses import replace
+
+    from delfly_gym.evaluation import beats_the_paper, competition_checks
+
+    ev = evaluate(
+        CascadeController, wind_speeds_mps=[1.2, 2.0], episodes=1, settle_s=1.0, duration_s=2.0, progress=False
+    )
+
+    def scored(piv_by_speed, throttle_by_speed, crashed=False):
+        out = Evaluation.from_json(ev.to_json())
+        for s in out.speeds:
+            v = s.wind_speed_mps
+            s.scores = [
+                replace(sc, piv_ready_share=piv_by_speed[v], throttle_std_pct=throttle_by_speed[v], crashed=crashed)
+                for sc in s.scores
+            ]
+        return out
+
+    ref = scored({1.2: 0.50, 2.0: 0.05}, {1.2: 1.0, 2.0: 1.0})
+    # low speed: + 15 points; high speed: 3 x; throttle std at most 1.5 x; no more crashes
+    good = scored({1.2: 0.65, 2.0: 0.15}, {1.2: 1.5, 2.0: 1.5})
+    checks = competition_checks(good, ref)
+    assert all(c["all"] for c in checks.values()) and beats_the_paper(good, ref)
+    assert checks[1.2]["piv_ready_needed"] == pytest.approx(0.65) and checks[2.0]["piv_ready_needed"] == pytest.approx(
+        0.15
+    )
+    short = scored({1.2: 0.64, 2.0: 0.15}, {1.2: 1.0, 2.0: 1.0})
+    assert not competition_checks(short, ref)[1.2]["piv_ready"] and competition_checks(short, ref)[2.0]["all"]
+    assert not beats_the_paper(short, ref)
+    shaky = scored({1.2: 0.9, 2.0: 0.5}, {1.2: 1.0, 2.0: 1.51})
+    assert [c["throttle_std"] for c in competition_checks(shaky, ref).values()] == [True, False]
+    crashing = scored({1.2: 0.9, 2.0: 0.5}, {1.2: 1.0, 2.0: 1.0}, crashed=True)
+    assert not any(c["crashes"] for c in competition_checks(crashing, ref).values())
+    assert not beats_the_paper(good, Evaluation(ev.name, {}, []))  # no speed in common: nothing beaten
+
+
+def test_a_controller_named_module_factory_flies_beside_the_others(tmp_path, capsys):
+    # the baseline's class is itself a factory env -> controller: named so, it flies as -c baseline
+    args = ["--speeds", "1.2", "--episodes", "1", "--settle", "1", "--duration", "2", "--no-extra", "--no-progress"]
+    assert (
+        evaluate_main([*args, "-c", "baseline", "-c", "baselines.cascade:CascadeController", "--out", str(tmp_path)])
+        == 0
+    )
+    evals = [Evaluation.from_json(d) for d in json.loads((tmp_path / "evaluation.json").read_text())]
+    assert [ev.name for ev in evals] == ["paper cascade", "baselines.cascade:CascadeController"]
+    assert evals[0].summaries() == evals[1].summaries()
+    for spec, message in (
+        ("nosuchmodule_xyz:factory", "cannot import"),
+        ("baselines.cascade:NoSuchFactory", "has no"),
+        ("math:pi", "not callable"),
+        ("builtins:repr", "no reset"),
+        ("builtins:dict", "failed on an env"),
+    ):
+        assert evaluate_main([*args, "-c", spec, "--out", str(tmp_path / "bad")]) == 2, spec
+        assert message in capsys.readouterr().err, spec

@@ -39,6 +39,7 @@ def test_training_smoke_run_per_algorithm(tmp_path, algorithm, steps, hp, residu
         residual=residual,
         timesteps=steps,
         n_envs=4 if algorithm == "PPO" else 2,
+        wind_speeds_mps=(0.8, 1.2, 2.0, 2.4) if algorithm == "PPO" else (0.8, 2.4),
         out_dir=str(tmp_path / algorithm),
         eval_freq=steps // 2,
         checkpoint_freq=steps // 2,
@@ -51,6 +52,12 @@ def test_training_smoke_run_per_algorithm(tmp_path, algorithm, steps, hp, residu
     info = json.loads((run_dir / "config.json").read_text())
     assert info["config"]["algorithm"] == algorithm and info["git_revision"]
     assert info["timesteps"] == steps and len(info["wall_clock_s"]) == 1
+    # the throughput: env steps over the learning time, the periodic evaluations left out
+    (session,) = info["sessions"]
+    assert session["env_steps"] == steps and info["env_steps_per_s"] == session["env_steps_per_s"] > 0
+    assert 0 < session["evaluation_s"] < session["wall_s"] <= info["wall_clock_s"][0]
+    assert session["env_steps_per_s"] >= steps / session["wall_s"]
+    assert info["torch_threads"] >= 1 and info["cpu_cores"] >= 1
     assert info["command"].startswith("agents.training.train(TrainConfig(")
     assert list((run_dir).glob("tb_*")), "TensorBoard logs"
     assert [e.name for e in evals] == ["paper cascade", f"{algorithm} (this run)"]
@@ -77,7 +84,8 @@ def test_resume_continues_the_step_count(tmp_path):
     from stable_baselines3 import PPO
 
     assert PPO.load(run_dir / "model.zip").num_timesteps == 2048
-    assert len(json.loads((run_dir / "config.json").read_text())["wall_clock_s"]) == 2
+    info = json.loads((run_dir / "config.json").read_text())
+    assert len(info["wall_clock_s"]) == 2 and [x["env_steps"] for x in info["sessions"]] == [1024, 1024]
     with pytest.raises(ValueError, match="already holds a run"):
         train(cfg)
     with pytest.raises(ValueError, match=r"no config\.json"):
@@ -169,9 +177,17 @@ def test_config_validation_and_hyperparameter_files():
         ({"residual_scale": 0.0}, "residual_scale"),
         ({"throttle_smoothing": -0.1}, "throttle_smoothing"),
         ({"n_envs": 1, "wind_speeds_mps": (0.8, 1.2)}, "n_envs"),
+        ({"torch_threads": 0}, "torch_threads"),
+        ({"torch_threads": True}, "torch_threads"),
+        ({"torch_threads": 1.5}, "torch_threads"),
     ):
         with pytest.raises(ValueError, match=match):
             TrainConfig(**bad)
+    assert TrainConfig(torch_threads=np.int64(2)).torch_threads == 2
+    # the defaults train on the paper's four speeds mixed in one vector env, sized for throughput
+    assert TrainConfig().wind_speeds_mps == (0.8, 1.2, 2.0, 2.4)
+    ppo = load_hyperparams("PPO")
+    assert ppo["n_envs"] * ppo["n_steps"] % ppo["batch_size"] == 0 and ppo["batch_size"] >= 4096
     for algo in ("PPO", "SAC", "TD3"):
         hp = load_hyperparams(algo)
         assert hp["policy"] == "MlpPolicy" and hp["n_timesteps"] > 0
@@ -235,7 +251,7 @@ def test_interrupted_training_keeps_its_work(tmp_path, monkeypatch, capsys):
             raise KeyboardInterrupt
         return True
 
-    monkeypatch.setattr(training.TqdmCallback, "_on_step", interrupt)
+    monkeypatch.setattr(training.ThroughputCallback, "_on_step", interrupt)
     cfg = TrainConfig(
         timesteps=4096,
         n_envs=4,
@@ -276,3 +292,33 @@ def test_the_train_command_reports_an_interruption(tmp_path, monkeypatch, capsys
     assert command.main(["--out", str(tmp_path)]) == 130
     err = capsys.readouterr().err
     assert "model_64_steps.zip" in err and f"python train.py --resume {tmp_path}" in err
+
+
+def _script(name):
+    import runpy
+    from pathlib import Path
+
+    return runpy.run_path(str(Path(__file__).parent.parent / "scripts" / name), run_name="script")
+
+
+def test_time_to_target_script_trains_checks_and_reports(tmp_path, capsys):
+    bench = _script("train_benchmark.py")
+    argv = ["--seeds", "0", "--check-every", "512", "--budget", "0.01", "--episodes", "1", "--duration", "2"]
+    argv += ["--hp", "n_steps=32", "--hp", "batch_size=256", "--out", str(tmp_path)]
+    # train.py's defaults (64 envs) but tiny rollouts; one chunk, then the budget is spent
+    assert bench["main"](argv) == 0
+    out = capsys.readouterr().out
+    assert "| seed | met |" in out
+    data = json.loads((tmp_path / "train_benchmark.json").read_text())
+    (result,) = data["results"]
+    (check,) = result["history"]
+    assert check["env_steps"] >= 512 and set(check["checks"]) == {"0.8", "1.2", "2.0", "2.4"}
+    assert result["met"] == all(c["all"] for c in check["checks"].values())
+    with pytest.raises(SystemExit):
+        bench["parse_args"](["--budget", "0"])
+
+
+def test_throughput_script_measures_the_defaults(capsys):
+    assert _script("train_throughput.py")["main"](["--steps", "2048", "--defaults-only"]) == 0
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert line.startswith("train.py defaults") and float(line.split()[-1].replace(",", "")) > 0

@@ -18,9 +18,11 @@ single env would fly it.
 
 Modules: :mod:`.rollout` (flying), :mod:`.records` (records, results, JSON), :mod:`.paper`
 (the paper's table and the calibration targets), :mod:`.runner` (:func:`evaluate`),
-:mod:`.reports` (tables and result files).
+:mod:`.reports` (tables and result files), :mod:`.competition` (the targets against the paper's
+controller).
 """
 
+from .competition import CompetitionTargets, beats_the_paper, competition_checks
 from .paper import (
     PAPER_SPEEDS_MPS,
     PITCH_TOLERANCE_DEG,
@@ -56,13 +58,16 @@ __all__ = [
     "RMS_TOLERANCE_MM",
     "RMS_TOLERANCE_REL",
     "BatchEnvView",
+    "CompetitionTargets",
     "Controller",
     "ControllerFactory",
     "Evaluation",
     "FlightRecord",
     "SpeedResult",
+    "beats_the_paper",
     "calibration_checks",
     "commands_of",
+    "competition_checks",
     "evaluate",
     "fly_batch",
     "fly_episode",
