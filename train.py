@@ -22,6 +22,7 @@ import sys
 import time
 from collections.abc import Sequence
 
+from agents.residual import tuned_base_gains
 from agents.training import ALGORITHMS, TrainConfig, TrainingInterrupted, report, resume, train
 
 
@@ -52,6 +53,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="learn a bounded correction to the cascade baseline (default) or, --no-residual, the whole action",
     )
     p.add_argument("--residual-scale", type=float, default=d.residual_scale)
+    p.add_argument(
+        "--residual-base",
+        choices=("paper", "tuned"),
+        default="paper",
+        help="the cascade the residual corrects: the paper's (default) or the tuned one (its gains are recorded)",
+    )
     p.add_argument(
         "--throttle-smoothing",
         type=float,
@@ -96,6 +103,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 seed=args.seed,
                 residual=args.residual,
                 residual_scale=args.residual_scale,
+                residual_base_gains=tuned_base_gains() if args.residual_base == "tuned" else None,
                 throttle_smoothing=args.throttle_smoothing,
                 out_dir=args.out or _default_out(args.algorithm, args.residual),
                 episode_duration_s=args.episode_duration,

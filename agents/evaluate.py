@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import math
 import shlex
 import sys
 import tempfile
@@ -45,6 +46,7 @@ from delfly_gym.evaluation import (
     save_results,
 )
 from delfly_gym.evaluation.report import write_report
+from delfly_gym.plant.turbulence import tunnel_turbulence_intensity
 
 from .policy import SHIPPED_POLICY, load_policy, load_shipped_policy, shipped_policies
 
@@ -114,6 +116,55 @@ def imported_factory(spec: str) -> ControllerFactory:
     return factory
 
 
+def check_conditions(args: argparse.Namespace) -> None:
+    """The robustness options in range (the env checks its own kwargs again)."""
+    if args.tracking_outage is not None and not (math.isfinite(args.tracking_outage) and args.tracking_outage > 0):
+        raise ValueError(f"--tracking-outage must be > 0 s, got {args.tracking_outage}")
+    if args.tracking_outage is not None and args.tracking_outage >= args.duration / 2:
+        raise ValueError(f"--tracking-outage must end inside the scored window (< {args.duration / 2:g} s)")
+    for name, lo, hi in (("sensor_noise", 0.0, 10.0), ("latency_scale", 0.0, 10.0), ("turbulence_scale", 0.0, 20.0)):
+        v = getattr(args, name)
+        if v is not None and not (math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"--{name.replace('_', '-')} must be in [{lo:g}, {hi:g}], got {v}")
+
+
+def describe_conditions(args: argparse.Namespace) -> str:
+    """The non-nominal flight conditions asked for, in words (empty: nominal)."""
+    parts = []
+    if args.tracking_outage is not None:
+        parts.append(f"tracking outage {args.tracking_outage:g} s mid-window")
+    if args.sensor_noise is not None:
+        parts.append(f"sensor noise x{args.sensor_noise:g}")
+    if args.latency_scale is not None:
+        parts.append(f"link latency x{args.latency_scale:g}")
+    if args.turbulence_scale is not None:
+        parts.append(f"turbulence x{args.turbulence_scale:g}")
+    return ", ".join(parts)
+
+
+def evaluate_in_conditions(
+    factory: ControllerFactory,
+    name: str,
+    speeds: Sequence[float],
+    env_kwargs: dict[str, Any],
+    turbulence_scale: float | None,
+    flights: dict[str, Any],
+) -> Evaluation:
+    """:func:`~delfly_gym.evaluation.evaluate` with ``env_kwargs``; with a turbulence scale,
+    each speed flies with that multiple of its calibrated turbulence intensity (one evaluation
+    per speed, merged)."""
+    if turbulence_scale is None:
+        return evaluate(factory, wind_speeds_mps=speeds, env_kwargs=env_kwargs, name=name, **flights)
+    parts = []
+    for v in speeds:
+        ti = turbulence_scale * tunnel_turbulence_intensity(float(v))
+        kwargs = {**env_kwargs, "turbulence_intensity": ti}
+        parts.append(evaluate(factory, wind_speeds_mps=[v], env_kwargs=kwargs, name=name, **flights))
+    settings = {**parts[0].settings, "turbulence_scale": turbulence_scale}
+    settings["env_kwargs"] = {k: v for k, v in settings["env_kwargs"].items() if k != "turbulence_intensity"}
+    return Evaluation(name=name, settings=settings, speeds=[s for part in parts for s in part.speeds])
+
+
 def step_metrics(record: FlightRecord, t_step_s: float, axis: int, amplitude_m: float, start_m: float) -> dict:
     """Rise time (10 to 90 % of the step) and overshoot (%) of one set-point step."""
     t = record.time_s
@@ -169,6 +220,21 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--duration", type=float, default=DEFAULT_DURATION_S, help="scored time per episode, s")
     p.add_argument(
         "--randomize", type=float, default=0.0, help="domain-randomisation scale of the airframes (default 0: off)"
+    )
+    p.add_argument(
+        "--tracking-outage",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="silence the tracking link this long from the middle of each scored window (a robustness check)",
+    )
+    p.add_argument("--sensor-noise", type=float, default=None, help="scale of every sensor's noise (default 1)")
+    p.add_argument("--latency-scale", type=float, default=None, help="scale of the link's network delay (default 1)")
+    p.add_argument(
+        "--turbulence-scale",
+        type=float,
+        default=None,
+        help="multiply the tunnel's calibrated turbulence intensity at each speed (default 1)",
     )
     p.add_argument(
         "--workers",
@@ -263,7 +329,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    env_kwargs = {"domain_randomization": args.randomize} if args.randomize else {}
+    env_kwargs: dict[str, Any] = {"domain_randomization": args.randomize} if args.randomize else {}
+    if args.sensor_noise is not None:
+        env_kwargs["sensor_noise"] = args.sensor_noise
+    if args.latency_scale is not None:
+        env_kwargs["link_latency_scale"] = args.latency_scale
+    conditions = describe_conditions(args)
+    try:
+        check_conditions(args)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else new_run_folder(Path("results/evaluation"))
     if (out / "evaluation.json").exists() and not args.overwrite:
         print(f"error: {out} already holds an evaluation; pass --overwrite or another --out", file=sys.stderr)
@@ -277,20 +353,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     t0 = time.perf_counter()
     evaluations: list[Evaluation] = []
+    flights = {"episodes": args.episodes, "seed": args.seed, "settle_s": args.settle, "duration_s": args.duration}
+    flights |= {"workers": max(1, args.workers), "progress": not args.no_progress}
+    flights["tracking_outage_s"] = args.tracking_outage
     for name, factory in controllers:
         evaluations.append(
-            evaluate(
-                factory,
-                wind_speeds_mps=args.speeds,
-                episodes=args.episodes,
-                seed=args.seed,
-                settle_s=args.settle,
-                duration_s=args.duration,
-                env_kwargs=env_kwargs,
-                name=name,
-                workers=max(1, args.workers),
-                progress=not args.no_progress,
-            )
+            evaluate_in_conditions(factory, name, args.speeds, env_kwargs, args.turbulence_scale, flights)
         )
     has_baseline = any(n == "paper cascade" for n, _ in controllers)
     print()
@@ -298,8 +366,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"Steady state, {args.episodes} episodes x {args.duration:.0f} s per speed after {args.settle:.0f} s "
         f"settling, seeds {args.seed}..{args.seed + args.episodes - 1}"
         + (f", domain randomisation {args.randomize:g}" if args.randomize else "")
+        + (f", {conditions}" if conditions else "")
     )
-    print(format_table(evaluations, check_calibration=has_baseline and not args.randomize))
+    print(format_table(evaluations, check_calibration=has_baseline and not args.randomize and not conditions))
     if has_baseline and len(evaluations) > 1:
         print("\nPIV-ready share against the paper's cascade")
         print(format_comparison(evaluations))

@@ -10,10 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines import CascadeController
-
 from .portable import SPEC_FILE, PortableFormatError, is_portable, load_portable
-from .residual import CorrectionHold, combine
+from .residual import BaseGains, CorrectionHold, base_controller, check_base_gains, combine
 
 ALGORITHMS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
 MODELS_DIR = Path(__file__).parent / "models"
@@ -76,13 +74,14 @@ class SB3Policy:
 
 
 class ResidualPolicy:
-    """A residual policy flying the plain env: the paper's cascade plus the learned correction
-    ``clip(a_cascade + scale * a_policy, -1, 1)``, off while the link is silent (see
-    :mod:`agents.residual`)."""
+    """A residual policy flying the plain env: a cascade (the paper's, or one with ``base_gains``
+    per tunnel speed) plus the learned correction ``clip(a_cascade + scale * a_policy, -1, 1)``,
+    held while the link is silent (see :mod:`agents.residual`)."""
 
-    def __init__(self, policy: SB3Policy, env: Any, scale: float) -> None:
+    def __init__(self, policy: SB3Policy, env: Any, scale: float, base_gains: BaseGains | None = None) -> None:
         self.policy = policy
-        self.base = CascadeController(env)
+        self.base = base_controller(env, base_gains)
+        self.base_gains = base_gains
         self.scale = float(scale)
         self.name = policy.name
         self.hold = CorrectionHold(self.base.stale_after_s)
@@ -124,7 +123,15 @@ def normalisation_path(model_path: Path) -> Path | None:
     return None
 
 
-def _controller(policy: SB3Policy, env: Any, residual: bool, scale: float, where: Path) -> SB3Policy | ResidualPolicy:
+def _controller(policy: SB3Policy, env: Any, flying: dict[str, Any], where: Path) -> SB3Policy | ResidualPolicy:
+    """The controller of a loaded network: alone, or residual on its base cascade, as ``flying``
+    (a run config or a portable policy's ``flying``) says."""
+    residual = bool(flying.get("residual"))
+    scale = float(flying.get("residual_scale", 0.2))
+    try:
+        base_gains = check_base_gains(flying.get("residual_base_gains"))
+    except ValueError as exc:
+        raise PolicyLoadError(f"{str(where)!r}: {exc}") from exc
     space = getattr(env, "single_observation_space", None) or getattr(env, "observation_space", None)
     if env is not None and policy.model.observation_space.shape != space.shape:
         raise PolicyLoadError(
@@ -140,7 +147,7 @@ def _controller(policy: SB3Policy, env: Any, residual: bool, scale: float, where
         return policy
     if env is None:
         raise PolicyLoadError(f"{str(where)!r} is a residual policy on the cascade baseline: pass the env it flies")
-    return ResidualPolicy(policy, env, scale)
+    return ResidualPolicy(policy, env, scale, base_gains)
 
 
 def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None) -> SB3Policy | ResidualPolicy:
@@ -179,8 +186,7 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
             norm.get("epsilon", 1e-8),
             name=d.name,
         )
-        flying = spec.get("flying", {})
-        return _controller(policy, env, bool(flying.get("residual")), float(flying.get("residual_scale", 0.2)), d)
+        return _controller(policy, env, spec.get("flying", {}), d)
     if p.is_dir():
         p = p / "best_model.zip" if (p / "best_model.zip").exists() else p / "model.zip"
     if not p.exists():
@@ -227,7 +233,7 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
     policy = SB3Policy(
         model, obs_mean, obs_var, clip_obs, eps, name=p.parent.name if p.stem in ("model", "best_model") else p.stem
     )
-    return _controller(policy, env, bool(config.get("residual")), float(config.get("residual_scale", 0.2)), p)
+    return _controller(policy, env, config, p)
 
 
 def shipped_policies() -> list[str]:

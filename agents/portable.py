@@ -87,7 +87,8 @@ def export_policy(
 ) -> Path:
     """Write ``model``'s policy (an SB3 algorithm instance) as ``policy.pt`` + ``policy.json``
     into ``dest``; ``normalisation`` = (mean, var, clip_obs, epsilon) of its observations;
-    ``flying``: how it flies (``{"residual": True, "residual_scale": 0.2}``). Returns ``dest``.
+    ``flying``: how it flies (``{"residual": True, "residual_scale": 0.2}``, and
+    ``"residual_base_gains"`` where its base is not the paper's cascade). Returns ``dest``.
 
     Raises:
         PortableFormatError: the policy has parts that are not plain data (a custom feature
@@ -210,6 +211,8 @@ def export_run(source: str | Path, dest: str | Path) -> Path:
             vn = pickle.load(f)
         normalisation = (vn.obs_rms.mean, vn.obs_rms.var, vn.clip_obs, vn.epsilon)
     flying = {"residual": bool(config.get("residual")), "residual_scale": float(config.get("residual_scale", 0.2))}
+    if config.get("residual_base_gains") is not None:
+        flying["residual_base_gains"] = config["residual_base_gains"]
     return export_policy(model, dest, normalisation, flying)
 
 

@@ -1,5 +1,8 @@
-"""Residual learning on top of the paper's cascade: the policy adds a bounded correction to the
-baseline's action, ``a = clip(a_cascade + scale * a_policy, -1, 1)``.
+"""Residual learning on top of a cascade: the policy adds a bounded correction to the cascade's
+action, ``a = clip(a_cascade + scale * a_policy, -1, 1)``. The cascade is the paper's (the
+default) or one with a table of gains per tunnel speed (``base_gains``: the tuned cascade's, as
+recorded in the run's config when it was trained, so that a later re-tuning does not change a
+trained policy's base).
 
 While the tracking link is silent (the newest sample older than the cascade's
 ``stale_after_s``, 0.25 s: a WiFi outage) the correction is held at its last value computed on
@@ -16,9 +19,55 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from baselines import CascadeController
+from baselines.paper_tables import CascadeGains
 from delfly_gym.envs.layout import O_AGE
 
 DEFAULT_RESIDUAL_SCALE = 0.2
+
+#: A table of cascade gains per tunnel speed as stored in a run's config and a portable policy:
+#: ``{"0.8": {"k_px": ..., ...}, "1.2": {...}}`` (speeds as strings, JSON's keys)
+BaseGains = dict[str, dict[str, float]]
+
+
+def check_base_gains(base_gains: Any) -> BaseGains | None:
+    """``base_gains`` as a plain table (None: the paper's gains), checked.
+
+    Raises:
+        ValueError: not None or a non-empty mapping of tunnel speeds to complete gain sets.
+    """
+    if base_gains is None:
+        return None
+    if not isinstance(base_gains, dict) or not base_gains:
+        raise ValueError(f"base_gains must be None or a table speed -> gains, got {base_gains!r}")
+    table: BaseGains = {}
+    for speed, gains in base_gains.items():
+        try:
+            v = float(speed)
+            g = CascadeGains(**gains)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"base_gains[{speed!r}] is not a tunnel speed with a complete gain set: {exc}") from exc
+        table[f"{v:g}"] = {k: float(x) for k, x in vars(g).items()}
+    return table
+
+
+def base_controller(env: Any, base_gains: BaseGains | None = None) -> CascadeController:
+    """The cascade a residual policy corrects: the paper's (``base_gains`` None) or the cascade
+    flying the table's gains for each row's tunnel speed (chosen as the tuned cascade chooses)."""
+    if base_gains is None:
+        return CascadeController(env)
+    import functools
+
+    from baselines.tuning import select_gains
+
+    table = {float(v): CascadeGains(**g) for v, g in check_base_gains(base_gains).items()}
+    return CascadeController(env, gains=functools.partial(select_gains, table))
+
+
+def tuned_base_gains() -> BaseGains:
+    """The shipped tuned cascade's gains as a base-gains table (``train.py --residual-base tuned``)."""
+    from baselines.tuning import tuned_gain_table
+
+    return check_base_gains({f"{v:g}": vars(g) for v, g in tuned_gain_table().items()})
 
 
 OBS_AGE = O_AGE  # the observation's sample-age entry
@@ -62,14 +111,18 @@ class ResidualVecEnv(VecEnvWrapper):
         env: the env the cascade is built for: the native vector env itself (its rows may fly
             different tunnel speeds), or a single env of the same configuration.
         scale: the correction's bound in action units, (0, 2].
+        base_gains: the cascade's gains per tunnel speed (None: the paper's), see
+            :func:`base_controller`.
     """
 
-    def __init__(self, venv: VecEnv, env: Any, scale: float = DEFAULT_RESIDUAL_SCALE) -> None:
+    def __init__(
+        self, venv: VecEnv, env: Any, scale: float = DEFAULT_RESIDUAL_SCALE, base_gains: BaseGains | None = None
+    ) -> None:
         if not (isinstance(scale, (int, float)) and 0.0 < scale <= 2.0):
             raise ValueError(f"scale must be in (0, 2], got {scale!r}")
         super().__init__(venv)
         self.scale = float(scale)
-        self.controller = CascadeController(env)
+        self.controller = base_controller(env, base_gains)
         self.hold = CorrectionHold(self.controller.stale_after_s)
         self._obs: np.ndarray | None = None
         self._starts = np.ones(self.num_envs, dtype=bool)

@@ -42,7 +42,7 @@ from delfly_gym.evaluation import PAPER_SPEEDS_MPS, Evaluation, evaluate, format
 from delfly_gym.sb3 import make_sb3_vec_env
 
 from .policy import ResidualPolicy, SB3Policy, normalisation_path
-from .residual import DEFAULT_RESIDUAL_SCALE, ResidualVecEnv
+from .residual import DEFAULT_RESIDUAL_SCALE, ResidualVecEnv, check_base_gains
 from .shaping import ThrottleSmoothingReward
 
 ALGORITHMS = ("PPO", "SAC", "TD3")
@@ -65,6 +65,11 @@ class TrainConfig:
             default: a short run then starts from the baseline's behaviour; from scratch a
             policy needs millions of steps to stay in the test section).
         residual_scale: that bound, in action units.
+        residual_base_gains: the cascade the residual corrects, as a table of gains per tunnel
+            speed (``{"0.8": {"k_px": ...}, ...}``; :func:`agents.residual.tuned_base_gains`
+            gives the tuned cascade's, ``train.py --residual-base tuned``); None: the paper's
+            cascade. The table itself is recorded, so that re-tuning later does not change the
+            base of a trained policy.
         throttle_smoothing: weight of the training-only penalty on the throttle's deviation
             from its 2 s running mean, per 1 % squared (:mod:`agents.shaping`; 0: off). The
             default 0.1 keeps the policy's throttle std within the competition's 1.5x the
@@ -82,7 +87,8 @@ class TrainConfig:
         env_kwargs: further env arguments (e.g. ``domain_randomization``).
         torch_threads: torch's intra-op threads for the network (None: the cores this process
             may run on). The env steps in this process too, between network calls, so the
-            threads do not compete with it; on 2 cores 2 threads beat 1 by ~7 % at 64 envs.
+            threads do not compete with it; on 2 cores 1 and 2 threads are within a few per
+            cent of each other at 64 envs (``scripts/train_throughput.py``).
     """
 
     algorithm: str = "PPO"
@@ -92,6 +98,7 @@ class TrainConfig:
     seed: int = 0
     residual: bool = True
     residual_scale: float = DEFAULT_RESIDUAL_SCALE
+    residual_base_gains: dict[str, dict[str, float]] | None = None
     throttle_smoothing: float = 0.1
     out_dir: str = "runs/ppo_residual"
     episode_duration_s: float = 30.0
@@ -115,6 +122,9 @@ class TrainConfig:
             raise ValueError(f"n_envs must be >= the number of speeds ({len(self.wind_speeds_mps)}), got {self.n_envs}")
         if not 0.0 < self.residual_scale <= 2.0:
             raise ValueError(f"residual_scale must be in (0, 2], got {self.residual_scale}")
+        object.__setattr__(self, "residual_base_gains", check_base_gains(self.residual_base_gains))
+        if self.residual_base_gains is not None and not self.residual:
+            raise ValueError("residual_base_gains needs residual=True")
         if not (np.isfinite(self.throttle_smoothing) and self.throttle_smoothing >= 0.0):
             raise ValueError(f"throttle_smoothing must be finite and >= 0, got {self.throttle_smoothing}")
         for name in ("eval_freq", "checkpoint_freq"):
@@ -187,7 +197,7 @@ def make_train_env(config: TrainConfig, n_envs: int) -> VecEnv:
     row_speeds = [float(v) for v, n in zip(speeds, sizes, strict=True) for _ in range(n)]
     venv: VecEnv = make_sb3_vec_env(num_envs=n_envs, wind_speed_mps=row_speeds, **kwargs)
     if config.residual:
-        venv = ResidualVecEnv(venv, venv.venv, config.residual_scale)
+        venv = ResidualVecEnv(venv, venv.venv, config.residual_scale, config.residual_base_gains)
     if config.throttle_smoothing > 0.0:
         dt = float(venv.get_attr("config")[0].control_dt_s)
         venv = ThrottleSmoothingReward(venv, config.throttle_smoothing, control_dt_s=dt)
@@ -207,7 +217,9 @@ def _controller_factory(model: Any, venv: VecNormalize | None, config: TrainConf
 
     def factory(env: Any) -> Any:
         policy = SB3Policy(model, mean, var, clip, eps, name=config.algorithm)
-        return ResidualPolicy(policy, env, config.residual_scale) if config.residual else policy
+        if not config.residual:
+            return policy
+        return ResidualPolicy(policy, env, config.residual_scale, config.residual_base_gains)
 
     return factory
 

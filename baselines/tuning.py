@@ -90,6 +90,7 @@ def tune(
 
         bar = tqdm(total=budget, desc=f"tuning at {wind_speed_mps} m/s", unit="candidate")
     evals = 0
+    improvements = [(0, paper_value)]  # (candidates flown, best objective) at each improvement
     while not es.stop() and evals < budget:
         xs = es.ask()
         values = []
@@ -101,6 +102,7 @@ def tune(
             evals += 1
             if v > best[0]:
                 best = (v, np.asarray(x).copy())
+                improvements.append((evals, v))
             if bar is not None:
                 bar.update()
                 bar.set_postfix(best=f"{best[0]:.3f}", paper=f"{paper_value:.3f}")
@@ -114,15 +116,22 @@ def tune(
         "objective": best[0],
         "paper_objective": paper_value,
         "evaluations": evals + 1,
+        # convergence: the best objective after each improvement, by candidates flown
+        "improvements": [[n, round(float(v), 4)] for n, v in improvements],
     }
 
 
-def tuned_gains(wind_speed_mps: float, path: str | Path | None = None) -> CascadeGains:
-    """The shipped tuned gains for a tunnel speed: the 0.8 m/s set below 1.0 m/s, the 1.2 m/s set
-    to 1.6 m/s, and above it the nearer of the 2.0 and 2.4 m/s sets (the paper's split)."""
+def tuned_gain_table(path: str | Path | None = None) -> dict[float, CascadeGains]:
+    """The shipped tuned gains (or those of a tuning result file ``path``) per tuned speed."""
     text = Path(path).read_text() if path else resources.files("baselines").joinpath(TUNED_GAINS_FILE).read_text()
-    data = json.loads(text)["speeds"]
-    speeds = sorted(float(v) for v in data)
+    return {float(v): CascadeGains(**entry["gains"]) for v, entry in json.loads(text)["speeds"].items()}
+
+
+def select_gains(table: dict[float, CascadeGains], wind_speed_mps: float) -> CascadeGains:
+    """The gains of a per-speed table for a tunnel speed: the sets tuned below 1.0 m/s there, the
+    sets tuned in 1.0-1.6 m/s up to 1.6 m/s, and above it those tuned above (the paper's split),
+    the nearest of them in speed; all sets where none is in that range."""
+    speeds = sorted(table)
     if wind_speed_mps < LOW_SPEED_SPLIT_MPS:
         pool = [v for v in speeds if v < LOW_SPEED_SPLIT_MPS]
     elif wind_speed_mps < HIGH_SPEED_SPLIT_MPS:
@@ -130,9 +139,13 @@ def tuned_gains(wind_speed_mps: float, path: str | Path | None = None) -> Cascad
     else:
         pool = [v for v in speeds if v >= HIGH_SPEED_SPLIT_MPS]
     pool = pool or speeds
-    key = min(pool, key=lambda v: abs(v - wind_speed_mps))
-    entry = next(e for k, e in data.items() if abs(float(k) - key) < 1e-9)
-    return CascadeGains(**entry["gains"])
+    return table[min(pool, key=lambda v: abs(v - wind_speed_mps))]
+
+
+def tuned_gains(wind_speed_mps: float, path: str | Path | None = None) -> CascadeGains:
+    """The shipped tuned gains for a tunnel speed: the 0.8 m/s set below 1.0 m/s, the 1.2 m/s set
+    to 1.6 m/s, and above it the nearer of the 2.0 and 2.4 m/s sets (the paper's split)."""
+    return select_gains(tuned_gain_table(path), wind_speed_mps)
 
 
 def tuned_cascade(env: Any) -> CascadeController:
@@ -174,7 +187,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     for v in args.speeds:
         result["speeds"][str(v)] = tune(v, args.budget, args.episodes, args.duration, seed=args.seed)
         r = result["speeds"][str(v)]
-        print(f"{v} m/s: objective {r['objective']:.3f} (paper's gains {r['paper_objective']:.3f})")
+        last = r["improvements"][-1][0]
+        half = max((val for n, val in r["improvements"] if n <= args.budget // 2), default=r["paper_objective"])
+        print(
+            f"{v} m/s: objective {r['objective']:.3f} (paper's gains {r['paper_objective']:.3f}; "
+            f"{half:.3f} after half the budget, last improvement at candidate {last} of {args.budget})"
+        )
     result["wall_clock_s"] = round(time.perf_counter() - t0, 1)
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=2))

@@ -506,3 +506,30 @@ def test_a_controller_named_module_factory_flies_beside_the_others(tmp_path, cap
     ):
         assert evaluate_main([*args, "-c", spec, "--out", str(tmp_path / "bad")]) == 2, spec
         assert message in capsys.readouterr().err, spec
+
+
+def test_an_injected_tracking_outage_changes_the_flight_from_mid_window():
+    kwargs = {"wind_speeds_mps": [1.2], "episodes": 2, "settle_s": 1.0, "duration_s": 4.0, "progress": False}
+    nominal = evaluate(CascadeController, keep_records=2, **kwargs)
+    outage = evaluate(CascadeController, keep_records=2, tracking_outage_s=1.5, **kwargs)
+    assert outage.settings["tracking_outage_s"] == 1.5 and nominal.settings["tracking_outage_s"] is None
+    for a, b in zip(nominal.speeds[0].records, outage.speeds[0].records, strict=True):
+        # identical until the outage starts at 1 + 4 / 2 = 3 s of flight, different after it
+        before = a.time_s < 3.0 - 1e-9
+        np.testing.assert_array_equal(a.error_m[before], b.error_m[before])
+        assert not np.array_equal(a.error_m[~before], b.error_m[~before])
+    with pytest.raises(ValueError, match="tracking_outage_s"):
+        evaluate(CascadeController, tracking_outage_s=-1.0, **kwargs)
+
+
+def test_command_line_robustness_conditions(tmp_path, capsys):
+    args = _short_run(tmp_path, "1.2", "--no-extra", "-c", "baseline", "--no-plots")
+    extra = ["--tracking-outage", "0.5", "--sensor-noise", "3", "--latency-scale", "2", "--turbulence-scale", "2"]
+    assert evaluate_main([*args, *extra]) == 0
+    out = capsys.readouterr().out
+    assert "tracking outage 0.5 s mid-window, sensor noise x3, link latency x2, turbulence x2" in out
+    assert "within targets" not in out  # no calibration verdict off the nominal tunnel
+    (ev,) = [Evaluation.from_json(d) for d in json.loads((tmp_path / "evaluation.json").read_text())]
+    assert ev.settings["turbulence_scale"] == 2 and ev.settings["env_kwargs"]["sensor_noise"] == 3
+    assert evaluate_main([*args, "--overwrite", "--tracking-outage", "5"]) == 2  # past the 2 s window's end
+    assert "--tracking-outage" in capsys.readouterr().err

@@ -84,3 +84,45 @@ def test_ideal_link_delivers_every_packet():
     gaps = np.diff(arrivals)
     assert np.all(np.abs(gaps - 1 / 30) < 1 / 480 + 1e-9)
     assert ages.max() < 1 / 30 + 1 / 120 + LinkParams().camera_latency_s + 1e-6
+
+
+def test_an_injected_tracking_outage_silences_the_link_for_its_duration_and_no_longer():
+    import gymnasium as gym
+
+    from delfly_gym import ENV_ID
+    from delfly_gym.envs.layout import O_AGE
+
+    env = gym.make(ENV_ID, wind_speed_mps=1.2, link_outage_rate_hz=0.0, link_loss_probability=0.0)
+    obs, _ = env.reset(seed=4)
+    hold = env.unwrapped.trim_action()
+    for _ in range(60):
+        obs, *_ = env.step(hold)
+    assert obs[O_AGE] < 0.1
+    env.unwrapped.start_tracking_outage(2.0)
+    ages = []
+    for _ in range(90):  # 3 s
+        obs, *_ = env.step(hold)
+        ages.append(float(obs[O_AGE]))
+    ages = np.array(ages)
+    # packets in flight at the start still land; then the sample ages for 2 s, then fresh ones again
+    assert 1.95 <= ages.max() <= 2.1 and ages[:55].max() > 1.6
+    assert ages[-20:].max() < 0.1
+    with pytest.raises(ValueError, match="duration_s"):
+        env.unwrapped.start_tracking_outage(float("nan"))
+    with pytest.raises(ValueError, match="duration_s"):
+        env.unwrapped.start_tracking_outage(True)
+    env.reset(seed=4)  # a reset ends it
+    obs, *_ = env.step(hold)
+    assert obs[O_AGE] < 0.1
+    env.close()
+    venv = gym.make_vec(ENV_ID, num_envs=3, vectorization_mode="vector_entry_point", link_outage_rate_hz=0.0)
+    obs, _ = venv.reset(seed=1)
+    for _ in range(30):
+        obs, *_ = venv.step(venv.unwrapped.trim_actions())
+    venv.unwrapped.start_tracking_outage(1.0, indices=[1])
+    for _ in range(25):
+        obs, *_ = venv.step(venv.unwrapped.trim_actions())
+    assert obs[1, O_AGE] > 0.6 and obs[0, O_AGE] < 0.1 and obs[2, O_AGE] < 0.1
+    with pytest.raises(ValueError, match="rows"):
+        venv.unwrapped.start_tracking_outage(1.0, indices=[3])
+    venv.close()

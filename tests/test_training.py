@@ -1,5 +1,6 @@
 """train.py and agents.training: smoke runs per algorithm, resume, residual mode, configs."""
 
+import functools
 import json
 
 import gymnasium as gym
@@ -322,3 +323,50 @@ def test_throughput_script_measures_the_defaults(capsys):
     assert _script("train_throughput.py")["main"](["--steps", "2048", "--defaults-only"]) == 0
     line = capsys.readouterr().out.splitlines()[-1]
     assert line.startswith("train.py defaults") and float(line.split()[-1].replace(",", "")) > 0
+
+
+def test_a_residual_on_the_tuned_cascade_records_its_base_and_flies_it(tmp_path):
+    import torch
+
+    from agents.portable import export_run
+    from agents.residual import check_base_gains, tuned_base_gains
+    from baselines import tuned_cascade
+    from delfly_gym.evaluation import evaluate
+
+    table = tuned_base_gains()
+    assert set(table) == {"0.8", "1.2", "2", "2.4"}
+    cfg = TrainConfig(
+        residual_base_gains=table,
+        timesteps=512,
+        n_envs=4,
+        out_dir=str(tmp_path / "tuned_base"),
+        eval_freq=0,
+        checkpoint_freq=0,
+        hyperparams={"n_steps": 128, "batch_size": 256},
+        **FAST,
+    )
+    run_dir, _ = train(cfg)
+    info = json.loads((run_dir / "config.json").read_text())
+    assert info["config"]["residual_base_gains"] == table  # the table itself, not a file name
+    # a policy whose correction is exactly zero flies as the tuned cascade, bit for bit
+    from stable_baselines3 import PPO
+
+    model = PPO.load(run_dir / "model.zip")
+    with torch.no_grad():
+        model.policy.action_net.weight.zero_()
+        model.policy.action_net.bias.zero_()
+    model.save(run_dir / "best_model.zip")
+    portable = export_run(run_dir, tmp_path / "portable")
+    assert json.loads((portable / "policy.json").read_text())["flying"]["residual_base_gains"] == table
+    kwargs = {"wind_speeds_mps": [0.8, 2.4], "episodes": 2, "settle_s": 1.0, "duration_s": 3.0, "progress": False}
+    reference = evaluate(tuned_cascade, keep_records=2, **kwargs)
+    for path in (run_dir, portable):
+        ev = evaluate(functools.partial(load_policy, path), keep_records=2, **kwargs)
+        for a, b in zip(reference.speeds, ev.speeds, strict=True):
+            for ra, rb in zip(a.records, b.records, strict=True):
+                np.testing.assert_array_equal(ra.error_m, rb.error_m)
+    for bad in ({}, {"1.2": {"k_px": 1.0}}, {"fast": table["1.2"]}, [1, 2]):
+        with pytest.raises(ValueError, match="base_gains"):
+            check_base_gains(bad)
+    with pytest.raises(ValueError, match="residual"):
+        TrainConfig(residual=False, residual_base_gains=table)

@@ -56,3 +56,32 @@ def test_the_live_view_explains_itself_without_a_display(monkeypatch, capsys):
     monkeypatch.setattr(view, "has_display", lambda: True)
     assert view.main(["-c", "no/such/model.zip"]) == 2  # a bad controller: a clear error first
     assert "error:" in capsys.readouterr().err
+
+
+def test_gymnasiums_record_video_writes_the_episode_with_the_video_extra(tmp_path):
+    pytest.importorskip("moviepy", reason='RecordVideo needs moviepy: pip install -e ".[video]"')
+    import gymnasium as gym
+    from gymnasium.wrappers import RecordVideo
+
+    from delfly_gym import ENV_ID
+
+    env = gym.make(ENV_ID, render_mode="rgb_array", render_width=160, render_height=120, episode_duration_s=1.0)
+    assert env.metadata["render_fps"] == 30
+    env = RecordVideo(env, str(tmp_path), episode_trigger=lambda episode: True, disable_logger=True)
+    env.reset(seed=0)
+    controller = CascadeController(env.unwrapped)
+    obs, _ = env.reset(seed=0)
+    controller.reset()
+    steps = 0
+    done = False
+    while not done:
+        action, _ = controller.predict(obs)
+        obs, _, terminated, truncated, _ = env.step(action)
+        done = terminated or truncated
+        steps += 1
+    env.close()
+    videos = sorted(tmp_path.glob("*.mp4"))
+    assert [v.name for v in videos] == ["rl-video-episode-0.mp4", "rl-video-episode-1.mp4"]
+    frames = iio.imread(videos[1], plugin="FFMPEG")
+    assert frames.shape[1:] == (120, 160, 3) and steps <= len(frames) <= steps + 1  # one frame a step
+    assert frames[-1].std() > 5  # a picture, not a blank frame

@@ -8,7 +8,7 @@
 # 4 minibatches of 4,096 for 10 epochs: ~25,000 env steps/s here against ~12,700 at the old
 # 16 envs / 1,024 (128 envs or 5 epochs are faster still but learned less per second of
 # wall-clock in the residual runs tried). torch's threads are set by train.py
-# (--torch-threads, default the usable cores: 2 beat 1 by ~7 % at this size).
+# (--torch-threads, default the usable cores; 1 and 2 are within a few per cent at this size).
 # 3 M steps are ~2 min at that rate; train.py's default speeds mix the paper's four tunnel
 # speeds in the one vector env.
 DelFly-PositionHold-v0:

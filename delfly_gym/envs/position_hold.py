@@ -288,6 +288,16 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
         """
         self.sim.set_attitude_gains(gains, [0])
 
+    def start_tracking_outage(self, duration_s: float) -> None:
+        """Silence the tracking link for ``duration_s`` from now (the packets the ground station
+        sends in that time are lost, as in the link's own rare outages): a robustness check of
+        how a controller flies on its IMU alone. ``reset()`` ends it.
+
+        Raises:
+            ValueError: ``duration_s`` not a finite number >= 0.
+        """
+        self.sim.start_tracking_outage(duration_s, [0])
+
     @property
     def attitude_gains(self) -> AttitudeGains:
         """The on-board attitude loop's gains in force."""

@@ -211,6 +211,11 @@ class DelFlyPositionHoldVectorEnv(VectorEnv):
         all): their on-board loops fly ``gains`` from the next step until their next reset."""
         self.sim.set_attitude_gains(gains, indices)
 
+    def start_tracking_outage(self, duration_s: float, indices: Sequence[int] | np.ndarray | None = None) -> None:
+        """:meth:`DelFlyPositionHoldEnv.start_tracking_outage` for sub-envs ``indices``
+        (default: all)."""
+        self.sim.start_tracking_outage(duration_s, indices)
+
     # -- conversions shared with the single env ---------------------------------------------------
     def command_to_action(self, **command: float) -> np.ndarray:
         """See :meth:`DelFlyPositionHoldEnv.command_to_action` (one action for every sub-env)."""

@@ -11,6 +11,7 @@ product, see :func:`fly_batch`).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
@@ -179,6 +180,7 @@ def fly_batch(
     settle_s: float = DEFAULT_SETTLE_S,
     reset_options: dict[str, Any] | None = None,
     on_steps: Callable[[int], None] | None = None,
+    tracking_outage: tuple[float, float] | None = None,
 ) -> list[FlightRecord]:
     """Fly one seeded episode per row of a vector env at once, with one controller predicting
     on the batch, and record each row until its episode ends (terminated or truncated).
@@ -200,6 +202,9 @@ def fly_batch(
         reset_options: the vector env's reset options.
         on_steps: called with the number of vector steps flown since its last call (for a
             progress bar), about once per simulated second.
+        tracking_outage: ``(start_s, duration_s)``: every row's tracking link goes silent for
+            ``duration_s`` from the first control step at or after ``start_s`` of flight
+            (``start_tracking_outage`` of the vector env); None: no injected outage.
 
     Raises:
         ValueError: as many seeds as rows are not given.
@@ -224,7 +229,10 @@ def fly_batch(
     state = None
     step = reported = 0
     report_every = max(1, int(round(1.0 / dt)))
+    outage_step = None if tracking_outage is None else int(math.ceil(tracking_outage[0] / dt - 1e-9))
     while active.any():
+        if step == outage_step:
+            base.start_tracking_outage(float(tracking_outage[1]))
         action, state = controller.predict(obs, state=state, episode_start=episode_start, deterministic=True)
         episode_start = no_start
         obs, _, term, trunc, info = venv.step(action)

@@ -3,6 +3,7 @@ all of a speed at once as the rows of one native vector env, and scores them."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -32,6 +33,7 @@ def fly_speed(
     settle_s: float = DEFAULT_SETTLE_S,
     env_id: str = ENV_ID,
     on_steps: Callable[[int], None] | None = None,
+    tracking_outage: tuple[float, float] | None = None,
 ) -> list[FlightRecord]:
     """Fly one episode per seed as the rows of one native vector env made with ``env_kwargs``
     (:func:`make_batch_env`), with one controller ``controller_factory(BatchEnvView(venv))``
@@ -39,15 +41,15 @@ def fly_speed(
     venv = make_batch_env(env_id, len(seeds), env_kwargs)
     try:
         controller = controller_factory(BatchEnvView(venv))
-        return fly_batch(venv, controller, seeds, settle_s=settle_s, on_steps=on_steps)
+        return fly_batch(venv, controller, seeds, settle_s=settle_s, on_steps=on_steps, tracking_outage=tracking_outage)
     finally:
         venv.close()
 
 
 def _speed_job(args: tuple) -> list[FlightRecord]:
     """:func:`fly_speed` of one job's arguments (a worker process's entry)."""
-    factory, env_id, env_kwargs, seeds, settle_s = args
-    return fly_speed(factory, env_kwargs, seeds, settle_s=settle_s, env_id=env_id)
+    factory, env_id, env_kwargs, seeds, settle_s, outage = args
+    return fly_speed(factory, env_kwargs, seeds, settle_s=settle_s, env_id=env_id, tracking_outage=outage)
 
 
 def evaluate(
@@ -63,6 +65,7 @@ def evaluate(
     keep_records: int = 1,
     progress: bool = True,
     env_id: str = ENV_ID,
+    tracking_outage_s: float | None = None,
 ) -> Evaluation:
     """Fly ``episodes`` seeded episodes per tunnel speed and score them.
 
@@ -93,6 +96,10 @@ def evaluate(
         progress: show a progress bar (over the vector steps in this process; over the
             episodes with ``workers > 1``).
         env_id: a registered env with a native vector entry point.
+        tracking_outage_s: silence every episode's tracking link for this long from the middle
+            of its scored window (``settle_s + duration_s / 2``), a robustness check: the share
+            of episodes that stay in the test section is one less the crash share. None: no
+            injected outage (the link's own rare random outages happen either way).
 
     Raises:
         ValueError: an argument out of range.
@@ -105,6 +112,11 @@ def evaluate(
         raise ValueError(f"settle_s must be >= 0 and duration_s > 0, got {settle_s}, {duration_s}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    outage = None
+    if tracking_outage_s is not None:
+        if not (math.isfinite(tracking_outage_s) and tracking_outage_s > 0.0):
+            raise ValueError(f"tracking_outage_s must be a finite number > 0 or None, got {tracking_outage_s!r}")
+        outage = (settle_s + 0.5 * duration_s, float(tracking_outage_s))
     kwargs = dict(env_kwargs or {})
     for reserved in ("wind_speed_mps", "episode_duration_s"):
         if reserved in kwargs:
@@ -115,7 +127,7 @@ def evaluate(
     ]
     desc = f"evaluating {name}"
     if workers > 1 and len(wind_speeds_mps) > 1:
-        jobs = [(controller_factory, env_id, kw, seeds, settle_s) for kw in speed_kwargs]
+        jobs = [(controller_factory, env_id, kw, seeds, settle_s, outage) for kw in speed_kwargs]
         per_speed: list[list[FlightRecord]] = run_jobs(
             _speed_job,
             jobs,
@@ -126,7 +138,7 @@ def evaluate(
             sizes=[episodes] * len(jobs),
         )
     else:
-        per_speed = _fly_speeds_here(controller_factory, env_id, speed_kwargs, seeds, settle_s, desc, progress)
+        per_speed = _fly_speeds_here(controller_factory, env_id, speed_kwargs, seeds, settle_s, desc, progress, outage)
     speeds = [
         SpeedResult.from_records(v, recs, keep_records) for v, recs in zip(wind_speeds_mps, per_speed, strict=True)
     ]
@@ -136,6 +148,7 @@ def evaluate(
         "seed": seed,
         "settle_s": settle_s,
         "duration_s": duration_s,
+        "tracking_outage_s": tracking_outage_s,
         "env_kwargs": {k: repr(v) if not isinstance(v, (int, float, str, bool)) else v for k, v in kwargs.items()},
     }
     return Evaluation(name=name, settings=settings, speeds=speeds)
@@ -149,6 +162,7 @@ def _fly_speeds_here(
     settle_s: float,
     desc: str,
     progress: bool,
+    outage: tuple[float, float] | None = None,
 ) -> list[list[FlightRecord]]:
     """:func:`fly_speed` for every speed in this process, one after the other, with a progress
     bar over the vector steps (each flying every episode of the speed)."""
@@ -164,7 +178,8 @@ def _fly_speeds_here(
                     per_speed = int(round(kw["episode_duration_s"] / float(venv.unwrapped.config.control_dt_s)))
                     bar = tqdm(total=per_speed * len(speed_kwargs), desc=desc, unit="step")
                 controller = factory(BatchEnvView(venv))
-                out.append(fly_batch(venv, controller, seeds, settle_s, on_steps=bar.update if bar else None))
+                on_steps = bar.update if bar else None
+                out.append(fly_batch(venv, controller, seeds, settle_s, on_steps=on_steps, tracking_outage=outage))
             finally:
                 venv.close()
             if bar is not None:  # where every row ended early, the speed's share is done all the same

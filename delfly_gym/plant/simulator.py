@@ -83,6 +83,7 @@ from .reset import (
     write_resets,
 )
 from .sensors import (
+    K_OUTAGE_UNTIL,
     N_CAPTURE_FIELDS,
     N_LINK_PARAMS,
     N_LINK_STATE,
@@ -655,16 +656,7 @@ class TunnelSimulator:
         """
         if not isinstance(gains, AttitudeGains):
             raise ValueError(f"gains must be an AttitudeGains, got {type(gains).__name__}")
-        if rows is None:
-            idx = np.arange(self.num_vehicles)
-        else:
-            idx = np.asarray(rows)
-            if idx.size == 0:
-                idx = idx.astype(np.int64)
-            if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
-                raise ValueError(f"rows must be a sequence of integers, got {rows!r}")
-            if idx.size and (idx.min() < 0 or idx.max() >= self.num_vehicles):
-                raise ValueError(f"rows must be in [0, {self.num_vehicles - 1}], got {rows!r}")
+        idx = self._rows(rows)
         if gains.pitch_offset_rad is not None:
             if idx.size:
                 self.gains[idx] = gains.to_array()
@@ -672,6 +664,39 @@ class TunnelSimulator:
         for k in np.unique(self.variant[idx]).tolist():  # each configuration's own frame
             offset = self._variants[k].attitude_gains.pitch_offset_rad
             self.gains[idx[self.variant[idx] == k]] = dataclasses.replace(gains, pitch_offset_rad=offset).to_array()
+
+    def start_tracking_outage(self, duration_s: float, rows: Sequence[int] | np.ndarray | None = None) -> None:
+        """Silence the tracking link of vehicles ``rows`` (default: all) for ``duration_s`` from
+        now: the ground station's packets sent in that time are lost, as in the link's own
+        random outages (packets already in flight still arrive; an outage already running
+        ends at the later of the two ends). For robustness checks, e.g. the evaluation's
+        ``tracking_outage``.
+
+        Raises:
+            ValueError: ``duration_s`` not a finite number >= 0, or a row out of range.
+        """
+        if (
+            isinstance(duration_s, bool | np.bool_)
+            or not isinstance(duration_s, int | float | np.integer | np.floating)
+            or not (math.isfinite(duration_s) and duration_s >= 0.0)
+        ):
+            raise ValueError(f"duration_s must be a finite number >= 0, got {duration_s!r}")
+        idx = self._rows(rows)
+        end = self.state[idx, S_TIME] + float(duration_s)
+        self.link[idx, K_OUTAGE_UNTIL] = np.maximum(self.link[idx, K_OUTAGE_UNTIL], end)
+
+    def _rows(self, rows: Sequence[int] | np.ndarray | None) -> np.ndarray:
+        """``rows`` as an index array (None: every vehicle), checked."""
+        if rows is None:
+            return np.arange(self.num_vehicles)
+        idx = np.asarray(rows)
+        if idx.size == 0:
+            idx = idx.astype(np.int64)
+        if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer):
+            raise ValueError(f"rows must be a sequence of integers, got {rows!r}")
+        if idx.size and (idx.min() < 0 or idx.max() >= self.num_vehicles):
+            raise ValueError(f"rows must be in [0, {self.num_vehicles - 1}], got {rows!r}")
+        return idx
 
     # -- stepping ---------------------------------------------------------------------------------
     def step(self, compiled: bool = True, hold: np.ndarray | None = None) -> bool:
