@@ -76,6 +76,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--init-from", default=None, metavar="MODEL_ZIP", help="start from this saved model's weights (warm start)"
     )
     p.add_argument(
+        "--time-budget",
+        type=float,
+        default=None,
+        metavar="SECONDS",
+        help="stop learning after this wall-clock time, whatever the step count (then save and evaluate)",
+    )
+    p.add_argument(
         "--torch-threads", type=int, default=None, help="torch threads for the network (default: the usable cores)"
     )
     p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE", help="override a hyperparameter")
@@ -114,6 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 hyperparams=overrides,
                 init_from=args.init_from,
                 torch_threads=args.torch_threads,
+                max_wall_clock_s=args.time_budget,
                 env_kwargs={"domain_randomization": args.randomize} if args.randomize else {},
             )
             words = list(sys.argv[1:] if argv is None else argv)

@@ -8,7 +8,9 @@ model card from the measured figures.
 
 The card (``MODEL_CARD.md``) gives the training command, seed, steps, wall-clock time and
 versions from the run's ``config.json``, and the evaluation tables as measured here; the
-evaluations go to ``evaluation.json`` (nominal) and ``evaluation_randomized.json`` beside it,
+evaluations go to ``evaluation.json`` (nominal), ``evaluation_randomized.json`` and
+``evaluation_stress.json`` (tracking outages of 2 and 5 s, sensor noise x3, turbulence x2, link
+latency x2) beside it,
 the figures (error traces of the same flight, comparison bars) to ``--figures``.
 """
 
@@ -39,6 +41,14 @@ from .policy import MODELS_DIR, PolicyLoadError, load_policy
 from .portable import export_run, is_portable
 
 RANDOMIZATION_SCALE = 1.0
+#: the robustness checks of the card: (label, evaluate() options, env settings, turbulence scale)
+STRESS_CONDITIONS: tuple[tuple[str, dict[str, Any], dict[str, Any], float | None], ...] = (
+    ("tracking outage 2 s", {"tracking_outage_s": 2.0}, {}, None),
+    ("tracking outage 5 s", {"tracking_outage_s": 5.0}, {}, None),
+    ("sensor noise x3", {}, {"sensor_noise": 3.0}, None),
+    ("turbulence x2", {}, {}, 2.0),
+    ("link latency x2", {}, {"link_latency_scale": 2.0}, None),
+)
 
 
 def install(run_dir: Path, dest: Path, use_final: bool = False) -> Path:
@@ -75,6 +85,44 @@ def evaluate_all(dest: Path, name: str, episodes: int, workers: int, randomize: 
         evaluate(tuned_cascade, name="tuned cascade", **common),
         evaluate(functools.partial(load_policy, dest), name=name, **common),
     ]
+
+
+def evaluate_stress(dest: Path, name: str, episodes: int, workers: int) -> dict[str, list[Evaluation]]:
+    """The three controllers on the same seeded flights under each of :data:`STRESS_CONDITIONS`
+    (nominal airframes)."""
+    import functools
+
+    from .evaluate import evaluate_in_conditions
+
+    flights: dict[str, Any] = {"episodes": episodes, "seed": EVALUATION_SEED, "settle_s": DEFAULT_SETTLE_S}
+    flights |= {"duration_s": DEFAULT_DURATION_S, "workers": workers, "progress": False}
+    controllers = [
+        ("paper cascade", CascadeController),
+        ("tuned cascade", tuned_cascade),
+        (name, functools.partial(load_policy, dest)),
+    ]
+    out = {}
+    for label, options, env_kwargs, turbulence in STRESS_CONDITIONS:
+        out[label] = [
+            evaluate_in_conditions(factory, who, PAPER_SPEEDS_MPS, env_kwargs, turbulence, {**flights, **options})
+            for who, factory in controllers
+        ]
+    return out
+
+
+def stress_table(stress: dict[str, list[Evaluation]]) -> str:
+    """Per condition and speed: each controller's PIV-ready share and the share of its flights
+    that stayed in the test section (no crash)."""
+    names = [e.name for e in next(iter(stress.values()))]
+    head = f"| condition | V_W m/s | PIV-ready %: {' / '.join(names)} | stayed in the section: {' / '.join(names)} |"
+    lines = [head, "|---|---|---|---|"]
+    for label, evals in stress.items():
+        rows = [e.summaries() for e in evals]
+        for k, s0 in enumerate(rows[0]):
+            piv = " / ".join(f"{100 * r[k]['piv_ready_share']:.1f}" for r in rows)
+            stayed = " / ".join(f"{r[k]['episodes'] - r[k]['crashes']}/{r[k]['episodes']}" for r in rows)
+            lines.append(f"| {label} | {s0['wind_speed_mps']:.1f} | {piv} | {stayed} |")
+    return "\n".join(lines)
 
 
 def _fmt_seconds(s: float) -> str:
@@ -128,7 +176,13 @@ def _throttle_caveats(evaluations: list[Evaluation], limit: float = 1.5) -> list
     return out
 
 
-def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], randomized: list[Evaluation]) -> str:
+def card_text(
+    name: str,
+    info: dict[str, Any],
+    nominal: list[Evaluation],
+    randomized: list[Evaluation],
+    stress: dict[str, list[Evaluation]] | None = None,
+) -> str:
     """The model card (markdown) from the run's config and the measured evaluations."""
     c = info["config"]
     hp = info.get("hyperparams", {})
@@ -139,8 +193,13 @@ def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], random
         f"A {c['algorithm']} policy for `DelFly-PositionHold-v0`"
         + (
             f" in residual mode: it adds a correction bounded by {c['residual_scale']:g} (action units) to the "
-            "paper's cascade controller's action, and holds its last fresh correction while the tracking "
-            "link is silent (`agents/residual.py`)."
+            + (
+                "tuned cascade's action (the gain table of `baselines/data/tuned_gains.json` at training time, "
+                "recorded in `policy.json`)"
+                if c.get("residual_base_gains")
+                else "paper's cascade controller's action"
+            )
+            + ", and holds its last fresh correction while the tracking link is silent (`agents/residual.py`)."
             if c.get("residual")
             else ", flying the whole action."
         ),
@@ -184,6 +243,20 @@ def card_text(name: str, info: dict[str, Any], nominal: list[Evaluation], random
         "",
         format_comparison(randomized),
         "",
+        *(
+            [
+                "### Robustness (nominal airframes, the same flights under harder conditions)",
+                "",
+                "Tracking outages start in the middle of each scored window (at 90 s of the 150 s flight); sensor "
+                "noise scales every sensor's noise, turbulence the tunnel's calibrated intensity, latency the "
+                "link's network delay.",
+                "",
+                stress_table(stress),
+                "",
+            ]
+            if stress
+            else []
+        ),
         "### Full table (nominal), beside the paper's real flights",
         "",
         format_table(nominal),
@@ -234,10 +307,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             randomized = [
                 Evaluation.from_json(e) for e in json.loads((dest / "evaluation_randomized.json").read_text())
             ]
+            stress = None
+            if (dest / "evaluation_stress.json").is_file():
+                raw = json.loads((dest / "evaluation_stress.json").read_text())
+                stress = {k: [Evaluation.from_json(e) for e in v] for k, v in raw.items()}
         except (OSError, ValueError, KeyError) as exc:
             print(f"error: {args.name!r} has no stored evaluation to write a card from: {exc}", file=sys.stderr)
             return 2
-        (dest / "MODEL_CARD.md").write_text(card_text(args.name, info, nominal, randomized))
+        (dest / "MODEL_CARD.md").write_text(card_text(args.name, info, nominal, randomized, stress))
         print(f"wrote {dest / 'MODEL_CARD.md'}")
         return 0
     if args.reevaluate:
@@ -265,7 +342,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     (dest / "evaluation_randomized.json").write_text(
         json.dumps(json_ready([e.to_json() for e in randomized]), indent=2, allow_nan=False)
     )
-    card = card_text(args.name, info, nominal, randomized)
+    stress = evaluate_stress(dest, args.name, args.episodes, args.workers)
+    (dest / "evaluation_stress.json").write_text(
+        json.dumps(json_ready({k: [e.to_json() for e in v] for k, v in stress.items()}), indent=2, allow_nan=False)
+    )
+    card = card_text(args.name, info, nominal, randomized, stress)
     (dest / "MODEL_CARD.md").write_text(card)
     print(card)
     from delfly_gym.plots import comparison_figure, trace_comparison_figure

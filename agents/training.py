@@ -89,6 +89,9 @@ class TrainConfig:
             may run on). The env steps in this process too, between network calls, so the
             threads do not compete with it; on 2 cores 1 and 2 threads are within a few per
             cent of each other at 64 envs (``scripts/train_throughput.py``).
+        max_wall_clock_s: stop learning after this much wall-clock time (s) of this session,
+            whatever the step count (None: at ``timesteps``); the final model is saved and
+            evaluated as usual. For comparisons at equal budgets (``python -m agents.leaderboard``).
     """
 
     algorithm: str = "PPO"
@@ -110,6 +113,7 @@ class TrainConfig:
     init_from: str | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     torch_threads: int | None = None
+    max_wall_clock_s: float | None = None
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -138,6 +142,13 @@ class TrainConfig:
             and self.torch_threads >= 1
         ):
             raise ValueError(f"torch_threads must be an integer >= 1 or None, got {self.torch_threads!r}")
+        if self.max_wall_clock_s is not None and not (
+            isinstance(self.max_wall_clock_s, int | float | np.integer | np.floating)
+            and not isinstance(self.max_wall_clock_s, bool)
+            and np.isfinite(self.max_wall_clock_s)
+            and self.max_wall_clock_s > 0
+        ):
+            raise ValueError(f"max_wall_clock_s must be a number > 0 or None, got {self.max_wall_clock_s!r}")
         if self.init_from is not None and not Path(self.init_from).is_file():
             raise ValueError(f"init_from must be a saved model file, got {self.init_from!r}")
 
@@ -330,10 +341,13 @@ class ThroughputCallback(BaseCallback):
     ``config.json`` records as ``env_steps_per_s``. The bar's own rate includes the pauses for
     evaluation."""
 
-    def __init__(self, total: int, evaluator: PivEvalCallback | None = None) -> None:
+    def __init__(
+        self, total: int, evaluator: PivEvalCallback | None = None, max_wall_clock_s: float | None = None
+    ) -> None:
         super().__init__()
         self.total = total
         self.evaluator = evaluator
+        self.max_wall_clock_s = max_wall_clock_s
         self.bar = None
         self.start_steps = 0
         self.start_s = 0.0
@@ -365,7 +379,8 @@ class ThroughputCallback(BaseCallback):
         if now - self._shown_s >= 1.0:
             self._shown_s = now
             self.bar.set_postfix_str(f"{self.stats()['env_steps_per_s']:,.0f} env steps/s learning", refresh=False)
-        return True
+        # a wall-clock budget: stop learning (SB3 ends learn() when a callback returns False)
+        return self.max_wall_clock_s is None or now - self.start_s < self.max_wall_clock_s
 
     def _on_training_end(self) -> None:
         self.bar.set_postfix_str(f"{self.stats()['env_steps_per_s']:,.0f} env steps/s learning")
@@ -620,7 +635,7 @@ def _learn_and_finish(
     """Train up to ``total`` steps, save and evaluate, and record the session's wall-clock time
     and throughput in ``config.json``."""
     t0 = time.perf_counter()
-    meter = ThroughputCallback(total, PivEvalCallback(config, run_dir, on_evaluation))
+    meter = ThroughputCallback(total, PivEvalCallback(config, run_dir, on_evaluation), config.max_wall_clock_s)
     try:
         _learn(model, config, run_dir, total, reset, meter)
     except KeyboardInterrupt:

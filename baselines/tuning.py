@@ -5,8 +5,12 @@ evaluation seeds.
     python -m baselines.tuning --speeds 0.8 1.2 2.0 2.4 --budget 100 --episodes 4
 
 Each candidate flies ``episodes`` episodes (seeds 10,000 + i; the evaluation uses 1,000,000 + i)
-with every disturbance on: 30 s settling, then ``duration_s`` scored; the objective is the mean
-PIV-ready share minus half the crash fraction. CMA-ES searches the logarithm of each gain
+with every disturbance on, and ``randomized_episodes`` more on domain-randomised airframes: 30 s
+settling, then ``duration_s`` scored; the objective is the PIV-ready share minus half the crash
+fraction over all of them, less the throttle std's relative excess over 1.5 times the paper's
+cascade's on the same episodes (the competition's own constraint; without it the tuner bought
+PIV-ready share with throttle std 2-4x the paper's at 2.0-2.4 m/s, and without the randomised
+episodes with gains that crashed 3-4 of 10 randomised airframes). CMA-ES searches the logarithm of each gain
 relative to the paper's (zero paper gains are searched additively), starting from the paper's
 gains, which stay a candidate: the result is never worse than the paper on the tuning seeds.
 The result, with the command, seeds and objective values, is written to
@@ -48,20 +52,60 @@ def gains_from_vector(x: np.ndarray, reference: CascadeGains) -> CascadeGains:
     return CascadeGains(**values)
 
 
+#: the tuned cascade's throttle std may be at most this multiple of the paper's cascade's at the
+#: same speed and seeds (the competition's constraint: thrust and power steady during PIV)
+THROTTLE_STD_RATIO = 1.5
+
+
+def flight_figures(
+    gains: CascadeGains,
+    wind_speed_mps: float,
+    episodes: int,
+    duration_s: float,
+    seed: int = TUNING_SEED,
+    randomized_episodes: int = 0,
+) -> tuple[float, float]:
+    """(PIV-ready share less half the crash fraction, throttle std %) of the cascade with
+    ``gains`` over ``episodes`` nominal tuning episodes and ``randomized_episodes`` on
+    domain-randomised airframes (scale 1; seeds after the nominal ones), pooled."""
+    runs = [(episodes, seed, None)]
+    if randomized_episodes:
+        runs.append((randomized_episodes, seed + episodes, {"domain_randomization": 1.0}))
+    scores, throttles, counts = [], [], []
+    for n, first, env_kwargs in runs:
+        ev = evaluate(
+            functools.partial(CascadeController, gains=gains),
+            wind_speeds_mps=[wind_speed_mps],
+            episodes=n,
+            seed=first,
+            duration_s=duration_s,
+            env_kwargs=env_kwargs,
+            progress=False,
+        )
+        s = ev.summaries()[0]
+        scores.append(s["piv_ready_share"] - 0.5 * s["crashes"] / s["episodes"])
+        # NaN where every episode crashed before its scored window: the crashes already cost
+        throttles.append(s["throttle_std_pct"] if math.isfinite(s["throttle_std_pct"]) else 0.0)
+        counts.append(n)
+    return float(np.average(scores, weights=counts)), float(np.average(throttles, weights=counts))
+
+
 def objective(
-    gains: CascadeGains, wind_speed_mps: float, episodes: int, duration_s: float, seed: int = TUNING_SEED
+    gains: CascadeGains,
+    wind_speed_mps: float,
+    episodes: int,
+    duration_s: float,
+    seed: int = TUNING_SEED,
+    randomized_episodes: int = 0,
+    throttle_limit_pct: float | None = None,
 ) -> float:
-    """Mean PIV-ready share minus half the crash fraction over the tuning episodes."""
-    ev = evaluate(
-        functools.partial(CascadeController, gains=gains),
-        wind_speeds_mps=[wind_speed_mps],
-        episodes=episodes,
-        seed=seed,
-        duration_s=duration_s,
-        progress=False,
-    )
-    s = ev.summaries()[0]
-    return float(s["piv_ready_share"] - 0.5 * s["crashes"] / s["episodes"])
+    """PIV-ready share less half the crash fraction over the tuning episodes (nominal and
+    randomised, pooled), less the throttle std's relative excess over ``throttle_limit_pct``
+    (10 % over the limit costs 0.1)."""
+    score, throttle = flight_figures(gains, wind_speed_mps, episodes, duration_s, seed, randomized_episodes)
+    if throttle_limit_pct is not None and throttle > throttle_limit_pct:
+        score -= throttle / throttle_limit_pct - 1.0
+    return score
 
 
 def tune(
@@ -72,6 +116,7 @@ def tune(
     sigma0: float = 0.3,
     seed: int = 0,
     progress: bool = True,
+    randomized_episodes: int = 0,
 ) -> dict[str, Any]:
     """CMA-ES over the cascade's gains at one tunnel speed; returns the best gains found and
     the objective values (the paper's included)."""
@@ -81,7 +126,14 @@ def tune(
         raise ValueError(f"budget and episodes must be >= 1, got {budget}, {episodes}")
     ref = paper_gains(wind_speed_mps)
     x0 = np.zeros(len(TUNED_FIELDS))
-    paper_value = objective(ref, wind_speed_mps, episodes, duration_s)
+    paper_value, paper_throttle = flight_figures(
+        ref, wind_speed_mps, episodes, duration_s, TUNING_SEED, randomized_episodes
+    )
+    limit = THROTTLE_STD_RATIO * paper_throttle
+
+    def value(gains: CascadeGains) -> float:
+        return objective(gains, wind_speed_mps, episodes, duration_s, TUNING_SEED, randomized_episodes, limit)
+
     best = (paper_value, x0.copy())
     es = cma.CMAEvolutionStrategy(x0, sigma0, {"seed": seed + 1, "verbose": -9, "maxfevals": budget})
     bar = None
@@ -97,7 +149,7 @@ def tune(
         for x in xs:
             if evals >= budget:
                 break
-            v = objective(gains_from_vector(np.asarray(x), ref), wind_speed_mps, episodes, duration_s)
+            v = value(gains_from_vector(np.asarray(x), ref))
             values.append(-v)
             evals += 1
             if v > best[0]:
@@ -115,6 +167,8 @@ def tune(
         "gains": dataclasses.asdict(gains),
         "objective": best[0],
         "paper_objective": paper_value,
+        "paper_throttle_std_pct": paper_throttle,
+        "throttle_std_limit_pct": limit,
         "evaluations": evals + 1,
         # convergence: the best objective after each improvement, by candidates flown
         "improvements": [[n, round(float(v), 4)] for n, v in improvements],
@@ -161,8 +215,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=4, help="tuning episodes per candidate")
     p.add_argument("--duration", type=float, default=60.0, help="scored seconds per episode")
     p.add_argument("--seed", type=int, default=0, help="CMA-ES seed")
+    p.add_argument(
+        "--randomized-episodes",
+        type=int,
+        default=4,
+        help="further tuning episodes per candidate on domain-randomised airframes (default 4; 0: none)",
+    )
     p.add_argument("--out", default=str(Path(__file__).parent / TUNED_GAINS_FILE))
     args = p.parse_args(argv)
+    if args.budget < 1 or args.episodes < 1 or args.randomized_episodes < 0:
+        p.error("--budget and --episodes must be >= 1, --randomized-episodes >= 0")
     result: dict[str, Any] = {
         "command": "python -m baselines.tuning "
         + " ".join(
@@ -177,15 +239,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                 str(args.duration),
                 "--seed",
                 str(args.seed),
+                "--randomized-episodes",
+                str(args.randomized_episodes),
             ]
         ),
-        "tuning_seeds": [TUNING_SEED, TUNING_SEED + args.episodes - 1],
-        "objective": "mean PIV-ready share - 0.5 x crash fraction (30 s settle, then --duration scored)",
+        "tuning_seeds": [TUNING_SEED, TUNING_SEED + args.episodes + args.randomized_episodes - 1],
+        "objective": "PIV-ready share - 0.5 x crash fraction over the nominal and the domain-randomised "
+        "episodes (30 s settle, then --duration scored), less the throttle std's relative excess over "
+        f"{THROTTLE_STD_RATIO} x the paper's cascade's on the same episodes",
         "speeds": {},
     }
     t0 = time.perf_counter()
     for v in args.speeds:
-        result["speeds"][str(v)] = tune(v, args.budget, args.episodes, args.duration, seed=args.seed)
+        result["speeds"][str(v)] = tune(
+            v, args.budget, args.episodes, args.duration, seed=args.seed, randomized_episodes=args.randomized_episodes
+        )
         r = result["speeds"][str(v)]
         last = r["improvements"][-1][0]
         half = max((val for n, val in r["improvements"] if n <= args.budget // 2), default=r["paper_objective"])

@@ -533,3 +533,27 @@ def test_command_line_robustness_conditions(tmp_path, capsys):
     assert ev.settings["turbulence_scale"] == 2 and ev.settings["env_kwargs"]["sensor_noise"] == 3
     assert evaluate_main([*args, "--overwrite", "--tracking-outage", "5"]) == 2  # past the 2 s window's end
     assert "--tracking-outage" in capsys.readouterr().err
+
+
+def test_episodes_that_crashed_before_scoring_count_as_crashes_and_leave_the_rms_alone():
+    from dataclasses import replace
+
+    ev = evaluate(CascadeController, wind_speeds_mps=[1.2], episodes=2, settle_s=1.0, duration_s=2.0, progress=False)
+    both = ev.summaries()[0]
+    first = ev.speeds[0].scores[0]
+    early = replace(
+        first, duration_s=0.0, rms_mm=(math.nan,) * 3, piv_ready_share=0.0, throttle_std_pct=0.0, crashed=True
+    )
+    one = Evaluation.from_json(ev.to_json())
+    one.speeds[0].scores[1] = early
+    one.speeds[0].attitude_mean_deg[1] = (math.nan,) * 3
+    s = one.summaries()[0]
+    assert s["rms_mm"] == pytest.approx(list(first.rms_mm)) and s["crashes"] == 1
+    assert s["throttle_std_pct"] == pytest.approx(first.throttle_std_pct)
+    assert s["piv_ready_share"] == pytest.approx(first.piv_ready_share / 2)
+    assert all(math.isfinite(v) for v in s["attitude_mean_deg"]) and both["crashes"] == 0
+    none = Evaluation.from_json(one.to_json())
+    none.speeds[0].scores[0] = early
+    none.speeds[0].attitude_mean_deg[0] = (math.nan,) * 3
+    row = next(line for line in format_table([none]).splitlines() if "| 1.2 |" in line)
+    assert "nan" not in row and "| - / - / - |" in row and "| 2/2 |" in row

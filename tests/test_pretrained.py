@@ -56,13 +56,54 @@ def test_the_shipped_policy_flies_the_plain_env():
     env.close()
 
 
-def test_the_shipped_policy_beats_the_baseline_at_high_speed():
+def test_the_shipped_policy_beats_both_cascades_at_high_speed():
     """A short check of the card's claim (the full table is the model card's): at 2.0 m/s the
-    policy, trained on an earlier plant, still flies without crashing and is PIV-ready at least
-    three times as often as the paper's cascade (9.7 % against 1.8 % on these seeds)."""
-    kw = {"wind_speeds_mps": [2.0], "episodes": 2, "duration_s": 60.0, "progress": False, "seed": 77}
-    base = evaluate(CascadeController, name="paper cascade", **kw).summaries()[0]
-    policy = evaluate(load_shipped_policy, name="policy", **kw).summaries()[0]
-    assert policy["crashes"] == 0
-    assert policy["piv_ready_share"] >= 3 * base["piv_ready_share"]
-    assert policy["piv_ready_share"] > 0.06
+    policy flies without crashing, is PIV-ready at least 3x as often as the paper's cascade (the
+    competition's target there) and more often than the tuned cascade, on seeds the card does
+    not use. (Its throttle std on these 60 s windows is 2.6x the paper's cascade's: the card's
+    caveat.)"""
+    from baselines import tuned_cascade
+    from delfly_gym.evaluation import competition_checks
+
+    kw = {"wind_speeds_mps": [2.0], "episodes": 3, "duration_s": 60.0, "progress": False, "seed": 77}
+    base = evaluate(CascadeController, name="paper cascade", **kw)
+    tuned = evaluate(tuned_cascade, name="tuned cascade", **kw).summaries()[0]
+    policy = evaluate(load_shipped_policy, name="policy", **kw)
+    check = competition_checks(policy, base)[2.0]
+    assert check["crashes"] and check["piv_ready"] and policy.summaries()[0]["crashes"] == 0
+    assert policy.summaries()[0]["piv_ready_share"] > tuned["piv_ready_share"]
+
+
+def test_the_stored_nominal_evaluation_has_the_policy_ahead_of_both_cascades_everywhere():
+    from delfly_gym.evaluation import beats_the_paper
+
+    d = shipped_policy_path()
+    paper, tuned, policy = (Evaluation.from_json(e) for e in json.loads((d / "evaluation.json").read_text()))
+    assert beats_the_paper(policy, paper)
+    for t, p in zip(tuned.summaries(), policy.summaries(), strict=True):
+        assert p["piv_ready_share"] > t["piv_ready_share"] and p["crashes"] == 0, p["wind_speed_mps"]
+
+
+def test_the_model_cards_robustness_table_counts_the_flights_that_stayed_in_the_section():
+    from dataclasses import replace
+
+    from agents.model_card import STRESS_CONDITIONS, stress_table
+    from baselines import CascadeController
+    from delfly_gym.evaluation import Evaluation, evaluate
+
+    assert [c[0] for c in STRESS_CONDITIONS] == [
+        "tracking outage 2 s",
+        "tracking outage 5 s",
+        "sensor noise x3",
+        "turbulence x2",
+        "link latency x2",
+    ]
+    ev = evaluate(CascadeController, wind_speeds_mps=[1.2], episodes=2, settle_s=1.0, duration_s=2.0, progress=False)
+    crashed = Evaluation.from_json(ev.to_json())
+    crashed.name = "other"
+    crashed.speeds[0].scores[1] = replace(crashed.speeds[0].scores[1], crashed=True, piv_ready_share=0.25)
+    text = stress_table({"tracking outage 5 s": [ev, crashed]})
+    share = 100 * ev.summaries()[0]["piv_ready_share"]
+    other = 100 * crashed.summaries()[0]["piv_ready_share"]
+    expected = f"| tracking outage 5 s | 1.2 | {share:.1f} / {other:.1f} | 2/2 / 1/2 |"
+    assert expected in text.splitlines(), text

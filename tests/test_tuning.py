@@ -50,3 +50,33 @@ def test_tuner_never_returns_worse_than_the_paper():
     assert r["objective"] >= r["paper_objective"]
     assert r["evaluations"] == 3
     assert set(r["gains"]) == set(TUNED_FIELDS)
+
+
+def test_the_objective_pools_randomised_episodes_and_charges_throttle_over_its_limit():
+    from baselines.paper_tables import paper_gains
+    from baselines.tuning import flight_figures, objective
+
+    g = paper_gains(1.2)
+    score, throttle = flight_figures(g, 1.2, 1, 3.0)
+    import functools
+
+    from delfly_gym.evaluation import evaluate
+
+    # the randomised episode: the next seed, on a randomised airframe, pooled with the nominal one
+    dr = evaluate(
+        functools.partial(CascadeController, gains=g),
+        wind_speeds_mps=[1.2],
+        episodes=1,
+        seed=10_001,
+        duration_s=3.0,
+        env_kwargs={"domain_randomization": 1.0},
+        progress=False,
+    ).summaries()[0]
+    both_score, both_throttle = flight_figures(g, 1.2, 1, 3.0, randomized_episodes=1)
+    assert both_score == pytest.approx((score + dr["piv_ready_share"] - 0.5 * dr["crashes"]) / 2)
+    assert both_throttle == pytest.approx((throttle + dr["throttle_std_pct"]) / 2)
+    assert objective(g, 1.2, 1, 3.0, throttle_limit_pct=2 * throttle) == pytest.approx(score)
+    assert objective(g, 1.2, 1, 3.0, throttle_limit_pct=throttle / 2) == pytest.approx(score - 1.0)
+    r = tune(1.2, budget=2, episodes=1, duration_s=3.0, progress=False, randomized_episodes=1)
+    assert r["throttle_std_limit_pct"] == pytest.approx(1.5 * r["paper_throttle_std_pct"])
+    assert r["improvements"][0] == [0, round(r["paper_objective"], 4)]

@@ -120,10 +120,18 @@ class SpeedResult:
 
     def summary(self) -> dict[str, Any]:
         """Pooled figures: rms per axis over all scored samples (root of the mean square of the
-        episodes' rms, episodes being equally long), mean PIV-ready share, ..."""
+        episodes' rms, episodes being equally long), mean PIV-ready share, ...
+
+        An episode that crashed before its scored window has no rms, attitude or throttle std:
+        it counts in the PIV-ready share (as never ready) and the crashes, and is left out of
+        those three (NaN where no episode was scored at all)."""
         s = self.scores
-        rms = np.sqrt(np.mean(np.square([x.rms_mm for x in s]), axis=0))
+        flown = [k for k, x in enumerate(s) if x.duration_s > 0.0]
+        nan3 = [float("nan")] * 3
+        rms = np.sqrt(np.mean(np.square([s[k].rms_mm for k in flown]), axis=0)) if flown else nan3
         waits = [x.mean_wait_s for x in s if math.isfinite(x.mean_wait_s)]
+        att_mean = np.mean([self.attitude_mean_deg[k] for k in flown], axis=0) if flown else nan3
+        att_std = np.sqrt(np.mean(np.square([self.attitude_std_deg[k] for k in flown]), axis=0)) if flown else nan3
         return {
             "wind_speed_mps": self.wind_speed_mps,
             "episodes": len(s),
@@ -132,10 +140,10 @@ class SpeedResult:
             "piv_ready_share_std": float(np.std([x.piv_ready_share for x in s])),
             "longest_ready_s": float(np.mean([x.longest_ready_s for x in s])),
             "mean_wait_s": float(np.mean(waits)) if waits else float("inf"),
-            "throttle_std_pct": float(np.mean([x.throttle_std_pct for x in s])),
+            "throttle_std_pct": float(np.mean([s[k].throttle_std_pct for k in flown])) if flown else float("nan"),
             "crashes": int(sum(x.crashed for x in s)),
-            "attitude_mean_deg": [float(v) for v in np.mean(self.attitude_mean_deg, axis=0)],
-            "attitude_std_deg": [float(v) for v in np.sqrt(np.mean(np.square(self.attitude_std_deg), axis=0))],
+            "attitude_mean_deg": [float(v) for v in att_mean],
+            "attitude_std_deg": [float(v) for v in att_std],
         }
 
 

@@ -6,12 +6,18 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
 
 from .paper import calibration_checks, paper_row
 from .records import Evaluation, json_ready
+
+
+def _num(value: float, digits: int) -> str:
+    """A figure, or "-" where there is none (every episode crashed before it was scored)."""
+    return f"{value:.{digits}f}" if math.isfinite(value) else "-"
 
 
 def format_table(
@@ -33,12 +39,12 @@ def format_table(
             prms = " / ".join(f"{v:.0f}" for v in p["rms_mm"]) if p else "-"
             ppiv = f"{100 * p['piv_ready_share']:.1f}" if p else "-"
             patt = " / ".join(f"{v:.1f}" for v in p["attitude_mean_deg"]) if p else "-"
-            rms = " / ".join(f"{v:.1f}" for v in s["rms_mm"])
-            att = " / ".join(f"{v:.1f}" for v in s["attitude_mean_deg"])
+            rms = " / ".join(_num(v, 1) for v in s["rms_mm"])
+            att = " / ".join(_num(v, 1) for v in s["attitude_mean_deg"])
             row = (
                 f"| {ev.name} | {s['wind_speed_mps']:.1f} | {rms} | {prms} "
                 f"| {100 * s['piv_ready_share']:.1f} | {ppiv} | {att} "
-                f"| {patt} | {s['longest_ready_s']:.1f} | {s['throttle_std_pct']:.2f} "
+                f"| {patt} | {s['longest_ready_s']:.1f} | {_num(s['throttle_std_pct'], 2)} "
                 f"| {s['crashes']}/{s['episodes']} |"
             )
             if check_calibration:
@@ -82,10 +88,11 @@ def format_comparison(evaluations: Sequence[Evaluation], reference: str = "paper
                 rp = 100 * r["piv_ready_share"]
                 lead = f"{piv - rp:+.1f}"
                 ratio = f"{piv / rp:.1f}" if rp > 0 else "-"
-                thr_ratio = f"{s['throttle_std_pct'] / r['throttle_std_pct']:.2f}" if r["throttle_std_pct"] > 0 else "-"
+                thr_ok = math.isfinite(s["throttle_std_pct"]) and r["throttle_std_pct"] > 0
+                thr_ratio = f"{s['throttle_std_pct'] / r['throttle_std_pct']:.2f}" if thr_ok else "-"
             lines.append(
                 f"| {v:.1f} | {ev.name} | {piv:.1f} | {lead} | {ratio} | {s['crashes']}/{s['episodes']} "
-                f"| {s['throttle_std_pct']:.2f} | {thr_ratio} |"
+                f"| {_num(s['throttle_std_pct'], 2)} | {thr_ratio} |"
             )
     return "\n".join(lines)
 

@@ -1,0 +1,173 @@
+"""A leaderboard of learners at equal wall-clock budgets, beside both cascades.
+
+    python -m agents.leaderboard                          # 4 learners x 3 seeds x 5 min, then the table
+    python -m agents.leaderboard --budget 120 --seeds 0   # a quick look
+    python -m agents.leaderboard --entries ppo_residual ppo_scratch --out results/leaderboard
+
+Each entry trains with ``train.py``'s defaults for its algorithm (``agents/hyperparams``; the
+paper's four speeds mixed in one native vector env) for ``--budget`` seconds of learning
+wall-clock per training seed (``TrainConfig.max_wall_clock_s``), whatever the step count, then
+flies the competition's flights (``python -m agents.evaluate``'s: 10 episodes x 120 s per speed
+after 30 s settling, evaluation seeds 1,000,000 + i, every disturbance on) beside the paper's
+and the tuned cascade on the same flights. The table (markdown, ``leaderboard.md``; every
+figure in ``leaderboard.json``) gives per entry and speed the PIV-ready share as the mean +- std
+over training seeds, crashes in all, the throttle std, the learning time and the env steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import math
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from baselines import CascadeController, tuned_cascade
+from delfly_gym.evaluation import PAPER_SPEEDS_MPS, Evaluation, evaluate, json_ready
+
+from .policy import load_policy
+from .training import TrainConfig, train
+
+#: name -> (algorithm, residual on the paper's cascade, a description)
+ENTRIES: dict[str, tuple[str, bool, str]] = {
+    "ppo_residual": ("PPO", True, "PPO, residual on the paper's cascade"),
+    "sac_residual": ("SAC", True, "SAC, residual on the paper's cascade"),
+    "td3_residual": ("TD3", True, "TD3, residual on the paper's cascade"),
+    "ppo_scratch": ("PPO", False, "PPO on the whole action, from scratch"),
+}
+
+
+def train_entry(name: str, seed: int, budget_s: float, out: Path, timesteps: int) -> tuple[Path, dict[str, Any]]:
+    """Train one entry with one seed for ``budget_s`` of learning; returns its run directory and
+    the training figures (steps, learning time)."""
+    algorithm, residual, _ = ENTRIES[name]
+    config = TrainConfig(
+        algorithm=algorithm,
+        residual=residual,
+        seed=seed,
+        timesteps=timesteps,
+        max_wall_clock_s=budget_s,
+        out_dir=str(out / name / f"seed_{seed}"),
+        eval_freq=0,
+        checkpoint_freq=0,
+        eval_episodes=1,
+        eval_duration_s=10.0,
+    )
+    run_dir, _ = train(config, command=f"python -m agents.leaderboard  # {name}, seed {seed}")
+    info = json.loads((run_dir / "config.json").read_text())
+    session = info["sessions"][-1]
+    return run_dir, {"env_steps": session["env_steps"], "learning_s": session["wall_s"] - session["evaluation_s"]}
+
+
+def fly(factory: Any, name: str, episodes: int, duration_s: float) -> Evaluation:
+    """The competition's flights of one controller."""
+    return evaluate(factory, wind_speeds_mps=PAPER_SPEEDS_MPS, episodes=episodes, duration_s=duration_s, name=name)
+
+
+def _finite_mean(values: Any) -> float:
+    """The mean of the finite values (a speed whose every episode crashed before scoring has no
+    throttle std); NaN where there is none."""
+    finite = [v for v in values if math.isfinite(v)]
+    return statistics.fmean(finite) if finite else math.nan
+
+
+def table(references: list[Evaluation], results: dict[str, list[tuple[Evaluation, dict[str, Any]]]]) -> str:
+    """The leaderboard in markdown: the cascades first, then each entry (mean +- std over seeds)."""
+    speeds = [f"{v:g}" for v in PAPER_SPEEDS_MPS]
+    head = (
+        "| controller | "
+        + " | ".join(f"PIV-ready % {v} m/s" for v in speeds)
+        + " | crashes | throttle std % (mean over speeds) | learning time | env steps |"
+    )
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for ev in references:
+        sums = ev.summaries()
+        piv = " | ".join(f"{100 * s['piv_ready_share']:.1f}" for s in sums)
+        crashes = sum(s["crashes"] for s in sums)
+        episodes = sum(s["episodes"] for s in sums)
+        throttle = _finite_mean(s["throttle_std_pct"] for s in sums)
+        lines.append(f"| {ev.name} | {piv} | {crashes}/{episodes} | {throttle:.2f} | - | - |")
+    for name, runs in results.items():
+        per_speed = list(zip(*[[s["piv_ready_share"] for s in ev.summaries()] for ev, _ in runs], strict=True))
+        cells = []
+        for shares in per_speed:
+            mean = 100 * statistics.fmean(shares)
+            spread = 100 * statistics.pstdev(shares) if len(shares) > 1 else 0.0
+            cells.append(f"{mean:.1f} +- {spread:.1f}")
+        crashes = sum(s["crashes"] for ev, _ in runs for s in ev.summaries())
+        episodes = sum(s["episodes"] for ev, _ in runs for s in ev.summaries())
+        throttle = _finite_mean(s["throttle_std_pct"] for ev, _ in runs for s in ev.summaries())
+        learn = statistics.fmean(t["learning_s"] for _, t in runs)
+        steps = statistics.fmean(t["env_steps"] for _, t in runs)
+        lines.append(
+            f"| {ENTRIES[name][2]} ({len(runs)} seeds) | {' | '.join(cells)} | {crashes}/{episodes} | {throttle:.2f} "
+            f"| {learn:.0f} s | {steps:,.0f} |"
+        )
+    return "\n".join(lines)
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="python -m agents.leaderboard", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument("--entries", nargs="+", choices=sorted(ENTRIES), default=list(ENTRIES), help="learners to train")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2], help="training seeds (default 0 1 2)")
+    p.add_argument("--budget", type=float, default=300.0, help="learning wall-clock per run, s (default 300)")
+    p.add_argument("--episodes", type=int, default=10, help="competition episodes per speed (default 10)")
+    p.add_argument("--duration", type=float, default=120.0, help="scored s per episode (default 120)")
+    p.add_argument("--timesteps", type=int, default=10**9, help="a step cap per run (default: none in practice)")
+    p.add_argument("--out", default="results/leaderboard", help="runs, leaderboard.md and leaderboard.json")
+    args = p.parse_args(argv)
+    if not args.budget > 0 or args.episodes < 1 or args.duration <= 0 or args.timesteps < 1:
+        p.error("--budget and --duration must be > 0, --episodes and --timesteps >= 1")
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    print("the cascades on the competition flights ...", flush=True)
+    references = [
+        fly(CascadeController, "paper cascade", args.episodes, args.duration),
+        fly(tuned_cascade, "tuned cascade", args.episodes, args.duration),
+    ]
+    results: dict[str, list[tuple[Evaluation, dict[str, Any]]]] = {}
+    for name in args.entries:
+        for seed in args.seeds:
+            print(f"{name}, seed {seed}: learning for {args.budget:.0f} s", flush=True)
+            try:
+                run_dir, figures = train_entry(name, seed, args.budget, out, args.timesteps)
+            except ValueError as exc:
+                print(f"error: {exc}", file=sys.stderr)
+                return 2
+            ev = fly(functools.partial(load_policy, run_dir), f"{name} seed {seed}", args.episodes, args.duration)
+            results.setdefault(name, []).append((ev, figures))
+    text = table(references, results)
+    header = (
+        f"Leaderboard: {args.budget:.0f} s of learning per run, training seeds {', '.join(map(str, args.seeds))}; "
+        f"{args.episodes} episodes x {args.duration:g} s per speed on the evaluation seeds.\n\n"
+    )
+    (out / "leaderboard.md").write_text(header + text + "\n")
+    data = {
+        "command": "python -m agents.leaderboard " + " ".join(sys.argv[1:] if argv is None else argv),
+        "budget_s": args.budget,
+        "seeds": args.seeds,
+        "references": [ev.to_json() for ev in references],
+        "entries": {name: [{"evaluation": ev.to_json(), **fig} for ev, fig in runs] for name, runs in results.items()},
+    }
+    (out / "leaderboard.json").write_text(json.dumps(json_ready(data), indent=2, allow_nan=False))
+    print()
+    print(header + text)
+    print(f"\nwrote {out / 'leaderboard.md'} and leaderboard.json ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
