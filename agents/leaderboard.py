@@ -76,6 +76,10 @@ def _finite_mean(values: Any) -> float:
     return statistics.fmean(finite) if finite else math.nan
 
 
+def _fmt(value: float) -> str:
+    return f"{value:.2f}" if math.isfinite(value) else "- (every flight crashed before scoring)"
+
+
 def table(references: list[Evaluation], results: dict[str, list[tuple[Evaluation, dict[str, Any]]]]) -> str:
     """The leaderboard in markdown: the cascades first, then each entry (mean +- std over seeds)."""
     speeds = [f"{v:g}" for v in PAPER_SPEEDS_MPS]
@@ -91,7 +95,7 @@ def table(references: list[Evaluation], results: dict[str, list[tuple[Evaluation
         crashes = sum(s["crashes"] for s in sums)
         episodes = sum(s["episodes"] for s in sums)
         throttle = _finite_mean(s["throttle_std_pct"] for s in sums)
-        lines.append(f"| {ev.name} | {piv} | {crashes}/{episodes} | {throttle:.2f} | - | - |")
+        lines.append(f"| {ev.name} | {piv} | {crashes}/{episodes} | {_fmt(throttle)} | - | - |")
     for name, runs in results.items():
         per_speed = list(zip(*[[s["piv_ready_share"] for s in ev.summaries()] for ev, _ in runs], strict=True))
         cells = []
@@ -105,7 +109,7 @@ def table(references: list[Evaluation], results: dict[str, list[tuple[Evaluation
         learn = statistics.fmean(t["learning_s"] for _, t in runs)
         steps = statistics.fmean(t["env_steps"] for _, t in runs)
         lines.append(
-            f"| {ENTRIES[name][2]} ({len(runs)} seeds) | {' | '.join(cells)} | {crashes}/{episodes} | {throttle:.2f} "
+            f"| {ENTRIES[name][2]} ({len(runs)} seeds) | {' | '.join(cells)} | {crashes}/{episodes} | {_fmt(throttle)} "
             f"| {learn:.0f} s | {steps:,.0f} |"
         )
     return "\n".join(lines)
@@ -122,6 +126,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--duration", type=float, default=120.0, help="scored s per episode (default 120)")
     p.add_argument("--timesteps", type=int, default=10**9, help="a step cap per run (default: none in practice)")
     p.add_argument("--out", default="results/leaderboard", help="runs, leaderboard.md and leaderboard.json")
+    p.add_argument("--rewrite", action="store_true", help="rewrite leaderboard.md from --out's leaderboard.json")
     args = p.parse_args(argv)
     if not args.budget > 0 or args.episodes < 1 or args.duration <= 0 or args.timesteps < 1:
         p.error("--budget and --duration must be > 0, --episodes and --timesteps >= 1")
@@ -131,6 +136,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     out = Path(args.out)
+    if args.rewrite:
+        return rewrite(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     print("the cascades on the competition flights ...", flush=True)
@@ -150,15 +157,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             ev = fly(functools.partial(load_policy, run_dir), f"{name} seed {seed}", args.episodes, args.duration)
             results.setdefault(name, []).append((ev, figures))
     text = table(references, results)
-    header = (
-        f"Leaderboard: {args.budget:.0f} s of learning per run, training seeds {', '.join(map(str, args.seeds))}; "
-        f"{args.episodes} episodes x {args.duration:g} s per speed on the evaluation seeds.\n\n"
-    )
+    header = _header(args.budget, args.seeds, args.episodes, args.duration)
     (out / "leaderboard.md").write_text(header + text + "\n")
     data = {
         "command": "python -m agents.leaderboard " + " ".join(sys.argv[1:] if argv is None else argv),
         "budget_s": args.budget,
         "seeds": args.seeds,
+        "episodes": args.episodes,
+        "duration_s": args.duration,
         "references": [ev.to_json() for ev in references],
         "entries": {name: [{"evaluation": ev.to_json(), **fig} for ev, fig in runs] for name, runs in results.items()},
     }
@@ -166,6 +172,36 @@ def main(argv: Sequence[str] | None = None) -> int:
     print()
     print(header + text)
     print(f"\nwrote {out / 'leaderboard.md'} and leaderboard.json ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def _header(budget_s: float, seeds: Sequence[int], episodes: int, duration_s: float) -> str:
+    return (
+        f"Leaderboard: {budget_s:.0f} s of learning per run, training seeds {', '.join(map(str, seeds))}; "
+        f"{episodes} episodes x {duration_s:g} s per speed on the evaluation seeds.\n\n"
+    )
+
+
+def rewrite(out: Path) -> int:
+    """``leaderboard.md`` again from ``leaderboard.json`` (no flying)."""
+    try:
+        data = json.loads((out / "leaderboard.json").read_text())
+        references = [Evaluation.from_json(e) for e in data["references"]]
+        results = {
+            name: [
+                (Evaluation.from_json(r["evaluation"]), {"env_steps": r["env_steps"], "learning_s": r["learning_s"]})
+                for r in runs
+            ]
+            for name, runs in data["entries"].items()
+        }
+    except (OSError, ValueError, KeyError) as exc:
+        print(f"error: {out / 'leaderboard.json'} cannot be read back: {exc}", file=sys.stderr)
+        return 2
+    first = next(iter(data["entries"].values()))[0]["evaluation"]["settings"]
+    header = _header(data["budget_s"], data["seeds"], first["episodes"], first["duration_s"])
+    text = header + table(references, results)
+    (out / "leaderboard.md").write_text(text + "\n")
+    print(text)
     return 0
 
 

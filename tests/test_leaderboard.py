@@ -21,6 +21,8 @@ def test_a_tiny_leaderboard_trains_each_entry_for_its_budget_and_tabulates(tmp_p
         f"| {ENTRIES['ppo_scratch'][2]} (1 seeds)",
         f"| {ENTRIES['sac_residual'][2]} (1 seeds)",
     ]
+    assert main(["--rewrite", "--out", str(tmp_path)]) == 0  # the same table again from the JSON
+    assert (tmp_path / "leaderboard.md").read_text() == text
     data = json.loads((tmp_path / "leaderboard.json").read_text())
     for name in ("ppo_scratch", "sac_residual"):
         (run,) = data["entries"][name]
