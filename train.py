@@ -15,7 +15,6 @@ the git revision, and the final comparison with the baseline, which is also prin
 from __future__ import annotations
 
 import argparse
-import ast
 import json
 import shlex
 import sys
@@ -23,14 +22,7 @@ import time
 from collections.abc import Sequence
 
 from agents.residual import tuned_base_gains
-from agents.training import ALGORITHMS, TrainConfig, TrainingInterrupted, report, resume, train
-
-
-def _value(text: str) -> object:
-    try:
-        return ast.literal_eval(text)
-    except (ValueError, SyntaxError):
-        return text
+from agents.training import ALGORITHMS, TrainConfig, TrainingInterrupted, parse_overrides, report, resume, train
 
 
 def _default_out(algorithm: str, residual: bool) -> str:
@@ -96,12 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.resume:
             run_dir, evals = resume(args.resume, timesteps=args.timesteps)
         else:
-            overrides = {}
-            for item in args.hp:
-                key, sep, value = item.partition("=")
-                if not sep:
-                    raise ValueError(f"--hp takes KEY=VALUE, got {item!r}")
-                overrides[key] = _value(value)
+            overrides = parse_overrides(args.hp)
             config = TrainConfig(
                 algorithm=args.algorithm,
                 wind_speeds_mps=tuple(args.speeds),

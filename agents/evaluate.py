@@ -46,6 +46,7 @@ from delfly_gym.evaluation import (
     save_results,
 )
 from delfly_gym.evaluation.report import write_report
+from delfly_gym.plant.config import PlantConfig
 from delfly_gym.plant.turbulence import tunnel_turbulence_intensity
 
 from .policy import SHIPPED_POLICY, load_policy, load_shipped_policy, shipped_policies
@@ -116,16 +117,20 @@ def imported_factory(spec: str) -> ControllerFactory:
     return factory
 
 
-def check_conditions(args: argparse.Namespace) -> None:
-    """The robustness options in range (the env checks its own kwargs again)."""
+def check_conditions(args: argparse.Namespace, env_kwargs: dict[str, Any]) -> None:
+    """The robustness options checked before any flying: the outage against the scored window,
+    the env settings by the plant's own configuration checks at each speed."""
     if args.tracking_outage is not None and not (math.isfinite(args.tracking_outage) and args.tracking_outage > 0):
         raise ValueError(f"--tracking-outage must be > 0 s, got {args.tracking_outage}")
     if args.tracking_outage is not None and args.tracking_outage >= args.duration / 2:
         raise ValueError(f"--tracking-outage must end inside the scored window (< {args.duration / 2:g} s)")
-    for name, lo, hi in (("sensor_noise", 0.0, 10.0), ("latency_scale", 0.0, 10.0), ("turbulence_scale", 0.0, 20.0)):
-        v = getattr(args, name)
-        if v is not None and not (math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"--{name.replace('_', '-')} must be in [{lo:g}, {hi:g}], got {v}")
+    if args.turbulence_scale is not None and not (math.isfinite(args.turbulence_scale) and args.turbulence_scale >= 0):
+        raise ValueError(f"--turbulence-scale must be a number >= 0, got {args.turbulence_scale}")
+    for v in args.speeds:
+        kwargs = dict(env_kwargs)
+        if args.turbulence_scale is not None:
+            kwargs["turbulence_intensity"] = args.turbulence_scale * tunnel_turbulence_intensity(float(v))
+        PlantConfig(wind_speed_mps=float(v), **kwargs)
 
 
 def describe_conditions(args: argparse.Namespace) -> str:
@@ -336,7 +341,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         env_kwargs["link_latency_scale"] = args.latency_scale
     conditions = describe_conditions(args)
     try:
-        check_conditions(args)
+        check_conditions(args, env_kwargs)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -66,10 +66,19 @@ def install(run_dir: Path, dest: Path, use_final: bool = False) -> Path:
     return dest
 
 
-def evaluate_all(dest: Path, name: str, episodes: int, workers: int, randomize: float) -> list[Evaluation]:
-    """The paper's cascade, the tuned cascade and the shipped policy on the same seeded flights."""
+def controllers(dest: Path, name: str) -> list[tuple[str, Any]]:
+    """(name, factory) of the card's three controllers: both cascades and the installed policy."""
     import functools
 
+    return [
+        ("paper cascade", CascadeController),
+        ("tuned cascade", tuned_cascade),
+        (name, functools.partial(load_policy, dest)),
+    ]
+
+
+def evaluate_all(dest: Path, name: str, episodes: int, workers: int, randomize: float) -> list[Evaluation]:
+    """The paper's cascade, the tuned cascade and the shipped policy on the same seeded flights."""
     env_kwargs = {"domain_randomization": randomize} if randomize else {}
     common: dict[str, Any] = {
         "wind_speeds_mps": PAPER_SPEEDS_MPS,
@@ -80,32 +89,21 @@ def evaluate_all(dest: Path, name: str, episodes: int, workers: int, randomize: 
         "env_kwargs": env_kwargs,
         "workers": workers,
     }
-    return [
-        evaluate(CascadeController, name="paper cascade", **common),
-        evaluate(tuned_cascade, name="tuned cascade", **common),
-        evaluate(functools.partial(load_policy, dest), name=name, **common),
-    ]
+    return [evaluate(factory, name=who, **common) for who, factory in controllers(dest, name)]
 
 
 def evaluate_stress(dest: Path, name: str, episodes: int, workers: int) -> dict[str, list[Evaluation]]:
     """The three controllers on the same seeded flights under each of :data:`STRESS_CONDITIONS`
     (nominal airframes)."""
-    import functools
-
     from .evaluate import evaluate_in_conditions
 
     flights: dict[str, Any] = {"episodes": episodes, "seed": EVALUATION_SEED, "settle_s": DEFAULT_SETTLE_S}
     flights |= {"duration_s": DEFAULT_DURATION_S, "workers": workers, "progress": False}
-    controllers = [
-        ("paper cascade", CascadeController),
-        ("tuned cascade", tuned_cascade),
-        (name, functools.partial(load_policy, dest)),
-    ]
     out = {}
     for label, options, env_kwargs, turbulence in STRESS_CONDITIONS:
         out[label] = [
             evaluate_in_conditions(factory, who, PAPER_SPEEDS_MPS, env_kwargs, turbulence, {**flights, **options})
-            for who, factory in controllers
+            for who, factory in controllers(dest, name)
         ]
     return out
 

@@ -27,7 +27,15 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .training import ALGORITHMS, TrainConfig, TrainingInterrupted, evaluation_score, train
+from .training import (
+    ALGORITHMS,
+    TrainConfig,
+    TrainingInterrupted,
+    _policy_kwargs,
+    evaluation_score,
+    load_hyperparams,
+    train,
+)
 
 #: Per algorithm: name -> (kind, low/choices, high, log) of each hyperparameter the sweep draws.
 #: ``residual_scale`` and ``throttle_smoothing`` are TrainConfig fields; ``log_std_init`` goes
@@ -99,8 +107,8 @@ def suggest(trial: Any, algorithm: str) -> tuple[dict[str, Any], dict[str, Any]]
             value = trial.suggest_categorical(name, list(spec[1]))
         if name in _CONFIG_FIELDS:
             fields[name] = value
-        elif name == "log_std_init":
-            hp["policy_kwargs"] = f"dict(net_arch=dict(pi=[64, 64], vf=[64, 64]), log_std_init={value!r})"
+        elif name == "log_std_init":  # into the hyperparameter file's policy_kwargs (its network kept)
+            hp["policy_kwargs"] = {**_policy_kwargs(load_hyperparams(algorithm).get("policy_kwargs")), name: value}
         else:
             hp[name] = value
     return fields, hp

@@ -39,6 +39,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 from baselines import CascadeController
 from delfly_gym import ENV_ID
 from delfly_gym.evaluation import PAPER_SPEEDS_MPS, Evaluation, evaluate, format_table, save_results
+from delfly_gym.plant.config import is_real_number
 from delfly_gym.sb3 import make_sb3_vec_env
 
 from .policy import ResidualPolicy, SB3Policy, normalisation_path
@@ -143,10 +144,7 @@ class TrainConfig:
         ):
             raise ValueError(f"torch_threads must be an integer >= 1 or None, got {self.torch_threads!r}")
         if self.max_wall_clock_s is not None and not (
-            isinstance(self.max_wall_clock_s, int | float | np.integer | np.floating)
-            and not isinstance(self.max_wall_clock_s, bool)
-            and np.isfinite(self.max_wall_clock_s)
-            and self.max_wall_clock_s > 0
+            is_real_number(self.max_wall_clock_s) and np.isfinite(self.max_wall_clock_s) and self.max_wall_clock_s > 0
         ):
             raise ValueError(f"max_wall_clock_s must be a number > 0 or None, got {self.max_wall_clock_s!r}")
         if self.init_from is not None and not Path(self.init_from).is_file():
@@ -156,6 +154,25 @@ class TrainConfig:
         d = dataclasses.asdict(self)
         d["wind_speeds_mps"] = list(self.wind_speeds_mps)
         return d
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` command-line overrides of hyperparameters, each value a Python literal
+    where it reads as one (``3e-4``, ``[64, 64]``) and a string otherwise.
+
+    Raises:
+        ValueError: an item without ``=``.
+    """
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--hp takes KEY=VALUE, got {item!r}")
+        try:
+            out[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key] = value
+    return out
 
 
 def load_hyperparams(algorithm: str, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -217,8 +234,10 @@ def make_train_env(config: TrainConfig, n_envs: int) -> VecEnv:
 
 
 # -- callbacks -------------------------------------------------------------------------------------
-def _controller_factory(model: Any, venv: VecNormalize | None, config: TrainConfig):
-    """``env -> controller`` for the current model (normalisation frozen at call time)."""
+def policy_factory(model: Any, config: TrainConfig):
+    """``env -> controller`` for the model being trained (its normalisation frozen at call
+    time; residual on the config's base cascade where the config says so)."""
+    venv = model.get_vec_normalize_env()
     if venv is not None:
         mean, var = venv.obs_rms.mean.copy(), venv.obs_rms.var.copy()
         clip, eps = venv.clip_obs, venv.epsilon
@@ -306,7 +325,7 @@ class PivEvalCallback(BaseCallback):
     def _evaluate(self) -> float:
         venv = self.model.get_vec_normalize_env()
         ev = evaluate(
-            _controller_factory(self.model, venv, self.config),
+            policy_factory(self.model, self.config),
             wind_speeds_mps=self.config.wind_speeds_mps,
             episodes=self.config.eval_episodes,
             duration_s=self.config.eval_duration_s,
@@ -417,7 +436,8 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def _set_torch_threads(config: TrainConfig) -> int:
+def set_torch_threads(config: TrainConfig) -> int:
+    """Set torch's intra-op threads as ``config`` says (default: the usable cores); returns them."""
     import torch
 
     threads = int(config.torch_threads or usable_cores())
@@ -509,16 +529,16 @@ def train(
         raise ValueError(f"{run_dir} already holds a run; resume it or choose another out_dir")
     run_dir.mkdir(parents=True, exist_ok=True)
     hp, n_envs, total = _resolved(config)
-    _set_torch_threads(config)
-    _write_config(run_dir, config, hp, n_envs, total, command)
     model = build_model(config, tensorboard_dir=run_dir)
+    _write_config(run_dir, config, hp, n_envs, total, command)
     return run_dir, _learn_and_finish(model, config, run_dir, total, reset=True, on_evaluation=on_evaluation)
 
 
 def build_model(config: TrainConfig, tensorboard_dir: Path | None = None) -> Any:
     """The untrained SB3 model of ``config`` on its training env (normalised as the
-    hyperparameter file says; warm-started where ``init_from`` is set), as :func:`train` builds
-    it. ``tensorboard_dir``: where its logs go (None: none)."""
+    hyperparameter file says; warm-started where ``init_from`` is set; torch's threads set), as
+    :func:`train` builds it. ``tensorboard_dir``: where its logs go (None: none)."""
+    set_torch_threads(config)
     hp, n_envs, _ = _resolved(config)
     env = make_train_env(config, n_envs)
     if hp.get("normalize", False):
@@ -593,7 +613,7 @@ def resume(run_dir: str | Path, timesteps: int | None = None) -> tuple[Path, lis
     c["wind_speeds_mps"] = tuple(c["wind_speeds_mps"])
     config = TrainConfig(**c)
     total = int(timesteps or info["timesteps"])
-    _set_torch_threads(config)
+    set_torch_threads(config)
     found = checkpoints(run_dir)
     if not found:
         raise ValueError(f"{run_dir} has no checkpoint to resume from")

@@ -29,7 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.training import TrainConfig, _controller_factory, _resolved, _set_torch_threads, build_model, usable_cores
+from agents.training import TrainConfig, build_model, parse_overrides, policy_factory, usable_cores
 from baselines import CascadeController
 from delfly_gym.evaluation import (
     DEFAULT_DURATION_S,
@@ -43,7 +43,7 @@ from delfly_gym.evaluation import (
 
 def _check(model: Any, config: TrainConfig, reference: Evaluation, flights: dict) -> tuple[bool, dict, float]:
     t0 = time.perf_counter()
-    factory = _controller_factory(model, model.get_vec_normalize_env(), config)
+    factory = policy_factory(model, config)
     ev = evaluate(factory, wind_speeds_mps=PAPER_SPEEDS_MPS, name="policy", progress=False, **flights)
     checks = competition_checks(ev, reference)
     return all(c["all"] for c in checks.values()), checks, time.perf_counter() - t0
@@ -62,9 +62,8 @@ def _line(steps: int, learn_s: float, checks: dict) -> str:
 
 def run_seed(config: TrainConfig, reference: Evaluation, check_every: int, budget_s: float, flights: dict) -> dict:
     """Train one seed until it meets the targets or the learning budget is spent."""
-    _set_torch_threads(config)
-    _, n_envs, _ = _resolved(config)
     model = build_model(config)
+    n_envs = model.get_env().num_envs
     learn_s = check_s = 0.0
     history = []
     met_at = None
@@ -116,18 +115,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    import ast
-
     args = parse_args(argv)
-    hp = {}
-    for item in args.hp:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--hp takes KEY=VALUE, got {item!r}")
-        try:
-            hp[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            hp[key] = value
+    try:
+        hp = parse_overrides(args.hp)
+    except ValueError as exc:
+        raise SystemExit(f"error: {exc}") from None
     base = TrainConfig(out_dir="unused", eval_freq=0, checkpoint_freq=0, hyperparams=hp)
     if args.throttle_smoothing is not None:
         base = dataclasses.replace(base, throttle_smoothing=args.throttle_smoothing)

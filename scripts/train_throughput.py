@@ -19,7 +19,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from agents.training import TrainConfig, _resolved, _set_torch_threads, build_model, usable_cores
+import torch
+
+from agents.training import TrainConfig, build_model, usable_cores
 
 #: (label, TrainConfig changes, hyperparameter overrides) of the rows after the defaults
 VARIANTS: tuple[tuple[str, dict[str, Any], dict[str, Any]], ...] = (
@@ -34,10 +36,10 @@ VARIANTS: tuple[tuple[str, dict[str, Any], dict[str, Any]], ...] = (
 
 def measure(config: TrainConfig, steps: int) -> dict[str, Any]:
     """Env steps/s of ``config``'s model learning ``steps`` env steps after one warm-up rollout."""
-    threads = _set_torch_threads(config)
-    hp, n_envs, _ = _resolved(config)
     model = build_model(config)
-    warm = n_envs * int(hp.get("n_steps", 256)) if config.algorithm == "PPO" else 10 * n_envs
+    n_envs = model.get_env().num_envs
+    n_steps = getattr(model, "n_steps", None)  # PPO's rollout length (the off-policy learners have none)
+    warm = n_envs * n_steps if n_steps else 10 * n_envs
     model.learn(warm)  # compiles, fills the first rollout
     t0 = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
@@ -45,10 +47,10 @@ def measure(config: TrainConfig, steps: int) -> dict[str, Any]:
     model.get_env().close()
     return {
         "n_envs": n_envs,
-        "n_steps": hp.get("n_steps"),
-        "batch_size": hp.get("batch_size"),
-        "n_epochs": hp.get("n_epochs"),
-        "torch_threads": threads,
+        "n_steps": n_steps,
+        "batch_size": model.batch_size,
+        "n_epochs": getattr(model, "n_epochs", None),
+        "torch_threads": torch.get_num_threads(),
         "env_steps_per_s": steps / seconds,
     }
 

@@ -26,6 +26,7 @@ from .config import (
     PER_VEHICLE_FIELDS,
     PlantConfig,
     check_compatible,
+    is_real_number,
 )
 from .drive import throttle_of_frequency
 from .dynamics import (
@@ -675,11 +676,7 @@ class TunnelSimulator:
         Raises:
             ValueError: ``duration_s`` not a finite number >= 0, or a row out of range.
         """
-        if (
-            isinstance(duration_s, bool | np.bool_)
-            or not isinstance(duration_s, int | float | np.integer | np.floating)
-            or not (math.isfinite(duration_s) and duration_s >= 0.0)
-        ):
+        if not (is_real_number(duration_s) and math.isfinite(duration_s) and duration_s >= 0.0):
             raise ValueError(f"duration_s must be a finite number >= 0, got {duration_s!r}")
         idx = self._rows(rows)
         end = self.state[idx, S_TIME] + float(duration_s)
