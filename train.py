@@ -2,7 +2,7 @@
 
     python train.py                                   # residual PPO at the paper's four speeds, its defaults (~3 min)
     python train.py --algorithm SAC --speeds 0.8 1.2 2.0 2.4 --timesteps 500000 --out runs/sac
-    python train.py --no-residual --timesteps 5000000   # the whole action, from scratch
+    python train.py --residual-base trim --reward-weight alive=2.0   # the whole action from scratch, around the trim
     python train.py --resume runs/ppo                 # continue an interrupted run
 
 Options map one to one onto ``agents.training.TrainConfig``; hyperparameters come from
@@ -44,12 +44,18 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         default=d.residual,
         help="learn a bounded correction to the cascade baseline (default) or, --no-residual, the whole action",
     )
-    p.add_argument("--residual-scale", type=float, default=d.residual_scale)
+    p.add_argument(
+        "--residual-scale",
+        type=float,
+        default=None,
+        help=f"the correction's bound in action units (default {d.residual_scale}; 1.0 with --residual-base trim)",
+    )
     p.add_argument(
         "--residual-base",
-        choices=("paper", "tuned"),
+        choices=("paper", "tuned", "trim"),
         default="paper",
-        help="the cascade the residual corrects: the paper's (default) or the tuned one (its gains are recorded)",
+        help="what the residual corrects: the paper's cascade (default), the tuned one (its gains are recorded), "
+        "or each episode's trim action alone (no feedback: the whole action from scratch, centred on the trim)",
     )
     p.add_argument(
         "--throttle-smoothing",
@@ -64,6 +70,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--eval-duration", type=float, default=d.eval_duration_s, help="scored s per evaluation episode")
     p.add_argument("--checkpoint-freq", type=int, default=d.checkpoint_freq)
     p.add_argument("--randomize", type=float, default=0.0, help="domain-randomisation scale while training")
+    p.add_argument(
+        "--reward-weight",
+        action="append",
+        default=[],
+        metavar="TERM=WEIGHT",
+        help="a weight of the env's reward while training (piv, alive, position, throttle; e.g. alive=2.0)",
+    )
     p.add_argument(
         "--init-from", default=None, metavar="MODEL_ZIP", help="start from this saved model's weights (warm start)"
     )
@@ -82,6 +95,23 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def _env_kwargs(args: argparse.Namespace) -> dict[str, object]:
+    """The training env's extra arguments from ``--randomize`` and ``--reward-weight``."""
+    kwargs: dict[str, object] = {}
+    if args.randomize:
+        kwargs["domain_randomization"] = args.randomize
+    if args.reward_weight:
+        kwargs["reward_weights"] = parse_overrides(args.reward_weight, option="--reward-weight")
+    return kwargs
+
+
+def _residual_scale(args: argparse.Namespace) -> float:
+    """``--residual-scale``, else its default for the base (1.0 for the trim: the whole action)."""
+    if args.residual_scale is not None:
+        return args.residual_scale
+    return 1.0 if args.residual_base == "trim" else TrainConfig().residual_scale
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     try:
@@ -96,8 +126,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 n_envs=args.n_envs,
                 seed=args.seed,
                 residual=args.residual,
-                residual_scale=args.residual_scale,
+                residual_scale=_residual_scale(args),
                 residual_base_gains=tuned_base_gains() if args.residual_base == "tuned" else None,
+                residual_base="trim" if args.residual_base == "trim" else "cascade",
                 throttle_smoothing=args.throttle_smoothing,
                 out_dir=args.out or _default_out(args.algorithm, args.residual),
                 episode_duration_s=args.episode_duration,
@@ -109,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 init_from=args.init_from,
                 torch_threads=args.torch_threads,
                 max_wall_clock_s=args.time_budget,
-                env_kwargs={"domain_randomization": args.randomize} if args.randomize else {},
+                env_kwargs=_env_kwargs(args),
             )
             words = list(sys.argv[1:] if argv is None else argv)
             if not args.out:

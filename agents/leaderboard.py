@@ -9,8 +9,10 @@ paper's four speeds mixed in one native vector env) for ``--budget`` seconds of 
 wall-clock per training seed (``TrainConfig.max_wall_clock_s``), whatever the step count, then
 flies the competition's flights (``python -m agents.evaluate``'s: 10 episodes x 120 s per speed
 after 30 s settling, evaluation seeds 1,000,000 + i, every disturbance on) beside the paper's
-and the tuned cascade on the same flights. The table (markdown, ``leaderboard.md``; every
-figure in ``leaderboard.json``) gives per entry and speed the PIV-ready share as the mean +- std
+and the tuned cascade on the same flights. Entries already in ``--out``'s ``leaderboard.json``
+with the same budget, seeds and flights are kept (``--entries ppo_scratch`` re-runs one; move
+its old run folders away first). The table (markdown, ``leaderboard.md``; every figure in
+``leaderboard.json``) gives per entry and speed the PIV-ready share as the mean +- std
 over training seeds, crashes in all, the throttle std, the learning time and the env steps.
 """
 
@@ -24,6 +26,7 @@ import statistics
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,22 +36,45 @@ from delfly_gym.evaluation import PAPER_SPEEDS_MPS, Evaluation, evaluate, json_r
 from .policy import load_policy
 from .training import TrainConfig, train
 
-#: name -> (algorithm, residual on the paper's cascade, a description)
-ENTRIES: dict[str, tuple[str, bool, str]] = {
-    "ppo_residual": ("PPO", True, "PPO, residual on the paper's cascade"),
-    "sac_residual": ("SAC", True, "SAC, residual on the paper's cascade"),
-    "td3_residual": ("TD3", True, "TD3, residual on the paper's cascade"),
-    "ppo_scratch": ("PPO", False, "PPO on the whole action, from scratch"),
+
+@dataclass(frozen=True)
+class Entry:
+    """A learner of the leaderboard: its description in the table and how it trains (the
+    :class:`~agents.training.TrainConfig` fields that differ from ``train.py``'s defaults)."""
+
+    description: str
+    config: dict[str, Any]
+
+
+#: The learners. From scratch, the whole action centred on the action space's middle (pitch 45
+#: deg, 50 % throttle) never stays in the section: a fresh network falls out within a second,
+#: and with the env's default weights a step's penalties (position up to 1, throttle smoothing
+#: up to 0.4) outweigh its alive reward of 0.5, so PPO learns to end its episodes sooner (their
+#: mean length fell from 6 s to 0.5 s in 180 s, 0/120 flights scored). Centred on each episode's
+#: trim (:class:`agents.residual.TrimBase`, the residual machinery with no feedback in the base
+#: and the whole action's scale) and with an alive weight of 2 (every step in the air then
+#: earns at least 0.5), it learns to fly.
+ENTRIES: dict[str, Entry] = {
+    "ppo_residual": Entry("PPO, residual on the paper's cascade", {"algorithm": "PPO"}),
+    "sac_residual": Entry("SAC, residual on the paper's cascade", {"algorithm": "SAC"}),
+    "td3_residual": Entry("TD3, residual on the paper's cascade", {"algorithm": "TD3"}),
+    "ppo_scratch": Entry(
+        "PPO on the whole action from scratch, centred on the trim",
+        {
+            "algorithm": "PPO",
+            "residual_base": "trim",
+            "residual_scale": 1.0,
+            "env_kwargs": {"reward_weights": {"alive": 2.0}},
+        },
+    ),
 }
 
 
 def train_entry(name: str, seed: int, budget_s: float, out: Path, timesteps: int) -> tuple[Path, dict[str, Any]]:
     """Train one entry with one seed for ``budget_s`` of learning; returns its run directory and
     the training figures (steps, learning time)."""
-    algorithm, residual, _ = ENTRIES[name]
     config = TrainConfig(
-        algorithm=algorithm,
-        residual=residual,
+        **ENTRIES[name].config,
         seed=seed,
         timesteps=timesteps,
         max_wall_clock_s=budget_s,
@@ -109,8 +135,8 @@ def table(references: list[Evaluation], results: dict[str, list[tuple[Evaluation
         learn = statistics.fmean(t["learning_s"] for _, t in runs)
         steps = statistics.fmean(t["env_steps"] for _, t in runs)
         lines.append(
-            f"| {ENTRIES[name][2]} ({len(runs)} seeds) | {' | '.join(cells)} | {crashes}/{episodes} | {_fmt(throttle)} "
-            f"| {learn:.0f} s | {steps:,.0f} |"
+            f"| {ENTRIES[name].description} ({len(runs)} seeds) | {' | '.join(cells)} | {crashes}/{episodes} "
+            f"| {_fmt(throttle)} | {learn:.0f} s | {steps:,.0f} |"
         )
     return "\n".join(lines)
 
@@ -156,6 +182,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return 2
             ev = fly(functools.partial(load_policy, run_dir), f"{name} seed {seed}", args.episodes, args.duration)
             results.setdefault(name, []).append((ev, figures))
+    kept = previous_entries(out, args)
+    if kept:
+        print(f"kept from {out / 'leaderboard.json'} (same budget, seeds and flights): {', '.join(kept)}")
+    results = {name: (results.get(name) or kept[name]) for name in ENTRIES if name in results or name in kept}
     text = table(references, results)
     header = _header(args.budget, args.seeds, args.episodes, args.duration)
     (out / "leaderboard.md").write_text(header + text + "\n")
@@ -175,6 +205,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
+def _read_entries(data: dict[str, Any]) -> dict[str, list[tuple[Evaluation, dict[str, Any]]]]:
+    return {
+        name: [
+            (Evaluation.from_json(r["evaluation"]), {"env_steps": r["env_steps"], "learning_s": r["learning_s"]})
+            for r in runs
+        ]
+        for name, runs in data["entries"].items()
+    }
+
+
+def previous_entries(out: Path, args: argparse.Namespace) -> dict[str, list[tuple[Evaluation, dict[str, Any]]]]:
+    """The entries of an earlier leaderboard in ``out`` that this run does not train again, where
+    that leaderboard used the same budget, training seeds and competition flights (so that one
+    entry can be re-run alone); none otherwise."""
+    try:
+        data = json.loads((out / "leaderboard.json").read_text())
+        flights = next(iter(data["entries"].values()))[0]["evaluation"]["settings"]
+        same = (data["budget_s"], data["seeds"], flights["episodes"], flights["duration_s"]) == (
+            args.budget,
+            list(args.seeds),
+            args.episodes,
+            args.duration,
+        )
+        entries = _read_entries(data) if same else {}
+    except (OSError, ValueError, KeyError):
+        return {}
+    return {name: runs for name, runs in entries.items() if name in ENTRIES and name not in args.entries}
+
+
 def _header(budget_s: float, seeds: Sequence[int], episodes: int, duration_s: float) -> str:
     return (
         f"Leaderboard: {budget_s:.0f} s of learning per run, training seeds {', '.join(map(str, seeds))}; "
@@ -187,13 +246,7 @@ def rewrite(out: Path) -> int:
     try:
         data = json.loads((out / "leaderboard.json").read_text())
         references = [Evaluation.from_json(e) for e in data["references"]]
-        results = {
-            name: [
-                (Evaluation.from_json(r["evaluation"]), {"env_steps": r["env_steps"], "learning_s": r["learning_s"]})
-                for r in runs
-            ]
-            for name, runs in data["entries"].items()
-        }
+        results = _read_entries(data)
     except (OSError, ValueError, KeyError) as exc:
         print(f"error: {out / 'leaderboard.json'} cannot be read back: {exc}", file=sys.stderr)
         return 2

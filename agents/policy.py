@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from .portable import SPEC_FILE, PortableFormatError, is_portable, load_portable
-from .residual import BaseGains, CorrectionHold, base_controller, check_base_gains, combine
+from .residual import BaseGains, CorrectionHold, base_controller, check_base, check_base_gains, combine
 
 ALGORITHMS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
 MODELS_DIR = Path(__file__).parent / "models"
@@ -74,13 +74,22 @@ class SB3Policy:
 
 
 class ResidualPolicy:
-    """A residual policy flying the plain env: a cascade (the paper's, or one with ``base_gains``
-    per tunnel speed) plus the learned correction ``clip(a_cascade + scale * a_policy, -1, 1)``,
-    held while the link is silent (see :mod:`agents.residual`)."""
+    """A residual policy flying the plain env: a base (a cascade, the paper's or one with
+    ``base_gains`` per tunnel speed; or, ``base="trim"``, each episode's trim action) plus the
+    learned correction ``clip(a_base + scale * a_policy, -1, 1)``, held while the link is
+    silent (see :mod:`agents.residual`)."""
 
-    def __init__(self, policy: SB3Policy, env: Any, scale: float, base_gains: BaseGains | None = None) -> None:
+    def __init__(
+        self,
+        policy: SB3Policy,
+        env: Any,
+        scale: float,
+        base_gains: BaseGains | None = None,
+        base: str = "cascade",
+    ) -> None:
         self.policy = policy
-        self.base = base_controller(env, base_gains)
+        self.base = base_controller(env, base_gains, base)
+        self.base_kind = base
         self.base_gains = base_gains
         self.scale = float(scale)
         self.name = policy.name
@@ -130,6 +139,7 @@ def _controller(policy: SB3Policy, env: Any, flying: dict[str, Any], where: Path
     scale = float(flying.get("residual_scale", 0.2))
     try:
         base_gains = check_base_gains(flying.get("residual_base_gains"))
+        base = check_base(flying.get("residual_base", "cascade"), base_gains)
     except ValueError as exc:
         raise PolicyLoadError(f"{str(where)!r}: {exc}") from exc
     space = getattr(env, "single_observation_space", None) or getattr(env, "observation_space", None)
@@ -147,7 +157,7 @@ def _controller(policy: SB3Policy, env: Any, flying: dict[str, Any], where: Path
         return policy
     if env is None:
         raise PolicyLoadError(f"{str(where)!r} is a residual policy on the cascade baseline: pass the env it flies")
-    return ResidualPolicy(policy, env, scale, base_gains)
+    return ResidualPolicy(policy, env, scale, base_gains, base)
 
 
 def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None) -> SB3Policy | ResidualPolicy:

@@ -88,7 +88,8 @@ def export_policy(
     """Write ``model``'s policy (an SB3 algorithm instance) as ``policy.pt`` + ``policy.json``
     into ``dest``; ``normalisation`` = (mean, var, clip_obs, epsilon) of its observations;
     ``flying``: how it flies (``{"residual": True, "residual_scale": 0.2}``, and
-    ``"residual_base_gains"`` where its base is not the paper's cascade). Returns ``dest``.
+    ``"residual_base_gains"`` where its base is another cascade than the paper's,
+    ``"residual_base": "trim"`` where it is the trim alone). Returns ``dest``.
 
     Raises:
         PortableFormatError: the policy has parts that are not plain data (a custom feature
@@ -213,6 +214,8 @@ def export_run(source: str | Path, dest: str | Path) -> Path:
     flying = {"residual": bool(config.get("residual")), "residual_scale": float(config.get("residual_scale", 0.2))}
     if config.get("residual_base_gains") is not None:
         flying["residual_base_gains"] = config["residual_base_gains"]
+    if config.get("residual_base", "cascade") != "cascade":
+        flying["residual_base"] = config["residual_base"]
     return export_policy(model, dest, normalisation, flying)
 
 

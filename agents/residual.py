@@ -1,8 +1,12 @@
-"""Residual learning on top of a cascade: the policy adds a bounded correction to the cascade's
-action, ``a = clip(a_cascade + scale * a_policy, -1, 1)``. The cascade is the paper's (the
-default) or one with a table of gains per tunnel speed (``base_gains``: the tuned cascade's, as
-recorded in the run's config when it was trained, so that a later re-tuning does not change a
-trained policy's base).
+"""Residual learning on top of a base controller: the policy adds a bounded correction to the
+base's action, ``a = clip(a_base + scale * a_policy, -1, 1)``. The base is a cascade (``base=
+"cascade"``): the paper's (the default) or one with a table of gains per tunnel speed
+(``base_gains``: the tuned cascade's, as recorded in the run's config when it was trained, so
+that a later re-tuning does not change a trained policy's base); or the trim alone (``base=
+"trim"``, :class:`TrimBase`): each episode's trim action held constant, no feedback at all, so
+that a policy with ``scale`` 1 flies the whole action from scratch, centred where the vehicle
+flies instead of at the action space's middle (pitch 45 deg and 50 % throttle, from which a
+fresh network falls out of the section within a second).
 
 While the tracking link is silent (the newest sample older than the cascade's
 ``stale_after_s``, 0.25 s: a WiFi outage) the correction is held at its last value computed on
@@ -23,6 +27,9 @@ from baselines.paper_tables import CascadeGains
 from delfly_gym.envs.layout import O_AGE
 
 DEFAULT_RESIDUAL_SCALE = 0.2
+
+#: the bases a residual policy may correct (see the module docstring)
+RESIDUAL_BASES = ("cascade", "trim")
 
 #: A table of cascade gains per tunnel speed as stored in a run's config and a portable policy:
 #: ``{"0.8": {"k_px": ..., ...}, "1.2": {...}}`` (speeds as strings, JSON's keys)
@@ -50,9 +57,78 @@ def check_base_gains(base_gains: Any) -> BaseGains | None:
     return table
 
 
-def base_controller(env: Any, base_gains: BaseGains | None = None) -> CascadeController:
-    """The cascade a residual policy corrects: the paper's (``base_gains`` None) or the cascade
-    flying the table's gains for each row's tunnel speed (chosen as the tuned cascade chooses)."""
+class TrimBase:
+    """The trim action of each row's episode, held constant: a base without feedback.
+
+    At an episode's start (``episode_start``, or the first call after :meth:`reset`) a row takes
+    the env's trim action for that episode (attitude mode: the trim pitch, zero heading, the
+    trim throttle at the start voltage; ``trim_actions()`` of the native vector env, else the
+    single env's ``trim_action()``) and returns it until its next start. It has the cascade's
+    ``reset()`` / ``predict()`` and ``stale_after_s``, so the residual machinery and the
+    evaluation fly it as they fly a cascade.
+
+    Args:
+        env: the env whose trims it reads (a single env, the native vector env, or a wrapper of
+            either).
+        stale_after_s: sample age beyond which the tracking link counts as silent (the
+            correction is held then, as for a cascade).
+    """
+
+    name = "trim"
+
+    def __init__(self, env: Any, stale_after_s: float = 0.25) -> None:
+        core = getattr(env, "unwrapped", env)
+        if not (hasattr(core, "trim_actions") or hasattr(core, "trim_action")):
+            raise ValueError(f"env must be a DelFly env with trim_action() or trim_actions(), got {env!r}")
+        self.env = core
+        self.stale_after_s = float(stale_after_s)
+        self._trim: np.ndarray | None = None
+
+    def _current(self) -> np.ndarray:
+        if hasattr(self.env, "trim_actions"):
+            return np.asarray(self.env.trim_actions(), dtype=np.float32).reshape(-1, 3)
+        return np.asarray(self.env.trim_action(), dtype=np.float32).reshape(1, 3)
+
+    def reset(self, index: Any = None) -> None:
+        """Forget the held trims (each is read again at its row's next prediction)."""
+        self._trim = None
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """The held trim actions, shaped as the observations' rows."""
+        rows = np.atleast_2d(np.asarray(observation)).shape[0]
+        if self._trim is None or self._trim.shape[0] != rows:
+            self._trim = self._current()
+            if self._trim.shape[0] != rows:
+                raise ValueError(f"observation has {rows} rows, the env {self._trim.shape[0]}")
+        elif episode_start is not None:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
+            if starts.any():
+                self._trim[starts] = self._current()[starts]
+        action = self._trim.copy()
+        return (action[0] if np.ndim(observation) == 1 else action), state
+
+
+def check_base(base: Any, base_gains: Any = None) -> str:
+    """``base`` checked: one of :data:`RESIDUAL_BASES`, and no gain table for the trim."""
+    if base not in RESIDUAL_BASES:
+        raise ValueError(f"residual base must be one of {RESIDUAL_BASES}, got {base!r}")
+    if base == "trim" and base_gains is not None:
+        raise ValueError("base_gains are a cascade's: the 'trim' base takes none")
+    return base
+
+
+def base_controller(env: Any, base_gains: BaseGains | None = None, base: str = "cascade") -> Any:
+    """The base a residual policy corrects: the trim alone (``base="trim"``), the paper's
+    cascade (``base_gains`` None) or the cascade flying the table's gains for each row's
+    tunnel speed (chosen as the tuned cascade chooses)."""
+    if check_base(base, base_gains) == "trim":
+        return TrimBase(env)
     if base_gains is None:
         return CascadeController(env)
     import functools
@@ -113,16 +189,23 @@ class ResidualVecEnv(VecEnvWrapper):
         scale: the correction's bound in action units, (0, 2].
         base_gains: the cascade's gains per tunnel speed (None: the paper's), see
             :func:`base_controller`.
+        base: ``"cascade"`` (default) or ``"trim"`` (:class:`TrimBase`).
     """
 
     def __init__(
-        self, venv: VecEnv, env: Any, scale: float = DEFAULT_RESIDUAL_SCALE, base_gains: BaseGains | None = None
+        self,
+        venv: VecEnv,
+        env: Any,
+        scale: float = DEFAULT_RESIDUAL_SCALE,
+        base_gains: BaseGains | None = None,
+        base: str = "cascade",
     ) -> None:
         if not (isinstance(scale, (int, float)) and 0.0 < scale <= 2.0):
             raise ValueError(f"scale must be in (0, 2], got {scale!r}")
         super().__init__(venv)
         self.scale = float(scale)
-        self.controller = base_controller(env, base_gains)
+        self.base = base
+        self.controller = base_controller(env, base_gains, base)
         self.hold = CorrectionHold(self.controller.stale_after_s)
         self._obs: np.ndarray | None = None
         self._starts = np.ones(self.num_envs, dtype=bool)

@@ -43,7 +43,7 @@ from delfly_gym.plant.config import is_real_number
 from delfly_gym.sb3 import make_sb3_vec_env
 
 from .policy import ResidualPolicy, SB3Policy, normalisation_path
-from .residual import DEFAULT_RESIDUAL_SCALE, ResidualVecEnv, check_base_gains
+from .residual import DEFAULT_RESIDUAL_SCALE, ResidualVecEnv, check_base, check_base_gains
 from .shaping import ThrottleSmoothingReward
 
 ALGORITHMS = ("PPO", "SAC", "TD3")
@@ -71,6 +71,10 @@ class TrainConfig:
             gives the tuned cascade's, ``train.py --residual-base tuned``); None: the paper's
             cascade. The table itself is recorded, so that re-tuning later does not change the
             base of a trained policy.
+        residual_base: ``"cascade"`` (default: the cascade above) or ``"trim"``: each
+            episode's trim action held constant, no feedback (:class:`agents.residual.TrimBase`);
+            with ``residual_scale`` 1 the policy flies the whole action from scratch, centred on
+            the trim (``train.py --residual-base trim``).
         throttle_smoothing: weight of the training-only penalty on the throttle's deviation
             from its 2 s running mean, per 1 % squared (:mod:`agents.shaping`; 0: off). The
             default 0.1 keeps the policy's throttle std within the competition's 1.5x the
@@ -103,6 +107,7 @@ class TrainConfig:
     residual: bool = True
     residual_scale: float = DEFAULT_RESIDUAL_SCALE
     residual_base_gains: dict[str, dict[str, float]] | None = None
+    residual_base: str = "cascade"
     throttle_smoothing: float = 0.1
     out_dir: str = "runs/ppo_residual"
     episode_duration_s: float = 30.0
@@ -130,6 +135,9 @@ class TrainConfig:
         object.__setattr__(self, "residual_base_gains", check_base_gains(self.residual_base_gains))
         if self.residual_base_gains is not None and not self.residual:
             raise ValueError("residual_base_gains needs residual=True")
+        check_base(self.residual_base, self.residual_base_gains)
+        if self.residual_base != "cascade" and not self.residual:
+            raise ValueError("residual_base needs residual=True")
         if not (np.isfinite(self.throttle_smoothing) and self.throttle_smoothing >= 0.0):
             raise ValueError(f"throttle_smoothing must be finite and >= 0, got {self.throttle_smoothing}")
         for name in ("eval_freq", "checkpoint_freq"):
@@ -156,7 +164,7 @@ class TrainConfig:
         return d
 
 
-def parse_overrides(items: list[str]) -> dict[str, Any]:
+def parse_overrides(items: list[str], option: str = "--hp") -> dict[str, Any]:
     """``KEY=VALUE`` command-line overrides of hyperparameters, each value a Python literal
     where it reads as one (``3e-4``, ``[64, 64]``) and a string otherwise.
 
@@ -167,7 +175,7 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep:
-            raise ValueError(f"--hp takes KEY=VALUE, got {item!r}")
+            raise ValueError(f"{option} takes KEY=VALUE, got {item!r}")
         try:
             out[key] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
@@ -225,7 +233,7 @@ def make_train_env(config: TrainConfig, n_envs: int) -> VecEnv:
     row_speeds = [float(v) for v, n in zip(speeds, sizes, strict=True) for _ in range(n)]
     venv: VecEnv = make_sb3_vec_env(num_envs=n_envs, wind_speed_mps=row_speeds, **kwargs)
     if config.residual:
-        venv = ResidualVecEnv(venv, venv.venv, config.residual_scale, config.residual_base_gains)
+        venv = ResidualVecEnv(venv, venv.venv, config.residual_scale, config.residual_base_gains, config.residual_base)
     if config.throttle_smoothing > 0.0:
         dt = float(venv.get_attr("config")[0].control_dt_s)
         venv = ThrottleSmoothingReward(venv, config.throttle_smoothing, control_dt_s=dt)
@@ -249,7 +257,7 @@ def policy_factory(model: Any, config: TrainConfig):
         policy = SB3Policy(model, mean, var, clip, eps, name=config.algorithm)
         if not config.residual:
             return policy
-        return ResidualPolicy(policy, env, config.residual_scale, config.residual_base_gains)
+        return ResidualPolicy(policy, env, config.residual_scale, config.residual_base_gains, config.residual_base)
 
     return factory
 
@@ -527,9 +535,9 @@ def train(
     run_dir = Path(config.out_dir)
     if (run_dir / "config.json").exists():
         raise ValueError(f"{run_dir} already holds a run; resume it or choose another out_dir")
-    run_dir.mkdir(parents=True, exist_ok=True)
     hp, n_envs, total = _resolved(config)
-    model = build_model(config, tensorboard_dir=run_dir)
+    model = build_model(config, tensorboard_dir=run_dir)  # bad env arguments fail here, before any folder
+    run_dir.mkdir(parents=True, exist_ok=True)
     _write_config(run_dir, config, hp, n_envs, total, command)
     return run_dir, _learn_and_finish(model, config, run_dir, total, reset=True, on_evaluation=on_evaluation)
 

@@ -10,7 +10,9 @@ Searched (each physically bounded; :data:`PARAMETERS`):
   :class:`~delfly_gym.plant.aero.AeroParams` values): with the firmware's attitude loop in the
   Paparazzi body frame they set how lightly damped the heading loop is;
 * the open jet's lateral unsteadiness that does not scale with the tunnel speed
-  (``lateral_gust_floor_mps``): the heading's real 0.1-2 Hz motion and the lateral drift;
+  (``lateral_gust_floor_mps``): the heading's real 0.1-2 Hz motion and the lateral drift (the
+  replays fly the campaign's tuning-day tunnel, :data:`~delfly_gym.plant.tunnel.TUNING_DAYS_2016_07`,
+  with this floor in place of its own);
 * the flapping harmonic's roll moment arm (``rock_roll_arm_m``) and the autopilot board's rocking
   on its mount (``AhrsParams.mount_rocking_*``): the flap-frequency lines that the telemetry's
   snapshots alias into the heading and tilt spreads.
@@ -42,6 +44,7 @@ import numpy as np
 
 from delfly_gym.plant.aero import AeroParams
 from delfly_gym.plant.sensors import AhrsParams
+from delfly_gym.plant.tunnel import TUNING_DAYS_2016_07
 
 from .replay import FlightValidation, validate
 
@@ -50,7 +53,7 @@ from .replay import FlightValidation, validate
 PARAMETERS: dict[str, tuple[float, float, float]] = {
     "rudder_scale": (1.0, 0.3, 1.5),
     "yaw_damping_scale": (1.0, 0.3, 2.0),
-    "lateral_gust_floor_mps": (0.015, 0.0, 0.1),
+    "lateral_gust_floor_mps": (TUNING_DAYS_2016_07.lateral_gust_floor_mps, 0.0, 0.1),
     "rock_roll_arm_m": (0.063, 0.0, 0.12),
     "mount_rocking_roll_rad_per_n": (-0.17, -0.5, 0.1),
     "mount_rocking_yaw_rad_per_n": (0.20, -0.1, 0.4),

@@ -7,7 +7,9 @@ the paper's cascade, the attitude gains to the simulated vehicle's own loop,
 (the hold flights' yaw D gain 0 -> 200), the set-point schedule, the autonomous (NAV) run, the
 adaptation phase (the speed control's switch to CONTROL, where logged), the battery voltage
 at control start and the AHRS's heading mode (``AHRS_USE_GPS_HEADING_ONLY``: the 11 July
-firmware reset the heading to the tracking's at every packet). :func:`fly_scenario` flies it
+firmware reset the heading to the tracking's at every packet), and the tunnel of the day (the
+campaign's tuning days, :data:`~delfly_gym.plant.tunnel.TUNING_DAYS_2016_07`: steadier days
+gave the paper's table, see :mod:`delfly_gym.plant.tunnel`). :func:`fly_scenario` flies it
 with :class:`~baselines.CascadeController` in ``DelFly-PositionHold-v0`` and samples the
 simulated flight as the telemetry sampled the real one
 (:func:`delfly_gym.flightlogs.sample_like_log`), so that both go through the same statistics
@@ -21,7 +23,7 @@ was), so the two flights overlay directly.
 
 Command line (``python -m baselines.replay --help``)::
 
-    python -m baselines.replay validate [LOG ...] [--seeds N] [--json] [--out DIR]
+    python -m baselines.replay validate [LOG ...] [--seeds N] [--tunnel NAME] [--json] [--out DIR]
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL
 from delfly_gym.flightlogs.statistics import runs, timeline
 from delfly_gym.parallel import run_jobs
 from delfly_gym.plant.sensors import AhrsParams
+from delfly_gym.plant.tunnel import TUNING_DAYS_2016_07, TUNNEL_CONDITIONS, TunnelCondition, tunnel_condition
 
 from .cascade import CascadeController, SwitchRule
 from .firmware import FirmwareGains, heading_reset_of_defines
@@ -84,6 +87,8 @@ class Scenario:
         ahrs_heading_reset: the airframe define ``AHRS_USE_GPS_HEADING_ONLY``
             (:func:`~baselines.firmware.heading_reset_of_defines`): the AHRS reset its heading to
             the tracked heading at every packet (``AhrsParams.heading_reset_on_tracking``).
+        tunnel: the tunnel's condition on the flight's day (default the July 2016 campaign's
+            tuning days, when every flight that logs a tunnel-speed setting was flown).
     """
 
     name: str
@@ -98,6 +103,7 @@ class Scenario:
     adaptation_s: float | None
     initial_voltage_v: float
     ahrs_heading_reset: bool = False
+    tunnel: TunnelCondition = TUNING_DAYS_2016_07
 
     @property
     def duration_s(self) -> float:
@@ -181,9 +187,10 @@ class Scenario:
         """The env arguments of the scenario (tunnel speed, episode length, the vehicle's
         attitude gains at control start, the battery at its logged voltage, the AHRS with the
         firmware's heading mode: ``ahrs``, default the plant's, with
-        ``heading_reset_on_tracking`` set to :attr:`ahrs_heading_reset`)."""
+        ``heading_reset_on_tracking`` set to :attr:`ahrs_heading_reset`; the day's tunnel)."""
         ahrs = dataclasses.replace(ahrs or AhrsParams(), heading_reset_on_tracking=self.ahrs_heading_reset)
         return {
+            **self.tunnel.env_kwargs(),
             "wind_speed_mps": self.wind_speed_mps,
             "episode_duration_s": self.duration_s,
             "attitude_gains": self.gains.attitude_gains(),
@@ -367,7 +374,8 @@ def _heading_key(summary: FlightSummary) -> str:
 
 def flight_quantities(log: FlightSummary) -> list[Quantity]:
     """The figures compared for a flight, with the issue's tolerances: steady rms per axis
-    (35 % or 8 mm), PIV-ready share (15 points), heading and wing-axis-tilt spreads (40 %),
+    (35 % or 8 mm), PIV-ready share (15 points), heading and wing-axis-tilt spreads (40 %), the
+    pitch command's spread where the log has it (40 %: what the fore/aft loop had to do),
     throttle mean (4 points), std (40 %) and creep (1 %/min), flap frequency (0.5 Hz), battery
     sag (35 %); the lateral rms before the yaw D gain switch of the hold flights (35 % or
     8 mm); per complete step its 10-90 % rise time (30 %), overshoot (15 points) and cross-axis
@@ -382,6 +390,8 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
     if heading != "ahrs_heading_4Hz":
         q.append(Quantity("heading std (AHRS)", "deg", lambda s: _std(s, "ahrs_heading_4Hz"), 0.0, 0.40))
     q.append(Quantity("wing-axis tilt std", "deg", lambda s: _std(s, "wing_axis_tilt"), 0.0, 0.40))
+    if "cmd_pitch" in log.attitude_deg:
+        q.append(Quantity("pitch command std", "deg", lambda s: _std(s, "cmd_pitch"), 0.0, 0.40))
     q.append(Quantity("throttle mean", "%", lambda s: s.throttle_flap.throttle_pct.mean, 4.0))
     q.append(Quantity("throttle std", "%", lambda s: s.throttle_flap.throttle_pct.std, 0.0, 0.40))
     q.append(Quantity("throttle creep", "%/min", lambda s: s.throttle_flap.throttle_drift_pct_per_min, 1.0))
@@ -496,11 +506,14 @@ class FlightValidation:
 
 
 def _replay_job(args: tuple) -> SimulatedFlight:
-    path, seed, env_kwargs = args
+    path, seed, env_kwargs, tunnel = args
     from delfly_gym.flightlogs import read_flight
 
     flight = read_flight(path)
-    return fly_scenario(Scenario.from_flight(flight), seed, env_kwargs=env_kwargs, log_flight=flight)
+    scenario = Scenario.from_flight(flight)
+    if tunnel is not None:
+        scenario = dataclasses.replace(scenario, tunnel=tunnel_condition(tunnel))
+    return fly_scenario(scenario, seed, env_kwargs=env_kwargs, log_flight=flight)
 
 
 def validate(
@@ -511,10 +524,13 @@ def validate(
     workers: int = 1,
     progress: bool = True,
     pool: Any = None,
+    tunnel: str | None = None,
 ) -> list[FlightValidation]:
     """Replay every flight ``seeds`` times (seeds ``first_seed ..``) and compare its figures
     with the log's (:func:`compare`). ``workers`` > 1 flies the replays in spawned processes;
-    ``pool``: an executor to fly them in instead (kept across calls by a fit).
+    ``pool``: an executor to fly them in instead (kept across calls by a fit). ``tunnel``: the
+    name of the tunnel condition to fly (:data:`~delfly_gym.plant.tunnel.TUNNEL_CONDITIONS`;
+    None: the scenario's, the campaign's tuning days); ``env_kwargs`` override it.
 
     Raises:
         ValueError: ``seeds`` or ``workers`` below 1, or a log that cannot be replayed.
@@ -525,10 +541,14 @@ def validate(
         raise ValueError(f"seeds must be >= 1, got {seeds}")
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    if tunnel is not None:
+        tunnel_condition(tunnel)  # a clear error before any flying
     flights = [read_flight(p) for p in log_paths]
     summaries = [summarize(f) for f in flights]
     scenarios = [Scenario.from_flight(f) for f in flights]
-    jobs = [(str(p), first_seed + k, env_kwargs) for p in log_paths for k in range(seeds)]
+    if tunnel is not None:
+        scenarios = [dataclasses.replace(sc, tunnel=tunnel_condition(tunnel)) for sc in scenarios]
+    jobs = [(str(p), first_seed + k, env_kwargs, tunnel) for p in log_paths for k in range(seeds)]
     results: list[SimulatedFlight] = run_jobs(
         _replay_job, jobs, workers, desc="replaying flights", unit="flight", progress=progress, pool=pool
     )
@@ -610,6 +630,73 @@ def format_validation(v: FlightValidation) -> str:
     return "\n".join(lines)
 
 
+_SUMMARY_ROWS = (
+    "steady rms x",
+    "steady rms y",
+    "steady rms z",
+    "PIV-ready share",
+    "heading std (tracking)",
+    "heading std (AHRS)",
+    "wing-axis tilt std",
+    "pitch command std",
+    "throttle mean",
+    "throttle std",
+    "throttle creep",
+    "flap frequency",
+    "battery sag",
+    "lateral rms before the yaw D switch",
+)
+_MONTHS = ("Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec")
+
+
+def _flight_label(v: FlightValidation) -> str:
+    """``11 Jul 20:19, hold 0.8 m/s`` for a Paparazzi log name ``16_07_11__20_19_38``."""
+    parts = v.name.split("_")
+    when = v.name
+    if len(parts) >= 6 and all(p.isdigit() for p in parts[:3] + parts[4:6]) and 1 <= int(parts[1]) <= 12:
+        when = f"{int(parts[2])} {_MONTHS[int(parts[1]) - 1]} {parts[4]}:{parts[5]}"
+    return f"{when}, {v.log_summary.kind} {v.scenario.wind_speed_mps:g} m/s"
+
+
+def summary_table(results: Sequence[FlightValidation]) -> str:
+    """Every flight as a column (markdown): ``log / simulation mean`` per figure, ``**x**``
+    where outside its tolerance, ``-`` where the log lacks it; the step figures and all figures
+    as counts within tolerance."""
+    head = "| log / simulation (mean) | " + " | ".join(_flight_label(v) for v in results) + " | tolerance |"
+    lines = [head, "|" + "---|" * (len(results) + 2)]
+    tables = [{c.quantity: c for c in v.comparisons} for v in results]
+    for name in _SUMMARY_ROWS:
+        found = [t[name] for t in tables if name in t]
+        if not found:
+            continue
+        unit, tolerance = found[0].unit, found[0].tolerance_text
+        digits = 3 if unit == "V/min" else (2 if unit in ("deg", "Hz", "%/min") else 1)
+        cells = []
+        for t in tables:
+            c = t.get(name)
+            if c is None or c.log is None:
+                cells.append("-")
+            else:
+                cells.append(f"{_fmt(c.log, digits)} / {_fmt(c.sim_mean, digits)}" + ("" if c.ok else " **x**"))
+        lines.append(f"| {name} [{unit}] | " + " | ".join(cells) + f" | {tolerance} |")
+
+    def count(v: FlightValidation, steps: bool) -> str:
+        rows = [c for c in v.comparisons if c.ok is not None and c.quantity.startswith("step ") == steps]
+        return f"{sum(c.ok for c in rows)}/{len(rows)}" if rows else "-"
+
+    lines.append(
+        "| step figures within tolerance (rise 10-90, overshoot, cross-axis excursion) | "
+        + " | ".join(count(v, True) for v in results)
+        + " | 30 %, 15 points, 50 % |"
+    )
+    every = [sum(bool(c.ok) for c in v.comparisons) for v in results]
+    known = [sum(c.ok is not None for c in v.comparisons) for v in results]
+    lines.append(
+        "| all figures within tolerance | " + " | ".join(f"{a}/{b}" for a, b in zip(every, known, strict=True)) + " | |"
+    )
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m baselines.replay validate [LOG ...] [--seeds N] [--json] [--out DIR]``."""
     import argparse
@@ -633,6 +720,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=Path("results/replay"), help="folder for JSON, tables and figures")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument(
+        "--tunnel",
+        choices=sorted(TUNNEL_CONDITIONS),
+        default=TUNING_DAYS_2016_07.name,
+        help="the tunnel's condition to fly (default: the campaign's tuning days, when the logs were flown; "
+        "piv-days: the plant's defaults, calibrated on the paper's PIV flights)",
+    )
     args = parser.parse_args(argv)
 
     paths = [str(x) for x in (args.logs or shipped_log_paths())]
@@ -640,13 +734,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not Path(path).is_file():
             parser.error(f"no such log: {path}")
     try:
-        results = validate(paths, seeds=args.seeds, first_seed=args.first_seed, workers=args.workers, progress=True)
+        results = validate(
+            paths, seeds=args.seeds, first_seed=args.first_seed, workers=args.workers, progress=True, tunnel=args.tunnel
+        )
     except ValueError as exc:
         parser.error(str(exc))
     effect = lateral_d_gain_effect(results)
     doc = {
         "command": "python -m baselines.replay " + " ".join(argv if argv is not None else __import__("sys").argv[1:]),
         "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
+        "tunnel": dataclasses.asdict(tunnel_condition(args.tunnel)),
         "flights": [v.as_dict() for v in results],
         "campaign": [effect.as_dict()] if effect else [],
     }
@@ -662,8 +759,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"| {effect.quantity} | {effect.log:.2f} | {effect.sim_mean:.2f} [{effect.sim_p10:.2f}, "
             f"{effect.sim_p90:.2f}] | {effect.tolerance_text} | {'yes' if effect.ok else '**no**'} |"
         )
-    tables.append(f"{n_ok}/{n_all} figures within tolerance")
+    tables.append(f"{n_ok}/{n_all} figures within tolerance (tunnel: {args.tunnel})")
     (args.out / "validation.md").write_text("\n\n".join(tables) + "\n")
+    summary = summary_table(results)
+    (args.out / "validation_summary.md").write_text(summary + "\n")
     if not args.no_figures:
         for v in results:
             sims = [r.flight for r in v.replays]
@@ -673,7 +772,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(json.dumps(doc, indent=2))
     else:
         print("\n\n".join(tables))
-        print(f"wrote {args.out}/validation.json, validation.md" + ("" if args.no_figures else " and the figures"))
+        print("\n" + summary)
+        print(
+            f"wrote {args.out}/validation.json, validation.md, validation_summary.md"
+            + ("" if args.no_figures else " and the figures")
+        )
     return 0
 
 

@@ -18,9 +18,9 @@ def test_a_tiny_leaderboard_trains_each_entry_for_its_budget_and_tabulates(tmp_p
     assert [r.split(" | ")[0] for r in rows] == [
         "| paper cascade",
         "| tuned cascade",
-        f"| {ENTRIES['ppo_scratch'][2]} (1 seeds)",
-        f"| {ENTRIES['sac_residual'][2]} (1 seeds)",
-    ]
+        f"| {ENTRIES['sac_residual'].description} (1 seeds)",
+        f"| {ENTRIES['ppo_scratch'].description} (1 seeds)",
+    ]  # in the leaderboard's order
     assert main(["--rewrite", "--out", str(tmp_path)]) == 0  # the same table again from the JSON
     assert (tmp_path / "leaderboard.md").read_text() == text
     data = json.loads((tmp_path / "leaderboard.json").read_text())
@@ -28,7 +28,19 @@ def test_a_tiny_leaderboard_trains_each_entry_for_its_budget_and_tabulates(tmp_p
         (run,) = data["entries"][name]
         assert run["env_steps"] > 0 and 0 < run["learning_s"] < 3.0 + 5.0  # stopped near its budget
         info = json.loads((tmp_path / name / "seed_0" / "config.json").read_text())
-        assert info["config"]["max_wall_clock_s"] == 3.0 and info["config"]["residual"] == (name != "ppo_scratch")
+        assert info["config"]["max_wall_clock_s"] == 3.0 and info["config"]["residual"]
+        assert info["config"]["residual_base"] == ("trim" if name == "ppo_scratch" else "cascade")
+    # one entry again: the other is kept from the earlier leaderboard with the same settings
+    (tmp_path / "ppo_scratch").rename(tmp_path / "ppo_scratch_before")
+    assert main(["--entries", "ppo_scratch", *argv[3:], "--duration", "2", "--out", str(tmp_path)]) == 0
+    again = json.loads((tmp_path / "leaderboard.json").read_text())
+    assert again["entries"]["sac_residual"] == data["entries"]["sac_residual"]
+    assert again["entries"]["ppo_scratch"] != data["entries"]["ppo_scratch"]
+    assert "kept from" in capsys.readouterr().out
+    # with other settings nothing is kept
+    (tmp_path / "ppo_scratch").rename(tmp_path / "ppo_scratch_again")
+    assert main(["--entries", "ppo_scratch", *argv[3:], "--duration", "3", "--out", str(tmp_path)]) == 0
+    assert set(json.loads((tmp_path / "leaderboard.json").read_text())["entries"]) == {"ppo_scratch"}
 
 
 def test_the_table_gives_mean_and_spread_over_seeds():
@@ -46,7 +58,7 @@ def test_the_table_gives_mean_and_spread_over_seeds():
         (with_share(0.7), {"env_steps": 300, "learning_s": 12.0}),
     ]
     text = table([ev], {"ppo_residual": runs})
-    assert f"| {ENTRIES['ppo_residual'][2]} (2 seeds) | 60.0 +- 10.0 | 0/2 |" in text
+    assert f"| {ENTRIES['ppo_residual'].description} (2 seeds) | 60.0 +- 10.0 | 0/2 |" in text
     assert text.rstrip().endswith("| 11 s | 200 |")
 
 

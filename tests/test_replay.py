@@ -22,6 +22,7 @@ from delfly_gym.envs.position_hold import DelFlyPositionHoldEnv
 from delfly_gym.flightlogs import read_flight, shipped_flights, summarize
 from delfly_gym.plant.attitude import AttitudeGains
 from delfly_gym.plant.sensors import AhrsParams
+from delfly_gym.plant.tunnel import PIV_DAYS, TUNING_DAYS_2016_07, tunnel_condition
 
 HOLD_08 = "16_07_11__20_19_38"
 STEPS_08 = "16_07_13__09_58_39"
@@ -199,13 +200,21 @@ def test_reduced_validation_of_two_flights():
     results = validate(paths, seeds=2, first_seed=500, workers=1, progress=False)
     assert [v.name for v in results] == [HOLD_08, STEPS_08]
     expected = {
-        HOLD_08: ("throttle mean", "flap frequency", "battery sag"),
+        HOLD_08: (
+            "throttle mean",
+            "flap frequency",
+            "battery sag",
+            "steady rms x",
+            "steady rms y",
+            "lateral rms before the yaw D switch",
+        ),
         STEPS_08: (
+            "steady rms x",
+            "heading std (tracking)",
             "throttle mean",
             "throttle creep",
             "flap frequency",
             "battery sag",
-            "steady rms z",
             "heading std (AHRS)",
             "step 1 (y +0.5 m) rise 10-90",
         ),
@@ -217,3 +226,31 @@ def test_reduced_validation_of_two_flights():
             assert rows[q].ok, f"{q}:\n{format_validation(v)}"
     effect = lateral_d_gain_effect(results)
     assert effect is not None and effect.log == pytest.approx(44.2384 / 35.4192, rel=1e-3)
+    # the tunnel of the day reaches the plant: on the PIV days' steadier tunnel (the plant's
+    # defaults) the same replays wander less along and across the tunnel and pitch less
+    assert {v.scenario.tunnel for v in results} == {TUNING_DAYS_2016_07}
+    (calm,) = validate(paths[:1], seeds=2, first_seed=500, workers=1, progress=False, tunnel="piv-days")
+    rough, calm_rows = {c.quantity: c for c in results[0].comparisons}, {c.quantity: c for c in calm.comparisons}
+    assert calm.scenario.tunnel == PIV_DAYS
+    assert calm_rows["steady rms x"].sim_mean < 0.7 * rough["steady rms x"].sim_mean
+    assert calm_rows["steady rms y"].sim_mean < 0.8 * rough["steady rms y"].sim_mean
+    assert calm_rows["pitch command std"].sim_mean < 0.7 * rough["pitch command std"].sim_mean
+    with pytest.raises(ValueError, match="tunnel condition must be one of"):
+        validate(paths[:1], seeds=1, tunnel="stormy")
+
+
+def test_tunnel_conditions_are_plant_arguments():
+    from delfly_gym.plant.config import PlantConfig
+
+    defaults = PlantConfig()
+    assert PIV_DAYS.env_kwargs() == {
+        "wind_drift": defaults.wind_drift,
+        "wind_drift_time_s": defaults.wind_drift_time_s,
+        "lateral_gust_floor_mps": defaults.lateral_gust_floor_mps,
+    }  # the PIV days are the calibrated defaults
+    config = PlantConfig(wind_speed_mps=0.8, **TUNING_DAYS_2016_07.env_kwargs())
+    assert (config.wind_drift, config.lateral_gust_floor_mps) == (0.05, 0.04)
+    assert tunnel_condition("tuning-days-2016-07") is TUNING_DAYS_2016_07
+    for bad in ("calm", None, 3):
+        with pytest.raises(ValueError, match="piv-days"):
+            tunnel_condition(bad)

@@ -197,11 +197,26 @@ def test_config_validation_and_hyperparameter_files():
         _policy_kwargs("__import__('os').system('true')")
 
 
-def test_train_command_line_reports_errors(capsys):
+def test_train_command_line_reports_errors(capsys, tmp_path):
     from train import main
 
     assert main(["--algorithm", "PPO", "--speeds", "9.0"]) == 2
     assert "wind_speeds_mps" in capsys.readouterr().err
+    assert main(["--reward-weight", "alive"]) == 2
+    assert "--reward-weight takes KEY=VALUE" in capsys.readouterr().err
+    assert main(["--reward-weight", "speed=1.0", "--out", str(tmp_path / "bad")]) == 2
+    assert "reward_weights keys must be among" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()  # nothing written for a run that cannot start
+
+
+def test_train_command_line_builds_the_from_scratch_recipe():
+    from train import _env_kwargs, _residual_scale, parse_args
+
+    args = parse_args(["--residual-base", "trim", "--reward-weight", "alive=2.0", "--randomize", "0.5"])
+    assert _residual_scale(args) == 1.0  # the whole action's range around the trim
+    assert _env_kwargs(args) == {"domain_randomization": 0.5, "reward_weights": {"alive": 2.0}}
+    assert _residual_scale(parse_args([])) == TrainConfig().residual_scale
+    assert _residual_scale(parse_args(["--residual-base", "trim", "--residual-scale", "0.5"])) == 0.5
 
 
 def test_throttle_smoothing_adds_the_hand_computed_penalty():
@@ -325,31 +340,31 @@ def test_throughput_script_measures_the_defaults(capsys):
     assert line.startswith("train.py defaults") and float(line.split()[-1].replace(",", "")) > 0
 
 
-def test_a_residual_on_the_tuned_cascade_records_its_base_and_flies_it(tmp_path):
-    import torch
-
-    from agents.portable import export_run
-    from agents.residual import check_base_gains, tuned_base_gains
-    from baselines import tuned_cascade
-    from delfly_gym.evaluation import evaluate
-
-    table = tuned_base_gains()
-    assert set(table) == {"0.8", "1.2", "2", "2.4"}
+def _tiny_run(tmp_path, name: str, **config):
+    """A 512-step PPO run on 4 envs with ``config``; returns its directory and config.json."""
     cfg = TrainConfig(
-        residual_base_gains=table,
         timesteps=512,
         n_envs=4,
-        out_dir=str(tmp_path / "tuned_base"),
+        out_dir=str(tmp_path / name),
         eval_freq=0,
         checkpoint_freq=0,
         hyperparams={"n_steps": 128, "batch_size": 256},
         **FAST,
+        **config,
     )
     run_dir, _ = train(cfg)
-    info = json.loads((run_dir / "config.json").read_text())
-    assert info["config"]["residual_base_gains"] == table  # the table itself, not a file name
-    # a policy whose correction is exactly zero flies as the tuned cascade, bit for bit
+    return run_dir, json.loads((run_dir / "config.json").read_text())
+
+
+def _zero_correction_flies_as(reference_factory, run_dir, tmp_path) -> dict:
+    """Zero the run's action head (its correction is then exactly 0), export it as a portable
+    policy, and check that the run and the portable policy fly as ``reference_factory``'s
+    controller, bit for bit; returns the portable policy's ``flying`` record."""
+    import torch
     from stable_baselines3 import PPO
+
+    from agents.portable import export_run
+    from delfly_gym.evaluation import evaluate
 
     model = PPO.load(run_dir / "model.zip")
     with torch.no_grad():
@@ -357,16 +372,74 @@ def test_a_residual_on_the_tuned_cascade_records_its_base_and_flies_it(tmp_path)
         model.policy.action_net.bias.zero_()
     model.save(run_dir / "best_model.zip")
     portable = export_run(run_dir, tmp_path / "portable")
-    assert json.loads((portable / "policy.json").read_text())["flying"]["residual_base_gains"] == table
     kwargs = {"wind_speeds_mps": [0.8, 2.4], "episodes": 2, "settle_s": 1.0, "duration_s": 3.0, "progress": False}
-    reference = evaluate(tuned_cascade, keep_records=2, **kwargs)
+    reference = evaluate(reference_factory, keep_records=2, **kwargs)
     for path in (run_dir, portable):
         ev = evaluate(functools.partial(load_policy, path), keep_records=2, **kwargs)
         for a, b in zip(reference.speeds, ev.speeds, strict=True):
             for ra, rb in zip(a.records, b.records, strict=True):
                 np.testing.assert_array_equal(ra.error_m, rb.error_m)
+    return json.loads((portable / "policy.json").read_text())["flying"]
+
+
+def test_a_residual_on_the_tuned_cascade_records_its_base_and_flies_it(tmp_path):
+    from agents.residual import check_base_gains, tuned_base_gains
+    from baselines import tuned_cascade
+
+    table = tuned_base_gains()
+    assert set(table) == {"0.8", "1.2", "2", "2.4"}
+    run_dir, info = _tiny_run(tmp_path, "tuned_base", residual_base_gains=table)
+    assert info["config"]["residual_base_gains"] == table  # the table itself, not a file name
+    # a policy whose correction is exactly zero flies as the tuned cascade, bit for bit
+    assert _zero_correction_flies_as(tuned_cascade, run_dir, tmp_path)["residual_base_gains"] == table
     for bad in ({}, {"1.2": {"k_px": 1.0}}, {"fast": table["1.2"]}, [1, 2]):
         with pytest.raises(ValueError, match="base_gains"):
             check_base_gains(bad)
     with pytest.raises(ValueError, match="residual"):
         TrainConfig(residual=False, residual_base_gains=table)
+
+
+def test_a_whole_action_policy_centred_on_the_trim_records_its_base_and_flies_it(tmp_path):
+    from agents.residual import TrimBase
+    from baselines.paper_tables import paper_gains
+
+    # the trim base: each episode's trim action, read at the episode's start and then held
+    env = gym.make(ENV_ID, wind_speed_mps=0.8)
+    obs, _ = env.reset(seed=3)
+    base = TrimBase(env)
+    first, _ = base.predict(obs, episode_start=np.ones(1, dtype=bool))
+    np.testing.assert_array_equal(first, env.unwrapped.trim_action())
+    command = env.unwrapped.action_to_command(first)
+    assert 60.0 < command["pitch_deg"] < 75.0 and command["heading_deg"] == 0.0 and command["throttle_pct"] > 75.0
+    for _ in range(120):
+        obs, _, terminated, truncated, _ = env.step(first)
+        assert not (terminated or truncated)
+    later, _ = base.predict(obs, episode_start=np.zeros(1, dtype=bool))
+    np.testing.assert_array_equal(later, first)  # held, although the battery has sagged since
+    assert env.unwrapped.trim_action()[2] != first[2]
+    venv = gym.make_vec(ENV_ID, num_envs=3, wind_speed_mps=[0.8, 1.2, 2.4])
+    obs, _ = venv.reset(seed=0)
+    rows = TrimBase(venv)
+    trims, _ = rows.predict(obs, episode_start=np.ones(3, dtype=bool))
+    np.testing.assert_array_equal(trims, venv.unwrapped.trim_actions())
+    assert trims[0, 0] > trims[1, 0] > trims[2, 0]  # the trim pitch falls with the tunnel speed
+    venv.reset(seed=[10, 11, 12])
+    again, _ = rows.predict(obs, episode_start=np.array([False, True, False]))
+    np.testing.assert_array_equal(again[[0, 2]], trims[[0, 2]])
+    np.testing.assert_array_equal(again[1], venv.unwrapped.trim_actions()[1])
+
+    # trained with the trim base: recorded in the run and the portable policy, and a policy whose
+    # correction is exactly zero flies as the trim alone, bit for bit
+    run_dir, info = _tiny_run(
+        tmp_path, "trim_base", residual_base="trim", residual_scale=1.0, env_kwargs={"reward_weights": {"alive": 2.0}}
+    )
+    assert info["config"]["residual_base"] == "trim" and info["config"]["residual_scale"] == 1.0
+    assert _zero_correction_flies_as(TrimBase, run_dir, tmp_path)["residual_base"] == "trim"
+    with pytest.raises(ValueError, match="residual base"):
+        TrainConfig(residual_base="pid")
+    with pytest.raises(ValueError, match="trim"):
+        TrainConfig(residual_base="trim", residual_base_gains={"1.2": vars(paper_gains(1.2))})
+    with pytest.raises(ValueError, match="residual"):
+        TrainConfig(residual=False, residual_base="trim")
+    with pytest.raises(ValueError, match="DelFly env"):
+        TrimBase(object())

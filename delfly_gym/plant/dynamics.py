@@ -20,6 +20,7 @@ import math
 from pathlib import Path
 
 import mujoco
+import numba
 import numpy as np
 from llvmlite import ir
 from numba import carray, njit, types
@@ -844,6 +845,55 @@ def control_period(
             _control_period_compiled(_MJ_STEP_ADDR, m_addr, d_addr, *arrays, warnings, n_sub, dt, control_dt, max_sends)
         )
     return bool(_control_period_body(0, model, data, *arrays, data.warning.number, n_sub, dt, control_dt, max_sends))
+
+
+class CompiledPeriod:
+    """:func:`control_period` of one model's batch, compiled, with its arguments bound once and
+    the machine code for their types looked up once: numba's dispatcher otherwise re-derives the
+    types of the 28 arguments on every call (several microseconds, a tenth of a single env's
+    step). The arrays must stay the same objects (views of the simulator's own arrays and of
+    this model's ``MjData``) for the life of the instance.
+
+    Args:
+        model, data: the MuJoCo model and its data.
+        arrays: as :func:`control_period`'s.
+        n_sub, dt, control_dt, max_sends: as :func:`control_period`'s.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        arrays: tuple[np.ndarray, ...],
+        n_sub: int,
+        dt: float,
+        control_dt: float,
+        max_sends: int,
+    ) -> None:
+        if not HAVE_COMPILED_STEP:
+            raise RuntimeError("MuJoCo's mj_step could not be loaded for compiled code")
+        self.args = (
+            _MJ_STEP_ADDR,
+            model._address,
+            data._address,
+            *arrays,
+            data.warning.number,
+            int(n_sub),
+            float(dt),
+            float(control_dt),
+            int(max_sends),
+        )
+        self._entry = None
+
+    def __call__(self) -> bool:
+        """One control period of the batch; whether MuJoCo flagged bad values (see
+        :func:`control_period`)."""
+        if self._entry is None:  # the first call compiles or loads the kernel, checking the types
+            bad = _control_period_compiled(*self.args)
+            signature = tuple(numba.typeof(a) for a in self.args)
+            self._entry = _control_period_compiled.overloads[signature].entry_point
+            return bool(bad)
+        return bool(self._entry(*self.args))
 
 
 # ---- true state of every vehicle, in one call ----------------------------------------------------

@@ -46,6 +46,7 @@ from .dynamics import (
     S_RUDDER,
     S_TIME,
     S_VOLT,
+    CompiledPeriod,
     P,
     control_period,
     derive_plant,
@@ -479,10 +480,21 @@ class TunnelSimulator:
             self.stream,
         )
         self._period_arrays = [(sh.qpos, sh.qvel, sh.qfrc, *(a[sh.lo : sh.hi] for a in arrays)) for sh in self._shards]
+        c = self.config
+        self._period_calls = (
+            [
+                CompiledPeriod(
+                    sh.model, sh.data, arrays, c.physics_substeps, c.physics_dt_s, c.control_dt_s, self.max_sends
+                )
+                for sh, arrays in zip(self._shards, self._period_arrays, strict=True)
+            ]
+            if HAVE_COMPILED_STEP
+            else None
+        )
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        del state["_period_arrays"]
+        del state["_period_arrays"], state["_period_calls"]
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -713,18 +725,22 @@ class TunnelSimulator:
             self._held[held] = 1.0  # the kernel runs nothing for them and puts their joints back
         try:
             bad = False
-            for sh, arrays in zip(self._shards, self._period_arrays, strict=True):
-                bad |= control_period(
-                    sh.model,
-                    sh.data,
-                    arrays,
-                    c.physics_substeps,
-                    c.physics_dt_s,
-                    c.control_dt_s,
-                    self.max_sends,
-                    compiled,
-                    sh.addresses,
-                )
+            if compiled and self._period_calls is not None:
+                for call in self._period_calls:
+                    bad |= call()
+            else:
+                for sh, arrays in zip(self._shards, self._period_arrays, strict=True):
+                    bad |= control_period(
+                        sh.model,
+                        sh.data,
+                        arrays,
+                        c.physics_substeps,
+                        c.physics_dt_s,
+                        c.control_dt_s,
+                        self.max_sends,
+                        compiled,
+                        sh.addresses,
+                    )
         finally:
             if len(held):
                 self._held[held] = 0.0

@@ -1,0 +1,88 @@
+"""The open jet's unsteadiness on a day of flying: named tunnel conditions.
+
+The Open Jet Facility was not equally steady on every day of the paper's July 2016 campaign,
+and the evidence is the vehicle's own pitch. To hold its position against a change of the
+tunnel speed the fore/aft loop must pitch (the trim pitch falls by ~45 deg per m/s between 0.8
+and 1.2 m/s), so slow speed changes show as slow pitch motion:
+
+* on the PIV days behind the paper's steady-state table the tracked pitch varied by 0.8 deg
+  (std, flap-frequency rocking included) at 0.8 and 1.2 m/s;
+* on the tuning days of 11 and 13 July (the shipped flight logs) the pitch command varied by
+  4.1-4.2 deg at 0.8 m/s and 5.8 deg at 1.2 m/s (std over the steady segments), and the
+  on-board pitch estimate averaged over 2 s by 2.5-3.1 and 5.6 deg.
+
+The plant's defaults are the PIV days' (:data:`PIV_DAYS`: calibrated on the paper's table,
+``delfly_gym.calibration``); :data:`TUNING_DAYS_2016_07` is the tuning days' tunnel, which the
+replays of the logged flights fly (``python -m baselines.replay validate --tunnel``). Each is a
+set of :class:`~delfly_gym.plant.config.PlantConfig` arguments::
+
+    gymnasium.make("delfly_gym:DelFly-PositionHold-v0", **TUNING_DAYS_2016_07.env_kwargs())
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["PIV_DAYS", "TUNING_DAYS_2016_07", "TUNNEL_CONDITIONS", "TunnelCondition", "tunnel_condition"]
+
+
+@dataclass(frozen=True)
+class TunnelCondition:
+    """The tunnel's slow unsteadiness beyond the calibrated turbulence.
+
+    Attributes:
+        name: how the condition is named (``--tunnel NAME``).
+        wind_drift: std of the slow mean-speed drift as a fraction of V_W
+            (``PlantConfig.wind_drift``).
+        wind_drift_time_s: its correlation time (s).
+        lateral_gust_floor_mps: the lateral unsteadiness that does not scale with the tunnel
+            speed (m/s, ``PlantConfig.lateral_gust_floor_mps``).
+        evidence: where the values come from.
+    """
+
+    name: str
+    wind_drift: float
+    wind_drift_time_s: float
+    lateral_gust_floor_mps: float
+    evidence: str
+
+    def env_kwargs(self) -> dict[str, float]:
+        """The env (plant) arguments that fly this condition."""
+        return {
+            "wind_drift": self.wind_drift,
+            "wind_drift_time_s": self.wind_drift_time_s,
+            "lateral_gust_floor_mps": self.lateral_gust_floor_mps,
+        }
+
+
+PIV_DAYS = TunnelCondition(
+    "piv-days",
+    wind_drift=0.02,
+    wind_drift_time_s=10.0,
+    lateral_gust_floor_mps=0.015,
+    evidence="the plant's defaults, calibrated on the paper's steady-state table (its PIV flights: pitch std 0.8 deg)",
+)
+
+TUNING_DAYS_2016_07 = TunnelCondition(
+    "tuning-days-2016-07",
+    wind_drift=0.05,
+    wind_drift_time_s=10.0,
+    lateral_gust_floor_mps=0.04,
+    evidence=(
+        "the five logged flights of 11 and 13 July 2016: their pitch command (std 4.1-5.8 deg against "
+        "1.0-1.1 simulated on the PIV days' tunnel), x wander and tracked heading; a grid over the "
+        "drift (2-8 %) and the lateral floor (0.015-0.045 m/s) of the replays (python -m baselines.replay "
+        "validate), best at 5 % and 0.04 m/s; the lateral floor agrees with the CMA-ES fit of baselines.identify "
+        "(0.04-0.045 m/s)"
+    ),
+)
+
+TUNNEL_CONDITIONS: dict[str, TunnelCondition] = {c.name: c for c in (PIV_DAYS, TUNING_DAYS_2016_07)}
+
+
+def tunnel_condition(name: str) -> TunnelCondition:
+    """The condition called ``name``; ``ValueError`` naming the known ones otherwise."""
+    try:
+        return TUNNEL_CONDITIONS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"tunnel condition must be one of {sorted(TUNNEL_CONDITIONS)}, got {name!r}") from None
