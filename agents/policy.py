@@ -122,10 +122,12 @@ def _algorithm_class(name: str) -> Any:
 
 def normalisation_path(model_path: Path) -> Path | None:
     """The ``VecNormalize`` statistics saved beside a model archive ``X.zip``:
-    ``X_vecnormalize.pkl``, else ``vecnormalize.pkl``, else None."""
+    ``X_vecnormalize.pkl``, else ``vecnormalize.pkl``, else ``X/vecnormalize.pkl`` (rl-zoo3's
+    layout: ``ENV_ID.zip`` beside the folder ``ENV_ID/``), else None."""
     for stats in (
         model_path.with_name(f"{model_path.stem}_vecnormalize.pkl"),
         model_path.with_name("vecnormalize.pkl"),
+        model_path.with_name(model_path.stem) / "vecnormalize.pkl",
     ):
         if stats.exists():
             return stats
