@@ -71,6 +71,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--checkpoint-freq", type=int, default=d.checkpoint_freq)
     p.add_argument("--randomize", type=float, default=0.0, help="domain-randomisation scale while training")
     p.add_argument(
+        "--initial-charge",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="CHARGE",
+        help="battery states of charge the sub-envs start at, cycled over them (default the env's 0.85)",
+    )
+    p.add_argument(
         "--reward-weight",
         action="append",
         default=[],
@@ -141,6 +149,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 torch_threads=args.torch_threads,
                 max_wall_clock_s=args.time_budget,
                 env_kwargs=_env_kwargs(args),
+                initial_charges=tuple(args.initial_charge) if args.initial_charge else None,
             )
             words = list(sys.argv[1:] if argv is None else argv)
             if not args.out:

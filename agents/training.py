@@ -97,6 +97,11 @@ class TrainConfig:
         max_wall_clock_s: stop learning after this much wall-clock time (s) of this session,
             whatever the step count (None: at ``timesteps``); the final model is saved and
             evaluated as usual. For comparisons at equal budgets (``python -m agents.leaderboard``).
+        initial_charges: states of charge the sub-envs' batteries start their episodes at,
+            cycled over the rows (row ``i`` takes ``initial_charges[i % len]``, so every speed
+            block gets each); None: the env's (``initial_charge``, 0.85). The competition's
+            150 s flights end near a charge of 0.55 that training episodes of 60 s from 0.85
+            never reach (``train.py --initial-charge 0.85 0.7 0.55``).
     """
 
     algorithm: str = "PPO"
@@ -120,6 +125,7 @@ class TrainConfig:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     torch_threads: int | None = None
     max_wall_clock_s: float | None = None
+    initial_charges: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.algorithm not in ALGORITHMS:
@@ -155,6 +161,13 @@ class TrainConfig:
             is_real_number(self.max_wall_clock_s) and np.isfinite(self.max_wall_clock_s) and self.max_wall_clock_s > 0
         ):
             raise ValueError(f"max_wall_clock_s must be a number > 0 or None, got {self.max_wall_clock_s!r}")
+        if self.initial_charges is not None:
+            charges = tuple(self.initial_charges) if isinstance(self.initial_charges, (list, tuple)) else ()
+            if not charges or not all(is_real_number(c) and 0.05 <= c <= 1.0 for c in charges):
+                raise ValueError(f"initial_charges must be charges in [0.05, 1] or None, got {self.initial_charges!r}")
+            if "initial_charge" in self.env_kwargs or "initial_voltage_v" in self.env_kwargs:
+                raise ValueError("initial_charges excludes env_kwargs' initial_charge and initial_voltage_v")
+            object.__setattr__(self, "initial_charges", tuple(float(c) for c in charges))
         if self.init_from is not None and not Path(self.init_from).is_file():
             raise ValueError(f"init_from must be a saved model file, got {self.init_from!r}")
 
@@ -231,6 +244,8 @@ def make_train_env(config: TrainConfig, n_envs: int) -> VecEnv:
     kwargs = {"episode_duration_s": config.episode_duration_s, **config.env_kwargs}
     sizes = [n_envs // len(speeds) + (1 if i < n_envs % len(speeds) else 0) for i in range(len(speeds))]
     row_speeds = [float(v) for v, n in zip(speeds, sizes, strict=True) for _ in range(n)]
+    if config.initial_charges is not None:
+        kwargs["initial_charge"] = [config.initial_charges[i % len(config.initial_charges)] for i in range(n_envs)]
     venv: VecEnv = make_sb3_vec_env(num_envs=n_envs, wind_speed_mps=row_speeds, **kwargs)
     if config.residual:
         venv = ResidualVecEnv(venv, venv.venv, config.residual_scale, config.residual_base_gains, config.residual_base)

@@ -170,6 +170,22 @@ def test_speed_mix_splits_the_sub_envs():
     assert rew.shape == (7,) and len(infos) == 7
 
 
+def test_initial_charges_cycle_over_the_sub_envs():
+    """Each speed block starts its batteries at every listed charge: the lower, the lower the
+    first observation's voltage."""
+    config = TrainConfig(wind_speeds_mps=(0.8, 2.4), n_envs=6, initial_charges=[0.85, 0.55, 0.3])
+    venv = make_train_env(config, 6)
+    charges = [c.initial_charge for c in venv.get_attr("config")]
+    assert charges == [0.85, 0.55, 0.3, 0.85, 0.55, 0.3]
+    volts = venv.reset()[:, 13]
+    assert volts[0] > volts[1] > volts[2] and volts[3] > volts[4] > volts[5]
+    for bad in ((), (0.0,), (0.5, float("nan")), "0.5", (True,)):
+        with pytest.raises(ValueError, match="initial_charges"):
+            TrainConfig(initial_charges=bad)
+    with pytest.raises(ValueError, match="initial_charges excludes"):
+        TrainConfig(initial_charges=(0.5,), env_kwargs={"initial_charge": 0.7})
+
+
 def test_config_validation_and_hyperparameter_files():
     for bad, match in (
         ({"algorithm": "DQN"}, "algorithm"),
