@@ -315,6 +315,32 @@ def new_run_folder(root: Path) -> Path:
     return path
 
 
+def check_controllers(
+    controllers: Sequence[tuple[str, ControllerFactory]], speeds: Sequence[float], env_kwargs: dict[str, Any]
+) -> None:
+    """Build each controller once for a vector env of all ``speeds``: a controller that refuses
+    one (the cascades outside 0.7-2.6 m/s) raises ``ValueError`` naming it before anything flies."""
+    import gymnasium as gym
+
+    from delfly_gym import ENV_ID
+
+    venv = gym.make_vec(
+        ENV_ID,
+        num_envs=len(speeds),
+        vectorization_mode="vector_entry_point",
+        wind_speed_mps=[float(v) for v in speeds],
+        **env_kwargs,
+    )
+    try:
+        for name, factory in controllers:
+            try:
+                factory(venv)
+            except ValueError as exc:
+                raise ValueError(f"{name} cannot fly these tunnel speeds: {exc}") from exc
+    finally:
+        venv.close()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     if args.episodes < 1:
@@ -342,6 +368,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     conditions = describe_conditions(args)
     try:
         check_conditions(args, env_kwargs)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    try:  # every controller takes every speed: refused now, not after the others have flown
+        check_controllers(controllers, args.speeds, env_kwargs)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -402,6 +433,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     figs.append(trace_comparison_figure(flights, out / f"traces_{v.wind_speed_mps:.1f}.png"))
         print("figures: " + ", ".join(str(f) for f in figs))
         media += figs
+    notes: list[str] = []  # the step-response and creep figures, for the report too
     if not args.no_extra:
         from delfly_gym.plots import step_response_figure, throttle_creep_figure, throttle_trend
 
@@ -411,13 +443,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             line = "; ".join(
                 f"{axis}: rise {m['rise_time_s']:.1f} s, overshoot {m['overshoot_pct']:.0f} %" for axis, m in metrics
             )
-            print(f"\n{name}, 0.2 m set-point steps at 1.2 m/s: {line} (paper: rise 3-6 s, slight overshoot)")
+            notes.append(f"{name}, 0.2 m set-point steps at 1.2 m/s: {line} (paper: rise 3-6 s, slight overshoot)")
+            print("\n" + notes[-1])
             creep = throttle_creep(factory, args.seed, env_kwargs)
             slope, drop = throttle_trend(creep, DEFAULT_SETTLE_S)
-            print(
+            notes.append(
                 f"{name}, 3-minute hold at 1.2 m/s: throttle {slope:+.2f} %/min while the battery sags "
                 f"{drop:.2f} V (paper: throttle creeps up)"
             )
+            print(notes[-1])
             if not args.no_plots:
                 extra = [
                     step_response_figure(rec, out / f"step_response_{slug}.png", name=name),
@@ -439,7 +473,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("videos: " + ", ".join(str(v) for v in videos))
         media += [v for v in videos if v.suffix == ".mp4"]
     words = list(sys.argv[1:] if argv is None else argv)
-    report = write_report(out, evaluations, shlex.join(["python", "-m", "agents.evaluate", *words]), media)
+    report = write_report(out, evaluations, shlex.join(["python", "-m", "agents.evaluate", *words]), media, notes=notes)
     print(f"report: {report}")
     print(f"\nevaluation took {time.perf_counter() - t0:.0f} s")
     return 0

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import re
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -122,15 +123,41 @@ def _algorithm_class(name: str) -> Any:
 
 def normalisation_path(model_path: Path) -> Path | None:
     """The ``VecNormalize`` statistics saved beside a model archive ``X.zip``:
-    ``X_vecnormalize.pkl``, else ``vecnormalize.pkl``, else ``X/vecnormalize.pkl`` (rl-zoo3's
-    layout: ``ENV_ID.zip`` beside the folder ``ENV_ID/``), else None."""
-    for stats in (
-        model_path.with_name(f"{model_path.stem}_vecnormalize.pkl"),
-        model_path.with_name("vecnormalize.pkl"),
-        model_path.with_name(model_path.stem) / "vecnormalize.pkl",
-    ):
+    ``X_vecnormalize.pkl``, else (a checkpoint ``P_N_steps.zip`` of SB3's
+    ``CheckpointCallback``) ``P_vecnormalize_N_steps.pkl``, else ``vecnormalize.pkl``, else
+    ``X/vecnormalize.pkl`` (rl-zoo3's layout: ``ENV_ID.zip`` beside the folder ``ENV_ID/``),
+    else None."""
+    candidates = [model_path.with_name(f"{model_path.stem}_vecnormalize.pkl")]
+    checkpoint = re.fullmatch(r"(.+)_(\d+)_steps", model_path.stem)
+    if checkpoint:
+        candidates.append(model_path.with_name(f"{checkpoint[1]}_vecnormalize_{checkpoint[2]}_steps.pkl"))
+    candidates += [model_path.with_name("vecnormalize.pkl"), model_path.with_name(model_path.stem) / "vecnormalize.pkl"]
+    for stats in candidates:
         if stats.exists():
             return stats
+    return None
+
+
+def run_model_path(run_dir: Path) -> Path:
+    """The archive a run directory stands for: its best model, else its final one, else (a run
+    interrupted before either) its newest checkpoint; the final model's path where none exists."""
+    for name in ("best_model.zip", "model.zip"):
+        if (run_dir / name).exists():
+            return run_dir / name
+    steps = []
+    for ckpt in (run_dir / "checkpoints").glob("*_steps.zip"):
+        m = re.fullmatch(r".+_(\d+)_steps", ckpt.stem)
+        if m:
+            steps.append((int(m[1]), ckpt))
+    return max(steps)[1] if steps else run_dir / "model.zip"
+
+
+def run_config_path(model_path: Path) -> Path | None:
+    """The ``config.json`` of the train.py run an archive belongs to: beside it, or one folder
+    up for a checkpoint in the run's ``checkpoints/``; None where there is none."""
+    for folder in (model_path.parent, model_path.parent.parent if model_path.parent.name == "checkpoints" else None):
+        if folder is not None and (folder / "config.json").is_file():
+            return folder / "config.json"
     return None
 
 
@@ -200,14 +227,14 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
         )
         return _controller(policy, env, spec.get("flying", {}), d)
     if p.is_dir():
-        p = p / "best_model.zip" if (p / "best_model.zip").exists() else p / "model.zip"
+        p = run_model_path(p)
     if not p.exists():
         raise PolicyLoadError(f"no model file at {str(p)!r}")
     if not zipfile.is_zipfile(p):
         raise PolicyLoadError(f"{str(p)!r} is not a Stable-Baselines3 model archive (not a zip file; corrupt?)")
     config: dict[str, Any] = {}
-    cfg_path = p.parent / "config.json"
-    if cfg_path.exists():
+    cfg_path = run_config_path(p)
+    if cfg_path is not None:
         try:
             data = json.loads(cfg_path.read_text())
         except (OSError, ValueError) as exc:

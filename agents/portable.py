@@ -194,16 +194,17 @@ def export_run(source: str | Path, dest: str | Path) -> Path:
     Unpickles the archive: only for your own runs or trusted files."""
     import pickle
 
-    from .policy import PolicyLoadError, _algorithm_class, normalisation_path
+    from .policy import PolicyLoadError, _algorithm_class, normalisation_path, run_config_path, run_model_path
 
     src = Path(source)
     if src.is_dir():
-        src = src / "best_model.zip" if (src / "best_model.zip").exists() else src / "model.zip"
+        src = run_model_path(src)
     if not src.is_file():
         raise PolicyLoadError(f"no model archive at {str(src)!r}")
     config: dict[str, Any] = {}
-    if (src.parent / "config.json").is_file():
-        config = json.loads((src.parent / "config.json").read_text()).get("config", {})
+    cfg_path = run_config_path(src)
+    if cfg_path is not None:
+        config = json.loads(cfg_path.read_text()).get("config", {})
     model = _algorithm_class(config.get("algorithm", "PPO")).load(src, device="cpu")
     normalisation = None
     stats = normalisation_path(src)

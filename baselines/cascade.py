@@ -426,8 +426,8 @@ class CascadeController:
         lo, hi = FLYABLE_SPEEDS_MPS
         if not extrapolate and (all_speeds.min() < lo or all_speeds.max() > hi):
             raise ValueError(
-                f"the paper's cascade holds the vehicle at tunnel speeds {lo}-{hi} m/s (measured: outside, its "
-                "gains and feed-forward, the paper's for 0.8-2.4 m/s, fly it out of the test section within "
+                f"the cascade controller holds the vehicle at tunnel speeds {lo}-{hi} m/s (measured: outside, its "
+                "gain tables and feed-forward, made for 0.8-2.4 m/s, fly it out of the test section within "
                 f"seconds), got {sorted(set(all_speeds.tolist()))}; pass extrapolate=True to fly it anyway"
             )
         if not (gains is None or isinstance(gains, CascadeGains) or callable(gains)):

@@ -243,5 +243,13 @@ def comparison_figure(evaluations: Sequence[Evaluation], path: str | Path) -> Pa
         ax.grid(alpha=0.3, axis="y")
     handles, labels = axes[0].get_legend_handles_labels()  # below the panels, off the bars
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    if evaluations:
+        st = evaluations[0].settings
+        first, episodes = st.get("seed", 0), st.get("episodes", 0)
+        fig.suptitle(
+            f"{', '.join(ev.name for ev in evaluations)}: {episodes} episodes x {st.get('duration_s', 0):g} s per "
+            f"speed after {st.get('settle_s', 0):g} s settling, seeds {first}-{first + episodes - 1}",
+            fontsize=10,
+        )
     fig.tight_layout(rect=(0.0, 0.07, 1.0, 1.0))
     return _save(fig, path)

@@ -114,6 +114,14 @@ def side_by_side(*videos: np.ndarray) -> np.ndarray:
     return np.concatenate(padded, axis=2)
 
 
+def gif_durations_ms(n_frames: int, fps: float) -> list[int]:
+    """Per-frame GIF delays (ms) that keep the video's clock: GIF counts delays in whole
+    centiseconds, so 30 fps (33.3 ms) alternates 30 and 40 ms, each frame ending at its own
+    time rounded to 10 ms (one fixed delay would play 10-20 % fast or slow)."""
+    ends = [10 * round((k + 1) * 100.0 / fps) for k in range(n_frames)]
+    return [b - a for a, b in zip([0, *ends[:-1]], ends, strict=True)]
+
+
 def write_video(frames: np.ndarray, path: str | Path, fps: float = 30.0) -> Path:
     """Write ``frames`` as an H.264 MP4 (``.mp4``) or an animated GIF (``.gif``)."""
     import imageio.v3 as iio
@@ -121,7 +129,7 @@ def write_video(frames: np.ndarray, path: str | Path, fps: float = 30.0) -> Path
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     if p.suffix == ".gif":
-        iio.imwrite(p, frames, duration=1000.0 / fps, loop=0, plugin="pillow")
+        iio.imwrite(p, frames, duration=gif_durations_ms(len(frames), fps), loop=0, plugin="pillow")
     elif p.suffix == ".mp4":
         iio.imwrite(p, frames, fps=fps, codec="libx264", plugin="FFMPEG", macro_block_size=8)
     else:

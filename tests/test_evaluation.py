@@ -381,6 +381,24 @@ def test_an_unwritable_out_folder_fails_before_flying(tmp_path, capsys, monkeypa
     assert "is not a writable folder" in capsys.readouterr().err
 
 
+def test_a_speed_a_controller_refuses_fails_before_flying(tmp_path, capsys, monkeypatch):
+    """The cascades hold 0.7-2.6 m/s: asked for 0.5 m/s beside another controller, the command
+    says so (naming the controller) before anything flies and writes no folder."""
+    import agents.evaluate as command
+
+    def fly(*args, **kwargs):
+        raise AssertionError("flew before checking the controllers")
+
+    monkeypatch.setattr(command, "evaluate", fly)
+    for spec in ("baseline", "tuned"):
+        out = tmp_path / spec
+        argv = ["-c", spec, "--speeds", "1.2", "0.5", "--out", str(out), "--no-progress"]
+        assert command.main(argv) == 2
+        err = capsys.readouterr().err
+        assert "cannot fly these tunnel speeds" in err and "0.7-2.6 m/s" in err and "[0.5, 1.2]" in err
+        assert not out.exists()
+
+
 def test_load_policy_states_a_shared_reason_once_and_checks_the_action_shape(tmp_path):
     import json
     import zipfile

@@ -170,3 +170,48 @@ def test_parameters_without_a_steady_flight_say_so():
 
     with pytest.raises(ValueError, match=r"no steady flight at 1\.2 m/s with these aero, airframe and drive"):
         DelFlyPositionHoldEnv(aero=dataclasses.replace(AeroParams.fitted(), thrust_f1_n_per_hz=-1.0))
+
+
+def _component_classes():
+    from delfly_gym.plant.actuators import AirframeParams, ServoParams
+    from delfly_gym.plant.aero import AeroParams
+    from delfly_gym.plant.battery import BatteryParams
+    from delfly_gym.plant.drive import DriveParams
+    from delfly_gym.plant.sensors import AhrsParams, LinkParams
+
+    return {
+        AeroParams: AeroParams.fitted(),
+        AirframeParams: AirframeParams(),
+        DriveParams: DriveParams(),
+        ServoParams: ServoParams(),
+        BatteryParams: BatteryParams(),
+        AhrsParams: AhrsParams(),
+        LinkParams: LinkParams(),
+        AttitudeGains: AttitudeGains.for_wind_speed(1.2),
+    }
+
+
+@pytest.mark.parametrize("bad", ["x", None, True])
+def test_every_numeric_component_field_refuses_a_non_number_by_name(bad):
+    """A string, None or a bool in any number field of any component is a TypeError naming
+    Class.field (not an arithmetic error from deep inside a check); None stays allowed where the
+    field may be None (the pitch offset)."""
+    import dataclasses
+
+    checked = 0
+    for cls, base in _component_classes().items():
+        for f in dataclasses.fields(base):
+            kind = str(f.type).replace(" ", "")
+            if kind not in ("float", "int", "float|None") and not kind.startswith("tuple[float"):
+                continue
+            if bad is None and kind == "float|None":
+                dataclasses.replace(base, **{f.name: None})  # allowed
+                continue
+            with pytest.raises(TypeError, match=rf"{cls.__name__}\.{f.name} must be"):
+                dataclasses.replace(base, **{f.name: bad})
+            checked += 1
+    assert checked >= 80
+    from delfly_gym.plant.actuators import AirframeParams
+
+    with pytest.raises(TypeError, match=r"AirframeParams\.inertia_kgm2 must be numbers"):
+        AirframeParams(inertia_kgm2=(3e-5, "1e-4", 1e-4))

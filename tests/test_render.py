@@ -1,5 +1,6 @@
 import gymnasium as gym
 import numpy as np
+import pytest
 
 from delfly_gym import ENV_ID
 
@@ -108,3 +109,33 @@ def test_the_wings_flap_and_the_set_point_is_drawn():
     np.testing.assert_allclose(data.mocap_pos[0], [0.1, 0.0, 0.05])  # MuJoCo's world: z up
     assert render_model().nmocap == 1 and base.sim.model.nbody == 2 and base.sim.model.nq == 7
     env.close()
+
+
+def test_the_tail_deflects_and_the_tunnel_and_piv_plane_are_drawn():
+    """The elevator and rudder follow the simulated servos (signs: trailing edge up is nose
+    up), and the render model holds the nozzle, the PIV light sheet and its 170 mm field of
+    view (150 mm downstream of the tail at the 1.2 m/s trim), none of which the physics has."""
+    import mujoco
+
+    from delfly_gym.plant.mjcf import physics_model, pose_scene, render_model
+
+    model = render_model(320, 240)
+    data = mujoco.MjData(model)
+    qpos = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    pose_scene(model, data, qpos, 0.0, 0.2, -0.1, np.zeros(3))
+    assert data.qpos[model.joint("elevator").qposadr[0]] == -0.2
+    assert data.qpos[model.joint("rudder").qposadr[0]] == -0.1
+    elevator_te = data.geom_xpos[model.body("elevator").geomadr[0]].copy()
+    pose_scene(model, data, qpos, 0.0, 0.0, 0.0, np.zeros(3))
+    neutral_te = data.geom_xpos[model.body("elevator").geomadr[0]].copy()
+    assert abs(elevator_te[2] - neutral_te[2]) == pytest.approx(0.025 * np.sin(0.2))  # its centre, 25 mm aft
+    names = {model.geom(i).name for i in range(model.ngeom)}
+    fov = [f"piv_fov_{side}" for side in ("top", "bottom", "port", "starboard")]
+    assert {"nozzle_top", "nozzle_bottom", "nozzle_left", "nozzle_right", "piv_sheet", *fov} <= names
+    edges = np.array([model.geom(n).pos for n in fov])
+    span_y, span_z = np.ptp(edges[:, 1]), np.ptp(edges[:, 2])
+    assert span_y == pytest.approx(0.17) and span_z == pytest.approx(0.17)  # the paper's 170 mm x 170 mm
+    assert np.all(edges[:, 1] <= 1e-9)  # MuJoCo's y = -y_w: the starboard half-wings' side
+    tail_x = -0.175 * np.cos(np.radians(50.0))  # the elevator's trailing edge at the 1.2 m/s trim
+    assert tail_x - model.geom("piv_sheet").pos[0] == pytest.approx(0.15, abs=0.02)
+    assert physics_model(1).ngeom == 0

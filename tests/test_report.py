@@ -47,3 +47,12 @@ def test_the_report_page_loads_in_a_browser(tmp_path):
     _chromium("--window-size=1000,1400", f"--screenshot={shot}", page.as_uri())
     pixels = iio.imread(shot)
     assert pixels.std() > 10.0  # tables and figures, not a blank page
+
+
+def test_the_report_carries_the_step_and_creep_figures(tmp_path):
+    from delfly_gym.evaluation.report import write_report
+
+    notes = ["paper cascade, 0.2 m set-point steps at 1.2 m/s: x: rise 3.1 s <fast>", "creep +1.2 %/min"]
+    text = write_report(tmp_path, [], "python -m agents.evaluate", notes=notes).read_text()
+    assert "<h2>Step responses and throttle creep</h2>" in text
+    assert "x: rise 3.1 s &lt;fast&gt;</li>" in text and "creep +1.2 %/min</li>" in text

@@ -301,6 +301,18 @@ def test_interrupted_training_keeps_its_work(tmp_path, monkeypatch, capsys):
     assert [s for _, s in training.checkpoints(run_dir)] == [1536, 1024, 512]
     best = json.loads((run_dir / "best_score.json").read_text())
     assert training.PivEvalCallback(cfg, run_dir).best == best["score"]  # not -inf after a resume
+    # the interrupted run's checkpoint flies as the run did: residual, with its normalisation
+    import pickle
+
+    env = gym.make(ENV_ID, wind_speed_mps=1.2)
+    flown = load_policy(stop.value.checkpoint, env)
+    assert isinstance(flown, ResidualPolicy)
+    with (run_dir / "checkpoints" / f"model_vecnormalize_{stop_at}_steps.pkl").open("rb") as f:
+        np.testing.assert_array_equal(flown.policy.obs_mean, pickle.load(f).obs_rms.mean)
+    (run_dir / "best_model.zip").unlink(missing_ok=True)  # a run stopped before any evaluation
+    from agents.policy import run_model_path
+
+    assert run_model_path(run_dir) == stop.value.checkpoint and isinstance(load_policy(run_dir, env), ResidualPolicy)
     monkeypatch.undo()
     newest = run_dir / "checkpoints" / "model_1536_steps.zip"
     newest.write_bytes(newest.read_bytes()[:1000])  # killed while writing

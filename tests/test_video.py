@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from baselines import CascadeController
-from delfly_gym.video import overlay, record_flight, side_by_side, write_video
+from delfly_gym.video import gif_durations_ms, overlay, record_flight, side_by_side, write_video
 
 
 def test_a_recorded_flight_has_one_frame_per_step_with_its_overlay(tmp_path):
@@ -22,6 +22,16 @@ def test_a_recorded_flight_has_one_frame_per_step_with_its_overlay(tmp_path):
     gif = write_video(frames[::2], tmp_path / "v.gif", fps=15)
     assert len(iio.imread(mp4, plugin="FFMPEG")) == len(frames)
     assert iio.imread(gif, index=None).shape[0] == 16
+    # the GIF keeps the clock: its delays (whole centiseconds) add up to the frames' time
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        delays = []
+        for k in range(im.n_frames):
+            im.seek(k)
+            delays.append(im.info["duration"])
+    assert set(delays) <= {60, 70} and sum(delays) == 10 * round(16 * 100 / 15)
+    assert gif_durations_ms(3, 30.0) == [30, 40, 30] and sum(gif_durations_ms(300, 30.0)) == 10_000
     both = side_by_side(frames, frames[:10])
     assert both.shape == (31, 120, 320, 3) and np.array_equal(both[-1, :, 160:], frames[9])
     with pytest.raises(ValueError, match=r"\.mp4 or \.gif"):
@@ -56,6 +66,31 @@ def test_the_live_view_explains_itself_without_a_display(monkeypatch, capsys):
     monkeypatch.setattr(view, "has_display", lambda: True)
     assert view.main(["-c", "no/such/model.zip"]) == 2  # a bad controller: a clear error first
     assert "error:" in capsys.readouterr().err
+
+
+def test_the_live_views_tunnels_switch_the_disturbances():
+    """Insert cycles the live view's tunnel: each rebuilds the env with that tunnel's
+    disturbances (the calm one flies the same seed with less wander)."""
+    from agents import view
+
+    configs = {}
+    for tunnel in view.TUNNELS:
+        name, env, controller = view.build("baseline", 1.2, tunnel)
+        configs[tunnel] = env.config
+        obs, _ = env.reset(seed=5)
+        errors = []
+        for _ in range(2400):
+            action, _ = controller.predict(obs)
+            obs, _, terminated, truncated, info = env.step(action)
+            errors.append(info["position_error_m"])
+            assert not (terminated or truncated)
+        configs[tunnel] = (env.config, float(np.sqrt(np.mean(np.square(errors[900:])))))  # after 30 s
+    calm, _ = configs["calm"]
+    assert calm.turbulence_intensity == calm.wind_drift == calm.lateral_gust_floor_mps == 0.0
+    assert configs["tuning-days-2016-07"][0].wind_drift == 0.05 and configs["piv-days"][0].wind_drift == 0.02
+    assert configs["calm"][1] < configs["piv-days"][1] < configs["tuning-days-2016-07"][1]
+    with pytest.raises(ValueError, match="tunnel must be one of"):
+        view.build("baseline", 1.2, "stormy")
 
 
 def test_gymnasiums_record_video_writes_the_episode_with_the_video_extra(tmp_path):

@@ -24,7 +24,9 @@
     <material name="fuselage" rgba="0.1 0.1 0.1 1"/>
     <material name="marker" rgba="1 0.1 0.1 1" emission="1"/>
     <material name="nozzle" rgba="0.55 0.58 0.62 1"/>
-    <material name="piv" rgba="0.1 0.9 0.2 0.35" emission="0.6"/>
+    <material name="piv_sheet" rgba="0.1 0.9 0.2 0.06" emission="0.4"/>
+    <material name="piv_fov" rgba="0.2 1 0.3 0.9" emission="1"/>
+    <texture name="hall" type="skybox" builtin="gradient" rgb1="0.45 0.48 0.52" rgb2="0.22 0.24 0.27" width="256" height="256"/>
   </asset>
   <worldbody>
     <light pos="0 -1 2.5" dir="0 0.3 -1"/>
@@ -40,8 +42,15 @@
     <geom name="nozzle_bottom" type="box" pos="1.2 0 -1.4" size="0.05 1.5 0.05" material="nozzle"/>
     <geom name="nozzle_left" type="box" pos="1.2 1.45 0.025" size="0.05 0.05 1.475" material="nozzle"/>
     <geom name="nozzle_right" type="box" pos="1.2 -1.45 0.025" size="0.05 0.05 1.475" material="nozzle"/>
-    <!-- PIV laser sheet: 170 mm x 170 mm, 150 mm behind the tail, normal to the stream -->
-    <geom name="piv_plane" type="box" pos="-0.28 0 0" size="0.001 0.085 0.085" material="piv"/>
+    <!-- the PIV plane, normal to the stream 150 mm downstream of the tail at the 1.2 m/s trim
+         (pitch 50 deg: the tail 0.11 m downstream of the set-point): the laser sheet, and in it
+         the cameras' 170 mm x 170 mm field of view on the starboard half-wings' wake (y_w 0 to
+         0.17 m; MuJoCo's y = -y_w) -->
+    <geom name="piv_sheet" type="box" pos="-0.26 0 0" size="0.0005 0.25 0.25" material="piv_sheet"/>
+    <geom name="piv_fov_top" type="box" pos="-0.26 -0.085 0.085" size="0.001 0.087 0.002" material="piv_fov"/>
+    <geom name="piv_fov_bottom" type="box" pos="-0.26 -0.085 -0.085" size="0.001 0.087 0.002" material="piv_fov"/>
+    <geom name="piv_fov_port" type="box" pos="-0.26 0 0" size="0.001 0.002 0.087" material="piv_fov"/>
+    <geom name="piv_fov_starboard" type="box" pos="-0.26 -0.17 0" size="0.001 0.002 0.087" material="piv_fov"/>
     <!-- vehicle:begin -->
     <body name="delfly" pos="0 0 0">
       <freejoint name="delfly_root"/>

@@ -72,9 +72,11 @@ def write_report(
     command: str,
     media: Sequence[str | Path] = (),
     title: str = "delfly-gym evaluation",
+    notes: Sequence[str] = (),
 ) -> Path:
-    """Write ``report.html`` into ``out_dir``: the tables of ``evaluations``, the ``media``
-    (PNG, GIF and MP4 files, embedded), the command, seeds and versions. Returns its path."""
+    """Write ``report.html`` into ``out_dir``: the tables of ``evaluations``, the ``notes``
+    (lines of further figures: step responses, throttle creep), the ``media`` (PNG, GIF and
+    MP4 files, embedded), the command, seeds and versions. Returns its path."""
     import gymnasium
     import mujoco
     import numpy
@@ -99,6 +101,10 @@ def write_report(
         if has_reference and len(evaluations) > 1:
             parts.append("<h2>PIV-ready share against the paper's cascade</h2>")
             parts.append(_markdown_table(format_comparison(evaluations)))
+    if notes:
+        parts.append("<h2>Step responses and throttle creep</h2><ul>")
+        parts.extend(f"<li>{html.escape(n)}</li>" for n in notes)
+        parts.append("</ul>")
     files = [Path(m) for m in media]
     if files:
         parts.append("<h2>Figures and videos</h2>")

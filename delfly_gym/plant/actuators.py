@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 from numba import njit
 
+from .checks import check_number_fields
+
 
 @dataclass(frozen=True)
 class ServoParams:
@@ -29,6 +31,7 @@ class ServoParams:
     pwm_max_us: float = 1900.0
 
     def __post_init__(self) -> None:
+        check_number_fields(self)
         if not 0.0 < self.limit_rad <= math.radians(60.0):
             raise ValueError(f"limit_rad must be in (0, 60 deg], got {self.limit_rad}")
         if not 0.0 < self.lag_s <= 1.0:
@@ -73,6 +76,7 @@ class AirframeParams:
     rudder_trim_rad: float = math.radians(-1.0)
 
     def __post_init__(self) -> None:
+        check_number_fields(self)
         if not 0.005 <= self.mass_kg <= 0.1:
             raise ValueError(f"mass_kg must be in [0.005, 0.1], got {self.mass_kg}")
         if len(self.inertia_kgm2) != 3 or not all(1e-7 < i < 1e-2 for i in self.inertia_kgm2):

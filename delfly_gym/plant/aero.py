@@ -41,6 +41,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from .checks import check_number_fields
+
 AERO_FIELDS: tuple[str, ...] = (
     "thrust_f2_n_per_hz2",
     "thrust_f1_n_per_hz",
@@ -161,6 +163,7 @@ class AeroParams:
     yaw_moment_bias_nm: float = 0.0
 
     def __post_init__(self) -> None:
+        check_number_fields(self)
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if not math.isfinite(value):

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .checks import check_number_fields
 from .rotations import (
     SMALL_ANGLE_RAD,
     euler_rates_to_body_trig,
@@ -94,6 +95,7 @@ class AttitudeGains:
     pitch_offset_rad: float | None = None
 
     def __post_init__(self) -> None:
+        check_number_fields(self)
         for name in ("k_p_theta", "k_i_theta", "k_d_theta", "k_p_psi", "k_i_psi", "k_d_psi", "k_ff_psi"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):

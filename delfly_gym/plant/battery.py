@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .checks import check_number_fields
+
 # Open-circuit voltage of a LiPo cell against state of charge: 4.20 V full, 3.27 V empty [lit].
 OCV_SOC = np.array([0.0, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
 OCV_VOLT = np.array([3.27, 3.50, 3.60, 3.69, 3.73, 3.77, 3.80, 3.85, 3.92, 4.00, 4.08, 4.20])
@@ -53,6 +55,7 @@ class BatteryParams:
     critical_voltage_v: float = 3.3
 
     def __post_init__(self) -> None:
+        check_number_fields(self)
         for name in ("capacity_mah", "r1_ohm", "c1_f"):
             if not getattr(self, name) > 0.0:
                 raise ValueError(f"BatteryParams.{name} must be > 0, got {getattr(self, name)}")

@@ -14,6 +14,7 @@ from .actuators import AirframeParams, ServoParams
 from .aero import AeroParams
 from .attitude import AttitudeGains
 from .battery import BatteryParams
+from .checks import is_real_number
 from .drive import DriveParams
 from .sensors import AhrsParams, LinkParams
 from .turbulence import tunnel_turbulence_intensity
@@ -31,11 +32,6 @@ PER_VEHICLE_FIELDS = (
     "initial_charge",
     "initial_voltage_v",
 )
-
-
-def is_real_number(value: object) -> bool:
-    """A Python or numpy int or float, not a bool."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
 def _check_range(name: str, value: float, lo: float, hi: float) -> None:

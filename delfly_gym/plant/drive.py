@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 from numba import njit
 
+from .checks import check_number_fields
+
 
 @dataclass(frozen=True)
 class DriveParams:
@@ -40,6 +42,7 @@ class DriveParams:
     max_flap_hz_per_v: float = 4.4
 
     def __post_init__(self) -> None:
+        check_number_fields(self)
         for name in ("offset_hz", "gain_hz_per_pct_v", "motor_lag_s", "max_flap_hz", "max_flap_hz_per_v"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"DriveParams.{name} must be finite, got {getattr(self, name)!r}")

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .checks import check_number_fields
 from .streams import next_normal, next_uniform
 
 
@@ -90,6 +91,7 @@ class AhrsParams:
     heading_reset_on_tracking: bool = False
 
     def __post_init__(self) -> None:
+        check_number_fields(self)
         for k, v in self.__dict__.items():
             if k == "heading_reset_on_tracking":
                 if not isinstance(v, (bool, np.bool_)):
@@ -123,6 +125,7 @@ class LinkParams:
     velocity_filter_cutoff_hz: float = 10.0
 
     def __post_init__(self) -> None:
+        check_number_fields(self)
         for k, v in self.__dict__.items():
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"LinkParams.{k} must be finite and >= 0, got {v!r}")
