@@ -86,7 +86,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="a weight of the env's reward while training (piv, alive, position, throttle; e.g. alive=2.0)",
     )
     p.add_argument(
-        "--init-from", default=None, metavar="MODEL_ZIP", help="start from this saved model's weights (warm start)"
+        "--init-from",
+        default=None,
+        metavar="MODEL_ZIP",
+        help="start from this saved model's weights (a warm start; it is unpickled: only your own or trusted files)",
     )
     p.add_argument(
         "--time-budget",
@@ -99,7 +102,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--torch-threads", type=int, default=None, help="torch threads for the network (default: the usable cores)"
     )
     p.add_argument("--hp", action="append", default=[], metavar="KEY=VALUE", help="override a hyperparameter")
-    p.add_argument("--resume", metavar="RUN_DIR", default=None, help="continue this run from its last checkpoint")
+    p.add_argument(
+        "--resume",
+        metavar="RUN_DIR",
+        default=None,
+        help="continue this run from its last checkpoint (unpickles it: only your own or trusted runs)",
+    )
     return p.parse_args(argv)
 
 

@@ -219,7 +219,9 @@ def card_text(
             if info.get("shipped_from", {}).get("model") == "best_model.zip"
             else "the run's final `model.zip`."
         )
-        + " It ships as a portable policy (`policy.json` + `policy.pt`), which loads without unpickling.",
+        + " It ships as a portable policy (`policy.json` + `policy.pt`), which loads without unpickling"
+        " (an SB3 `.zip` or `vecnormalize.pkl` runs its author's code when loaded: take those only from"
+        " people you trust).",
         "- Versions: " + ", ".join(f"{k} {v}" for k, v in info.get("versions", {}).items()) + ".",
         "- Hyperparameters (`agents/hyperparams/ppo.yml` plus overrides): "
         + ", ".join(f"{k}={v}" for k, v in hp.items() if k not in ("n_envs", "n_timesteps"))

@@ -44,6 +44,8 @@ def test_numpy_scalars_are_accepted(kwargs):
         ({"render_height": -5}, "render_height"),
         ({"render_width": 64.0}, "render_width"),
         ({"safety_box_m": "big"}, "safety_box_m"),
+        ({"safety_box_m": (True, 1.0, 1.0)}, "safety_box_m"),
+        ({"safety_box_m": (1.0, "1", 1.0)}, "safety_box_m"),
     ],
 )
 def test_bad_constructor_arguments_name_themselves(kwargs, named):

@@ -101,7 +101,8 @@ class TaskSettings:
         if not (_is_number(o) and 0.0 <= o <= 0.5):
             raise ValueError(f"initial_offset_m must be in [0, 0.5], got {o!r}")
         try:
-            box = np.asarray(self.safety_box_m, dtype=np.float64)
+            given_box = tuple(self.safety_box_m)
+            box = np.asarray(given_box, dtype=np.float64) if all(map(_is_number, given_box)) else np.zeros(0)
         except (TypeError, ValueError):
             box = np.zeros(0)
         if box.shape != (3,) or not np.all(np.isfinite(box)) or np.any(box <= 0.05) or np.any(box > 5.0):
