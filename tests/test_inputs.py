@@ -66,6 +66,8 @@ def test_num_envs_must_be_a_positive_integer():
         (np.array([0.1, 0.2, 0.3]) + 1j, "action must be real numbers"),
         ([0.1, 0.2], "action must have shape"),
         (np.zeros(4), "action must have shape"),
+        (np.zeros((3, 1)), "action must have shape"),  # only a batch of one, (1, 3), is taken as (3,)
+        (np.zeros((1, 1, 3)), "action must have shape"),
         ([0.0, float("nan"), 0.0], "action must be finite"),
         (np.array([np.inf, 0.0, 0.0], dtype=np.float16), "action must be finite"),
     ],

@@ -61,8 +61,8 @@ def check_actions(actions: Any, shape: tuple[int, ...], name: str = "action") ->
             raise ValueError(f"{name} must be real numbers, got {actions!r} (dtype {a.dtype})")
         a = a.astype(np.float64)
     if a.shape != shape:
-        if a.size == int(np.prod(shape)) and len(shape) == 1:
-            a = a.reshape(shape)  # e.g. (1, 3) for the single env
+        if a.shape == (1, *shape) and len(shape) == 1:
+            a = a.reshape(shape)  # a batch of one, (1, 3), for the single env
         else:
             raise ValueError(f"{name} must have shape {shape}, got {np.shape(actions)}")
     return a if a.flags.c_contiguous else np.ascontiguousarray(a)
