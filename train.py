@@ -25,9 +25,10 @@ from agents.residual import tuned_base_gains
 from agents.training import ALGORITHMS, TrainConfig, TrainingInterrupted, parse_overrides, report, resume, train
 
 
-def _default_out(algorithm: str, residual: bool) -> str:
+def _default_out(algorithm: str, residual: bool, base: str = "paper") -> str:
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    return f"runs/{algorithm.lower()}{'_residual' if residual else ''}_{stamp}"
+    kind = ("_trim" if base == "trim" else "_residual") if residual else ""
+    return f"runs/{algorithm.lower()}{kind}_{stamp}"
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -48,7 +49,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--residual-scale",
         type=float,
         default=None,
-        help=f"the correction's bound in action units (default {d.residual_scale}; 1.0 with --residual-base trim)",
+        help="the correction's bound in action units (default 0.2; 1.0 with --residual-base trim)",
     )
     p.add_argument(
         "--residual-base",
@@ -121,13 +122,6 @@ def _env_kwargs(args: argparse.Namespace) -> dict[str, object]:
     return kwargs
 
 
-def _residual_scale(args: argparse.Namespace) -> float:
-    """``--residual-scale``, else its default for the base (1.0 for the trim: the whole action)."""
-    if args.residual_scale is not None:
-        return args.residual_scale
-    return 1.0 if args.residual_base == "trim" else TrainConfig().residual_scale
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     try:
@@ -142,11 +136,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 n_envs=args.n_envs,
                 seed=args.seed,
                 residual=args.residual,
-                residual_scale=_residual_scale(args),
+                residual_scale=args.residual_scale,  # None: the base's default (0.2, or 1.0 on the trim)
                 residual_base_gains=tuned_base_gains() if args.residual_base == "tuned" else None,
                 residual_base="trim" if args.residual_base == "trim" else "cascade",
                 throttle_smoothing=args.throttle_smoothing,
-                out_dir=args.out or _default_out(args.algorithm, args.residual),
+                out_dir=args.out or _default_out(args.algorithm, args.residual, args.residual_base),
                 episode_duration_s=args.episode_duration,
                 eval_freq=args.eval_freq,
                 eval_episodes=args.eval_episodes,

@@ -318,27 +318,24 @@ def new_run_folder(root: Path) -> Path:
 def check_controllers(
     controllers: Sequence[tuple[str, ControllerFactory]], speeds: Sequence[float], env_kwargs: dict[str, Any]
 ) -> None:
-    """Build each controller once for a vector env of all ``speeds``: a controller that refuses
-    one (the cascades outside 0.7-2.6 m/s) raises ``ValueError`` naming it before anything flies."""
-    import gymnasium as gym
-
+    """Build each controller once per tunnel speed, as the evaluation builds it (for the
+    :class:`~delfly_gym.evaluation.BatchEnvView` of that speed's vector env): a controller that
+    refuses a speed (the cascades outside 0.7-2.6 m/s) raises ``ValueError`` naming it and the
+    speed before anything flies."""
     from delfly_gym import ENV_ID
+    from delfly_gym.evaluation.rollout import BatchEnvView
+    from delfly_gym.evaluation.runner import make_batch_env
 
-    venv = gym.make_vec(
-        ENV_ID,
-        num_envs=len(speeds),
-        vectorization_mode="vector_entry_point",
-        wind_speed_mps=[float(v) for v in speeds],
-        **env_kwargs,
-    )
-    try:
-        for name, factory in controllers:
-            try:
-                factory(venv)
-            except ValueError as exc:
-                raise ValueError(f"{name} cannot fly these tunnel speeds: {exc}") from exc
-    finally:
-        venv.close()
+    for v in speeds:
+        venv = make_batch_env(ENV_ID, 1, {**env_kwargs, "wind_speed_mps": float(v)})
+        try:
+            for name, factory in controllers:
+                try:
+                    factory(BatchEnvView(venv))
+                except ValueError as exc:
+                    raise ValueError(f"{name} cannot be built for {float(v):g} m/s: {exc}") from exc
+        finally:
+            venv.close()
 
 
 def main(argv: Sequence[str] | None = None) -> int:

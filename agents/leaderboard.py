@@ -5,7 +5,8 @@
     python -m agents.leaderboard --entries ppo_residual ppo_scratch --out results/leaderboard
 
 Each entry trains with ``train.py``'s defaults for its algorithm (``agents/hyperparams``; the
-paper's four speeds mixed in one native vector env) for ``--budget`` seconds of learning
+paper's four speeds mixed in one native vector env) and its own settings (:data:`ENTRIES`:
+``ppo_scratch`` on the trim base) for ``--budget`` seconds of learning
 wall-clock per training seed (``TrainConfig.max_wall_clock_s``), whatever the step count, then
 flies the competition's flights (``python -m agents.evaluate``'s: 10 episodes x 120 s per speed
 after 30 s settling, evaluation seeds 1,000,000 + i, every disturbance on) beside the paper's
@@ -164,6 +165,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     if args.rewrite:
         return rewrite(out)
+    command = "python -m agents.leaderboard " + " ".join(sys.argv[1:] if argv is None else argv)
+    taken = [out / n / f"seed_{k}" for n in args.entries for k in args.seeds if (out / n / f"seed_{k}").exists()]
+    if taken:  # before anything flies
+        print(f"error: {taken[0]} already holds a run; move it away or choose another --out", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     print("the cascades on the competition flights ...", flush=True)
@@ -181,6 +187,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"error: {exc}", file=sys.stderr)
                 return 2
             ev = fly(functools.partial(load_policy, run_dir), f"{name} seed {seed}", args.episodes, args.duration)
+            figures |= {"config": ENTRIES[name].config, "timesteps": args.timesteps, "command": command}
             results.setdefault(name, []).append((ev, figures))
     kept = previous_entries(out, args)
     if kept:
@@ -190,7 +197,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     header = _header(args.budget, args.seeds, args.episodes, args.duration)
     (out / "leaderboard.md").write_text(header + text + "\n")
     data = {
-        "command": "python -m agents.leaderboard " + " ".join(sys.argv[1:] if argv is None else argv),
+        "command": command,  # this run's; each entry records the command that trained it
         "budget_s": args.budget,
         "seeds": args.seeds,
         "episodes": args.episodes,
@@ -207,31 +214,36 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _read_entries(data: dict[str, Any]) -> dict[str, list[tuple[Evaluation, dict[str, Any]]]]:
     return {
-        name: [
-            (Evaluation.from_json(r["evaluation"]), {"env_steps": r["env_steps"], "learning_s": r["learning_s"]})
-            for r in runs
-        ]
+        name: [(Evaluation.from_json(r["evaluation"]), {k: v for k, v in r.items() if k != "evaluation"}) for r in runs]
         for name, runs in data["entries"].items()
     }
 
 
 def previous_entries(out: Path, args: argparse.Namespace) -> dict[str, list[tuple[Evaluation, dict[str, Any]]]]:
     """The entries of an earlier leaderboard in ``out`` that this run does not train again, where
-    that leaderboard used the same budget, training seeds and competition flights (so that one
-    entry can be re-run alone); none otherwise."""
+    that leaderboard used the same budget, training seeds and competition flights and each run
+    was trained as the entry is defined now (its recorded ``config`` and step cap), so that one
+    entry can be re-run alone; none otherwise."""
     try:
         data = json.loads((out / "leaderboard.json").read_text())
-        flights = next(iter(data["entries"].values()))[0]["evaluation"]["settings"]
-        same = (data["budget_s"], data["seeds"], flights["episodes"], flights["duration_s"]) == (
-            args.budget,
-            list(args.seeds),
-            args.episodes,
-            args.duration,
-        )
-        entries = _read_entries(data) if same else {}
-    except (OSError, ValueError, KeyError):
+        entries = _read_entries(data)
+    except (OSError, ValueError, KeyError, TypeError):
         return {}
-    return {name: runs for name, runs in entries.items() if name in ENTRIES and name not in args.entries}
+    if (data.get("budget_s"), data.get("seeds")) != (args.budget, list(args.seeds)):
+        return {}
+    kept = {}
+    for name, runs in entries.items():
+        if name not in ENTRIES or name in args.entries or not runs:
+            continue
+        same = all(
+            fig.get("config") == ENTRIES[name].config
+            and fig.get("timesteps") == args.timesteps
+            and (ev.settings.get("episodes"), ev.settings.get("duration_s")) == (args.episodes, args.duration)
+            for ev, fig in runs
+        )
+        if same:
+            kept[name] = runs
+    return kept
 
 
 def _header(budget_s: float, seeds: Sequence[int], episodes: int, duration_s: float) -> str:
@@ -247,11 +259,14 @@ def rewrite(out: Path) -> int:
         data = json.loads((out / "leaderboard.json").read_text())
         references = [Evaluation.from_json(e) for e in data["references"]]
         results = _read_entries(data)
-    except (OSError, ValueError, KeyError) as exc:
+    except (OSError, ValueError, KeyError, TypeError) as exc:
         print(f"error: {out / 'leaderboard.json'} cannot be read back: {exc}", file=sys.stderr)
         return 2
-    first = next(iter(data["entries"].values()))[0]["evaluation"]["settings"]
-    header = _header(data["budget_s"], data["seeds"], first["episodes"], first["duration_s"])
+    settings = [ev.settings for runs in results.values() for ev, _ in runs] or [e.settings for e in references]
+    if not settings:
+        print(f"error: {out / 'leaderboard.json'} holds no evaluations", file=sys.stderr)
+        return 2
+    header = _header(data["budget_s"], data["seeds"], settings[0]["episodes"], settings[0]["duration_s"])
     text = header + table(references, results)
     (out / "leaderboard.md").write_text(text + "\n")
     print(text)

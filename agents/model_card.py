@@ -190,7 +190,11 @@ def card_text(
         "",
         f"A {c['algorithm']} policy for `DelFly-PositionHold-v0`"
         + (
-            f" in residual mode: it adds a correction bounded by {c['residual_scale']:g} (action units) to the "
+            f" on the whole action, centred on each episode's trim (the trim pitch, zero heading and the trim "
+            f"throttle at the start voltage, `agents.residual.TrimBase`): it commands the trim plus up to "
+            f"{c['residual_scale']:g} action units, with no controller beneath it."
+            if c.get("residual") and c.get("residual_base") == "trim"
+            else f" in residual mode: it adds a correction bounded by {c['residual_scale']:g} (action units) to the "
             + (
                 "tuned cascade's action (the gain table of `baselines/data/tuned_gains.json` at training time, "
                 "recorded in `policy.json`)"

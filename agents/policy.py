@@ -135,7 +135,10 @@ def normalisation_path(model_path: Path) -> Path | None:
     for stats in candidates:
         if stats.exists():
             return stats
-    return None
+    # rl-zoo3's run folder: ENV_ID_1/{ENV_ID.zip, best_model.zip, ENV_ID/vecnormalize.pkl}
+    nested = [d / "vecnormalize.pkl" for d in model_path.parent.iterdir() if d.is_dir() and (d / "config.yml").exists()]
+    nested = [f for f in nested if f.exists()]
+    return nested[0] if len(nested) == 1 else None
 
 
 def run_model_path(run_dir: Path) -> Path:
@@ -147,7 +150,7 @@ def run_model_path(run_dir: Path) -> Path:
     steps = []
     for ckpt in (run_dir / "checkpoints").glob("*_steps.zip"):
         m = re.fullmatch(r".+_(\d+)_steps", ckpt.stem)
-        if m:
+        if m and zipfile.is_zipfile(ckpt):  # a checkpoint cut short by a kill is skipped
             steps.append((int(m[1]), ckpt))
     return max(steps)[1] if steps else run_dir / "model.zip"
 
@@ -269,6 +272,12 @@ def load_policy(path: str | Path, env: Any = None, algorithm: str | None = None)
             clip_obs, eps = vn.clip_obs, vn.epsilon
         except Exception as exc:
             raise PolicyLoadError(f"could not read the normalisation statistics {str(stats)!r}: {exc}") from exc
+    elif cfg_path is not None and bool((data.get("hyperparams") or {}).get("normalize")):
+        raise PolicyLoadError(
+            f"{str(p)!r} was trained on normalised observations ({str(cfg_path)!r} says normalize: true) but its "
+            f"statistics are missing (looked for {p.stem}_vecnormalize.pkl, vecnormalize.pkl and, for a checkpoint, "
+            "its _vecnormalize_<steps>_steps.pkl beside it)"
+        )
     policy = SB3Policy(
         model, obs_mean, obs_var, clip_obs, eps, name=p.parent.name if p.stem in ("model", "best_model") else p.stem
     )

@@ -25,8 +25,11 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from baselines import CascadeController
 from baselines.paper_tables import CascadeGains
 from delfly_gym.envs.layout import O_AGE
+from delfly_gym.plant.checks import is_real_number
 
 DEFAULT_RESIDUAL_SCALE = 0.2
+#: the scale on the trim base: the policy commands the whole action's range around the trim
+TRIM_SCALE = 1.0
 
 #: the bases a residual policy may correct (see the module docstring)
 RESIDUAL_BASES = ("cascade", "trim")
@@ -60,18 +63,21 @@ def check_base_gains(base_gains: Any) -> BaseGains | None:
 class TrimBase:
     """The trim action of each row's episode, held constant: a base without feedback.
 
-    At an episode's start (``episode_start``, or the first call after :meth:`reset`) a row takes
-    the env's trim action for that episode (attitude mode: the trim pitch, zero heading, the
-    trim throttle at the start voltage; ``trim_actions()`` of the native vector env, else the
-    single env's ``trim_action()``) and returns it until its next start. It has the cascade's
-    ``reset()`` / ``predict()`` and ``stale_after_s``, so the residual machinery and the
-    evaluation fly it as they fly a cascade.
+    A vector env (the native one, or a wrapper of it) fixes each row's trim action when it
+    resets the row (``trim_actions()``), so the base reads it at every call: it changes exactly
+    when an episode starts, whichever auto-reset mode the env runs (under Gymnasium's default
+    next-step mode the row resets one step after it reported its end). The single env computes
+    its trim at the present voltage (``trim_action()``), so there the base keeps the value it
+    read at the episode's start (``episode_start``, or the first call after :meth:`reset`):
+    the trim pitch, zero heading and the trim throttle at the start voltage. It has the
+    cascade's ``reset()`` / ``predict()`` and ``stale_after_s``, so the residual machinery and
+    the evaluation fly it as they fly a cascade.
 
     Args:
         env: the env whose trims it reads (a single env, the native vector env, or a wrapper of
             either).
         stale_after_s: sample age beyond which the tracking link counts as silent (the
-            correction is held then, as for a cascade).
+            correction is held then, as for a cascade), (0, 10] s.
     """
 
     name = "trim"
@@ -80,18 +86,22 @@ class TrimBase:
         core = getattr(env, "unwrapped", env)
         if not (hasattr(core, "trim_actions") or hasattr(core, "trim_action")):
             raise ValueError(f"env must be a DelFly env with trim_action() or trim_actions(), got {env!r}")
+        if not (is_real_number(stale_after_s) and 0.0 < stale_after_s <= 10.0):
+            raise ValueError(f"stale_after_s must be a number in (0, 10] s, got {stale_after_s!r}")
         self.env = core
         self.stale_after_s = float(stale_after_s)
-        self._trim: np.ndarray | None = None
+        self._vector = hasattr(core, "trim_actions")
+        self._held: np.ndarray | None = None  # the single env's trim of its episode
 
     def _current(self) -> np.ndarray:
-        if hasattr(self.env, "trim_actions"):
+        if self._vector:
             return np.asarray(self.env.trim_actions(), dtype=np.float32).reshape(-1, 3)
         return np.asarray(self.env.trim_action(), dtype=np.float32).reshape(1, 3)
 
     def reset(self, index: Any = None) -> None:
-        """Forget the held trims (each is read again at its row's next prediction)."""
-        self._trim = None
+        """Start afresh: the single env's trim is read again at the next prediction (a vector
+        env's rows are always read afresh; ``index`` is accepted for the cascade's signature)."""
+        self._held = None
 
     def predict(
         self,
@@ -100,17 +110,17 @@ class TrimBase:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        """The held trim actions, shaped as the observations' rows."""
+        """The trim actions, shaped as the observations' rows."""
         rows = np.atleast_2d(np.asarray(observation)).shape[0]
-        if self._trim is None or self._trim.shape[0] != rows:
-            self._trim = self._current()
-            if self._trim.shape[0] != rows:
-                raise ValueError(f"observation has {rows} rows, the env {self._trim.shape[0]}")
-        elif episode_start is not None:
-            starts = np.asarray(episode_start, dtype=bool).reshape(-1)
-            if starts.any():
-                self._trim[starts] = self._current()[starts]
-        action = self._trim.copy()
+        if self._vector:
+            action = self._current()
+        else:
+            starts = np.asarray(episode_start, dtype=bool).reshape(-1) if episode_start is not None else None
+            if self._held is None or (starts is not None and starts.any()):
+                self._held = self._current()
+            action = self._held.copy()
+        if action.shape[0] != rows:
+            raise ValueError(f"observation has {rows} rows, the env {action.shape[0]}")
         return (action[0] if np.ndim(observation) == 1 else action), state
 
 
@@ -200,7 +210,7 @@ class ResidualVecEnv(VecEnvWrapper):
         base_gains: BaseGains | None = None,
         base: str = "cascade",
     ) -> None:
-        if not (isinstance(scale, (int, float)) and 0.0 < scale <= 2.0):
+        if not (is_real_number(scale) and 0.0 < scale <= 2.0):
             raise ValueError(f"scale must be in (0, 2], got {scale!r}")
         super().__init__(venv)
         self.scale = float(scale)

@@ -43,7 +43,7 @@ from delfly_gym.plant.config import is_real_number
 from delfly_gym.sb3 import make_sb3_vec_env
 
 from .policy import ResidualPolicy, SB3Policy, normalisation_path
-from .residual import DEFAULT_RESIDUAL_SCALE, ResidualVecEnv, check_base, check_base_gains
+from .residual import DEFAULT_RESIDUAL_SCALE, TRIM_SCALE, ResidualVecEnv, check_base, check_base_gains
 from .shaping import ThrottleSmoothingReward
 
 ALGORITHMS = ("PPO", "SAC", "TD3")
@@ -65,7 +65,8 @@ class TrainConfig:
         residual: the policy adds a bounded correction to the cascade baseline's action (the
             default: a short run then starts from the baseline's behaviour; from scratch a
             policy needs millions of steps to stay in the test section).
-        residual_scale: that bound, in action units.
+        residual_scale: that bound, in action units, (0, 2]; None (default): 0.2 on a cascade,
+            1.0 on the trim (the whole action's range around it).
         residual_base_gains: the cascade the residual corrects, as a table of gains per tunnel
             speed (``{"0.8": {"k_px": ...}, ...}``; :func:`agents.residual.tuned_base_gains`
             gives the tuned cascade's, ``train.py --residual-base tuned``); None: the paper's
@@ -110,7 +111,7 @@ class TrainConfig:
     n_envs: int | None = None
     seed: int = 0
     residual: bool = True
-    residual_scale: float = DEFAULT_RESIDUAL_SCALE
+    residual_scale: float | None = None
     residual_base_gains: dict[str, dict[str, float]] | None = None
     residual_base: str = "cascade"
     throttle_smoothing: float = 0.1
@@ -136,8 +137,13 @@ class TrainConfig:
             raise ValueError(f"timesteps must be >= 1, got {self.timesteps}")
         if self.n_envs is not None and self.n_envs < len(self.wind_speeds_mps):
             raise ValueError(f"n_envs must be >= the number of speeds ({len(self.wind_speeds_mps)}), got {self.n_envs}")
-        if not 0.0 < self.residual_scale <= 2.0:
-            raise ValueError(f"residual_scale must be in (0, 2], got {self.residual_scale}")
+        if self.residual_scale is None:
+            object.__setattr__(
+                self, "residual_scale", TRIM_SCALE if self.residual_base == "trim" else DEFAULT_RESIDUAL_SCALE
+            )
+        if not (is_real_number(self.residual_scale) and 0.0 < self.residual_scale <= 2.0):
+            raise ValueError(f"residual_scale must be in (0, 2], got {self.residual_scale!r}")
+        object.__setattr__(self, "residual_scale", float(self.residual_scale))
         object.__setattr__(self, "residual_base_gains", check_base_gains(self.residual_base_gains))
         if self.residual_base_gains is not None and not self.residual:
             raise ValueError("residual_base_gains needs residual=True")

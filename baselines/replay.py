@@ -105,6 +105,10 @@ class Scenario:
     ahrs_heading_reset: bool = False
     tunnel: TunnelCondition = TUNING_DAYS_2016_07
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.tunnel, TunnelCondition):
+            raise ValueError(f"Scenario.tunnel must be a TunnelCondition (tunnel_condition(name)), got {self.tunnel!r}")
+
     @property
     def duration_s(self) -> float:
         return self.end_s - self.start_s
@@ -506,7 +510,7 @@ class FlightValidation:
 
 
 def _replay_job(args: tuple) -> SimulatedFlight:
-    path, seed, env_kwargs, tunnel = args
+    path, seed, env_kwargs, tunnel = args  # tunnel: a TunnelCondition (picklable) or None
     from delfly_gym.flightlogs import read_flight
 
     flight = read_flight(path)
@@ -524,12 +528,12 @@ def validate(
     workers: int = 1,
     progress: bool = True,
     pool: Any = None,
-    tunnel: str | None = None,
+    tunnel: str | TunnelCondition | None = None,
 ) -> list[FlightValidation]:
     """Replay every flight ``seeds`` times (seeds ``first_seed ..``) and compare its figures
     with the log's (:func:`compare`). ``workers`` > 1 flies the replays in spawned processes;
     ``pool``: an executor to fly them in instead (kept across calls by a fit). ``tunnel``: the
-    name of the tunnel condition to fly (:data:`~delfly_gym.plant.tunnel.TUNNEL_CONDITIONS`;
+    tunnel condition to fly, or its name (:data:`~delfly_gym.plant.tunnel.TUNNEL_CONDITIONS`;
     None: the scenario's, the campaign's tuning days); ``env_kwargs`` override it.
 
     Raises:
@@ -542,7 +546,7 @@ def validate(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if tunnel is not None:
-        tunnel_condition(tunnel)  # a clear error before any flying
+        tunnel = tunnel_condition(tunnel)  # a clear error before any flying
     flights = [read_flight(p) for p in log_paths]
     summaries = [summarize(f) for f in flights]
     scenarios = [Scenario.from_flight(f) for f in flights]
@@ -658,10 +662,11 @@ def _flight_label(v: FlightValidation) -> str:
     return f"{when}, {v.log_summary.kind} {v.scenario.wind_speed_mps:g} m/s"
 
 
-def summary_table(results: Sequence[FlightValidation]) -> str:
+def summary_table(results: Sequence[FlightValidation], effect: Comparison | None = None) -> str:
     """Every flight as a column (markdown): ``log / simulation mean`` per figure, ``**x**``
     where outside its tolerance, ``-`` where the log lacks it; the step figures and all figures
-    as counts within tolerance."""
+    as counts within tolerance; then the campaign's figure (``effect``, the lateral D-gain
+    effect) and the count over everything."""
     head = "| log / simulation (mean) | " + " | ".join(_flight_label(v) for v in results) + " | tolerance |"
     lines = [head, "|" + "---|" * (len(results) + 2)]
     tables = [{c.quantity: c for c in v.comparisons} for v in results]
@@ -694,6 +699,17 @@ def summary_table(results: Sequence[FlightValidation]) -> str:
     lines.append(
         "| all figures within tolerance | " + " | ".join(f"{a}/{b}" for a, b in zip(every, known, strict=True)) + " | |"
     )
+    n_ok, n_all = sum(every), sum(known)
+    if effect is not None:
+        lines.append("")
+        lines.append(
+            f"Campaign: {effect.quantity}: log {_fmt(effect.log)}, simulation {_fmt(effect.sim_mean)} "
+            f"[{_fmt(effect.sim_p10)}, {_fmt(effect.sim_p90)}], tolerance {effect.tolerance_text}: "
+            f"{'within' if effect.ok else 'outside'}."
+        )
+        n_ok, n_all = n_ok + int(bool(effect.ok)), n_all + 1
+    lines.append("")
+    lines.append(f"{n_ok}/{n_all} figures within tolerance in all.")
     return "\n".join(lines)
 
 
@@ -761,7 +777,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     tables.append(f"{n_ok}/{n_all} figures within tolerance (tunnel: {args.tunnel})")
     (args.out / "validation.md").write_text("\n\n".join(tables) + "\n")
-    summary = summary_table(results)
+    summary = summary_table(results, effect)
     (args.out / "validation_summary.md").write_text(summary + "\n")
     if not args.no_figures:
         for v in results:

@@ -12,6 +12,7 @@ Pillow. A controller is anything the evaluation flies: ``factory(env) -> control
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from .metrics import PIV_THRESHOLD_M
+from .plant.checks import is_real_number
 
 READY_RGB = (60, 220, 90)
 NOT_READY_RGB = (235, 235, 235)
@@ -118,7 +120,9 @@ def gif_durations_ms(n_frames: int, fps: float) -> list[int]:
     """Per-frame GIF delays (ms) that keep the video's clock: GIF counts delays in whole
     centiseconds, so 30 fps (33.3 ms) alternates 30 and 40 ms, each frame ending at its own
     time rounded to 10 ms (one fixed delay would play 10-20 % fast or slow)."""
-    ends = [10 * round((k + 1) * 100.0 / fps) for k in range(n_frames)]
+    if not (is_real_number(fps) and 0.0 < fps <= 50.0):
+        raise ValueError(f"fps must be a number in (0, 50] for a GIF (its delays are whole centiseconds), got {fps!r}")
+    ends = [10 * math.floor((k + 1) * 100.0 / fps + 0.5) for k in range(n_frames)]
     return [b - a for a, b in zip([0, *ends[:-1]], ends, strict=True)]
 
 

@@ -395,7 +395,7 @@ def test_a_speed_a_controller_refuses_fails_before_flying(tmp_path, capsys, monk
         argv = ["-c", spec, "--speeds", "1.2", "0.5", "--out", str(out), "--no-progress"]
         assert command.main(argv) == 2
         err = capsys.readouterr().err
-        assert "cannot fly these tunnel speeds" in err and "0.7-2.6 m/s" in err and "[0.5, 1.2]" in err
+        assert "cannot be built for 0.5 m/s" in err and "0.7-2.6 m/s" in err
         assert not out.exists()
 
 

@@ -197,25 +197,31 @@ def _component_classes():
 
 @pytest.mark.parametrize("bad", ["x", None, True])
 def test_every_numeric_component_field_refuses_a_non_number_by_name(bad):
-    """A string, None or a bool in any number field of any component is a TypeError naming
-    Class.field (not an arithmetic error from deep inside a check); None stays allowed where the
-    field may be None (the pitch offset)."""
+    """A string, None or a bool in any number field of any component (every field whose default
+    is a number, or a tuple of numbers) is a TypeError naming Class.field, not an arithmetic
+    error from deep inside a check; None stays allowed where the default is None (the pitch
+    offset), and a tuple field takes an array."""
     import dataclasses
 
     checked = 0
     for cls, base in _component_classes().items():
         for f in dataclasses.fields(base):
-            kind = str(f.type).replace(" ", "")
-            if kind not in ("float", "int", "float|None") and not kind.startswith("tuple[float"):
-                continue
-            if bad is None and kind == "float|None":
-                dataclasses.replace(base, **{f.name: None})  # allowed
+            default = getattr(base, f.name)
+            if f.name == "pitch_offset_rad":  # a number or None (the tunnel speed's)
+                assert dataclasses.replace(base, **{f.name: None}).pitch_offset_rad is None
+                if bad is None:
+                    continue
+            elif not (
+                (isinstance(default, (int, float)) and not isinstance(default, bool))
+                or (isinstance(default, tuple) and all(isinstance(v, float) for v in default))
+            ):
                 continue
             with pytest.raises(TypeError, match=rf"{cls.__name__}\.{f.name} must be"):
-                dataclasses.replace(base, **{f.name: bad})
+                dataclasses.replace(base, **{f.name: (bad, *default[1:]) if isinstance(default, tuple) else bad})
             checked += 1
     assert checked >= 80
     from delfly_gym.plant.actuators import AirframeParams
 
     with pytest.raises(TypeError, match=r"AirframeParams\.inertia_kgm2 must be numbers"):
         AirframeParams(inertia_kgm2=(3e-5, "1e-4", 1e-4))
+    assert AirframeParams(inertia_kgm2=np.array([3e-5, 1.3e-4, 1.25e-4])).inertia_kgm2[1] == 1.3e-4

@@ -10,7 +10,7 @@ from baselines import CascadeController
 from delfly_gym.evaluation import Evaluation, evaluate
 
 
-def test_a_tiny_leaderboard_trains_each_entry_for_its_budget_and_tabulates(tmp_path, capsys):
+def test_a_tiny_leaderboard_trains_each_entry_for_its_budget_and_tabulates(tmp_path, capsys, monkeypatch):
     argv = ["--entries", "ppo_scratch", "sac_residual", "--seeds", "0", "--budget", "3", "--episodes", "1"]
     assert main([*argv, "--duration", "2", "--out", str(tmp_path)]) == 0
     text = (tmp_path / "leaderboard.md").read_text()
@@ -30,13 +30,25 @@ def test_a_tiny_leaderboard_trains_each_entry_for_its_budget_and_tabulates(tmp_p
         info = json.loads((tmp_path / name / "seed_0" / "config.json").read_text())
         assert info["config"]["max_wall_clock_s"] == 3.0 and info["config"]["residual"]
         assert info["config"]["residual_base"] == ("trim" if name == "ppo_scratch" else "cascade")
-    # one entry again: the other is kept from the earlier leaderboard with the same settings
+    # one entry again: refused before flying while its old runs are in the way, then the other
+    # entry is kept from the earlier leaderboard with the same settings
+    assert main(["--entries", "ppo_scratch", *argv[3:], "--duration", "2", "--out", str(tmp_path)]) == 2
+    assert "already holds a run" in capsys.readouterr().err
+    assert data["entries"]["sac_residual"][0]["config"] == ENTRIES["sac_residual"].config
     (tmp_path / "ppo_scratch").rename(tmp_path / "ppo_scratch_before")
     assert main(["--entries", "ppo_scratch", *argv[3:], "--duration", "2", "--out", str(tmp_path)]) == 0
     again = json.loads((tmp_path / "leaderboard.json").read_text())
     assert again["entries"]["sac_residual"] == data["entries"]["sac_residual"]
     assert again["entries"]["ppo_scratch"] != data["entries"]["ppo_scratch"]
     assert "kept from" in capsys.readouterr().out
+    # an entry trained as it is no longer defined is not kept
+    from agents import leaderboard
+
+    changed = leaderboard.Entry("SAC, another recipe", {"algorithm": "SAC", "throttle_smoothing": 0.2})
+    monkeypatch.setitem(leaderboard.ENTRIES, "sac_residual", changed)
+    args = leaderboard.parse_args(["--entries", "ppo_scratch", *argv[3:], "--duration", "2", "--out", str(tmp_path)])
+    assert leaderboard.previous_entries(tmp_path, args) == {}
+    monkeypatch.undo()
     # with other settings nothing is kept
     (tmp_path / "ppo_scratch").rename(tmp_path / "ppo_scratch_again")
     assert main(["--entries", "ppo_scratch", *argv[3:], "--duration", "3", "--out", str(tmp_path)]) == 0

@@ -22,7 +22,7 @@ from delfly_gym.envs.position_hold import DelFlyPositionHoldEnv
 from delfly_gym.flightlogs import read_flight, shipped_flights, summarize
 from delfly_gym.plant.attitude import AttitudeGains
 from delfly_gym.plant.sensors import AhrsParams
-from delfly_gym.plant.tunnel import PIV_DAYS, TUNING_DAYS_2016_07, tunnel_condition
+from delfly_gym.plant.tunnel import PIV_DAYS, TUNING_DAYS_2016_07, TunnelCondition, tunnel_condition
 
 HOLD_08 = "16_07_11__20_19_38"
 STEPS_08 = "16_07_13__09_58_39"
@@ -254,3 +254,10 @@ def test_tunnel_conditions_are_plant_arguments():
     for bad in ("calm", None, 3):
         with pytest.raises(ValueError, match="piv-days"):
             tunnel_condition(bad)
+    assert tunnel_condition(PIV_DAYS) is PIV_DAYS
+    with pytest.raises(ValueError, match="wind_drift must be in"):
+        TunnelCondition("stormy", 0.5, 10.0, 0.04, "")
+    with pytest.raises(TypeError, match="lateral_gust_floor_mps must be a number"):
+        TunnelCondition("stormy", 0.05, 10.0, "0.04", "")
+    with pytest.raises(ValueError, match=r"Scenario\.tunnel must be a TunnelCondition"):
+        dataclasses.replace(Scenario.from_flight(read_flight(shipped_flights()[HOLD_08])), tunnel="piv-days")

@@ -56,3 +56,5 @@ def test_the_report_carries_the_step_and_creep_figures(tmp_path):
     text = write_report(tmp_path, [], "python -m agents.evaluate", notes=notes).read_text()
     assert "<h2>Step responses and throttle creep</h2>" in text
     assert "x: rise 3.1 s &lt;fast&gt;</li>" in text and "creep +1.2 %/min</li>" in text
+    with pytest.raises(ValueError, match="notes"):
+        write_report(tmp_path, [], "python -m agents.evaluate", notes="one line")

@@ -226,13 +226,22 @@ def test_train_command_line_reports_errors(capsys, tmp_path):
 
 
 def test_train_command_line_builds_the_from_scratch_recipe():
-    from train import _env_kwargs, _residual_scale, parse_args
+    from train import _default_out, _env_kwargs, parse_args
 
     args = parse_args(["--residual-base", "trim", "--reward-weight", "alive=2.0", "--randomize", "0.5"])
-    assert _residual_scale(args) == 1.0  # the whole action's range around the trim
-    assert _env_kwargs(args) == {"domain_randomization": 0.5, "reward_weights": {"alive": 2.0}}
-    assert _residual_scale(parse_args([])) == TrainConfig().residual_scale
-    assert _residual_scale(parse_args(["--residual-base", "trim", "--residual-scale", "0.5"])) == 0.5
+    assert args.residual_scale is None and _env_kwargs(args) == {
+        "domain_randomization": 0.5,
+        "reward_weights": {"alive": 2.0},
+    }
+    assert TrainConfig(residual_base="trim").residual_scale == 1.0  # the whole action's range around the trim
+    assert (
+        TrainConfig().residual_scale == 0.2
+        and TrainConfig(residual_base="trim", residual_scale=0.5).residual_scale == 0.5
+    )
+    assert _default_out("PPO", True, "trim").startswith("runs/ppo_trim_")
+    for bad in (True, "0.2", float("nan"), 0.0, 3.0):
+        with pytest.raises(ValueError, match="residual_scale"):
+            TrainConfig(residual_scale=bad)
 
 
 def test_throttle_smoothing_adds_the_hand_computed_penalty():
@@ -317,6 +326,9 @@ def test_interrupted_training_keeps_its_work(tmp_path, monkeypatch, capsys):
     newest = run_dir / "checkpoints" / "model_1536_steps.zip"
     newest.write_bytes(newest.read_bytes()[:1000])  # killed while writing
     (run_dir / "checkpoints" / "model_vecnormalize_1024_steps.pkl").unlink()
+    assert run_model_path(run_dir) == run_dir / "checkpoints" / "model_1024_steps.zip"  # the cut one skipped
+    with pytest.raises(PolicyLoadError, match="statistics are missing"):  # not a silent raw-observation policy
+        load_policy(run_dir, env)
     run_dir, _ = resume(run_dir, timesteps=1024)
     err = capsys.readouterr().err
     assert "skipped checkpoint model_1536_steps.zip" in err and "model_vecnormalize_1024_steps.pkl" in err
@@ -451,10 +463,20 @@ def test_a_whole_action_policy_centred_on_the_trim_records_its_base_and_flies_it
     trims, _ = rows.predict(obs, episode_start=np.ones(3, dtype=bool))
     np.testing.assert_array_equal(trims, venv.unwrapped.trim_actions())
     assert trims[0, 0] > trims[1, 0] > trims[2, 0]  # the trim pitch falls with the tunnel speed
-    venv.reset(seed=[10, 11, 12])
-    again, _ = rows.predict(obs, episode_start=np.array([False, True, False]))
-    np.testing.assert_array_equal(again[[0, 2]], trims[[0, 2]])
-    np.testing.assert_array_equal(again[1], venv.unwrapped.trim_actions()[1])
+    # under Gymnasium's next-step auto-reset a row resets one step after it reported its end:
+    # the base follows the env's trims of the episode being flown, not the one that ended
+    venv = gym.make_vec(ENV_ID, num_envs=2, episode_duration_s=0.5, domain_randomization=1.0)
+    obs, _ = venv.reset(seed=3)
+    rows, starts, seen = TrimBase(venv), np.ones(2, dtype=bool), []
+    for _ in range(40):
+        action, _ = rows.predict(obs, episode_start=starts)
+        np.testing.assert_array_equal(action, venv.unwrapped.trim_actions())
+        seen.append(action[0].copy())
+        obs, _, terminated, truncated, _ = venv.step(action)
+        starts = terminated | truncated
+    assert len({tuple(a) for a in seen}) >= 3  # several randomised episodes, each its own trim
+    with pytest.raises(ValueError, match="stale_after_s"):
+        TrimBase(env, stale_after_s=float("nan"))
 
     # trained with the trim base: recorded in the run and the portable policy, and a policy whose
     # correction is exactly zero flies as the trim alone, bit for bit

@@ -32,6 +32,10 @@ def test_a_recorded_flight_has_one_frame_per_step_with_its_overlay(tmp_path):
             delays.append(im.info["duration"])
     assert set(delays) <= {60, 70} and sum(delays) == 10 * round(16 * 100 / 15)
     assert gif_durations_ms(3, 30.0) == [30, 40, 30] and sum(gif_durations_ms(300, 30.0)) == 10_000
+    assert min(gif_durations_ms(100, 50.0)) == 20  # no zero delays (half-up rounding)
+    for bad in (0.0, -5.0, 120.0, float("nan"), True):
+        with pytest.raises(ValueError, match="fps"):
+            gif_durations_ms(3, bad)
     both = side_by_side(frames, frames[:10])
     assert both.shape == (31, 120, 320, 3) and np.array_equal(both[-1, :, 160:], frames[9])
     with pytest.raises(ValueError, match=r"\.mp4 or \.gif"):

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from agents import load_policy
@@ -53,6 +54,10 @@ def test_rl_zoo3_trains_with_the_hyperparameter_files_and_its_model_flies(tmp_pa
     policy = load_policy(model)
     assert isinstance(policy, SB3Policy) and policy.obs_mean is not None  # found in rl-zoo3's folder
     assert policy.model.__class__.__name__ == algo.upper()
+    import shutil
+
+    best = shutil.copy(model, run / "best_model.zip")  # rl-zoo3's evaluation writes this one beside
+    np.testing.assert_array_equal(load_policy(best).obs_mean, policy.obs_mean)
     ev = evaluate(
         lambda env: load_policy(model), wind_speeds_mps=[1.2], episodes=2, settle_s=1.0, duration_s=2.0, progress=False
     )

@@ -101,6 +101,8 @@ def write_report(
         if has_reference and len(evaluations) > 1:
             parts.append("<h2>PIV-ready share against the paper's cascade</h2>")
             parts.append(_markdown_table(format_comparison(evaluations)))
+    if isinstance(notes, str) or not all(isinstance(n, str) for n in notes):
+        raise ValueError(f"notes must be a sequence of strings, got {notes!r}")
     if notes:
         parts.append("<h2>Step responses and throttle creep</h2><ul>")
         parts.extend(f"<li>{html.escape(n)}</li>" for n in notes)

@@ -872,6 +872,7 @@ class CompiledPeriod:
     ) -> None:
         if not HAVE_COMPILED_STEP:
             raise RuntimeError("MuJoCo's mj_step could not be loaded for compiled code")
+        self._keep = (model, data, arrays)  # the addresses below stay valid while these live
         self.args = (
             _MJ_STEP_ADDR,
             model._address,
@@ -890,8 +891,10 @@ class CompiledPeriod:
         :func:`control_period`)."""
         if self._entry is None:  # the first call compiles or loads the kernel, checking the types
             bad = _control_period_compiled(*self.args)
-            signature = tuple(numba.typeof(a) for a in self.args)
-            self._entry = _control_period_compiled.overloads[signature].entry_point
+            overload = _control_period_compiled.overloads.get(tuple(numba.typeof(a) for a in self.args))
+            # the machine code for exactly these types; where numba chose a compatible one
+            # instead (no exact match), keep going through its dispatcher
+            self._entry = overload.entry_point if overload is not None else _control_period_compiled
             return bool(bad)
         return bool(self._entry(*self.args))
 

@@ -21,7 +21,10 @@ set of :class:`~delfly_gym.plant.config.PlantConfig` arguments::
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+from .checks import check_number_fields
 
 __all__ = ["PIV_DAYS", "TUNING_DAYS_2016_07", "TUNNEL_CONDITIONS", "TunnelCondition", "tunnel_condition"]
 
@@ -45,6 +48,19 @@ class TunnelCondition:
     wind_drift_time_s: float
     lateral_gust_floor_mps: float
     evidence: str
+
+    def __post_init__(self) -> None:
+        check_number_fields(self)
+        for field, lo, hi in (
+            ("wind_drift", 0.0, 0.2),
+            ("wind_drift_time_s", 0.1, 600.0),
+            ("lateral_gust_floor_mps", 0.0, 1.0),
+        ):
+            value = getattr(self, field)
+            if not (math.isfinite(value) and lo <= value <= hi):
+                raise ValueError(f"TunnelCondition.{field} must be in [{lo}, {hi}], got {value!r}")
+        if not (isinstance(self.name, str) and self.name):
+            raise ValueError(f"TunnelCondition.name must be a non-empty string, got {self.name!r}")
 
     def env_kwargs(self) -> dict[str, float]:
         """The env (plant) arguments that fly this condition."""
@@ -80,8 +96,11 @@ TUNING_DAYS_2016_07 = TunnelCondition(
 TUNNEL_CONDITIONS: dict[str, TunnelCondition] = {c.name: c for c in (PIV_DAYS, TUNING_DAYS_2016_07)}
 
 
-def tunnel_condition(name: str) -> TunnelCondition:
-    """The condition called ``name``; ``ValueError`` naming the known ones otherwise."""
+def tunnel_condition(name: str | TunnelCondition) -> TunnelCondition:
+    """The condition called ``name`` (a condition itself is returned as it is); ``ValueError``
+    naming the known ones otherwise."""
+    if isinstance(name, TunnelCondition):
+        return name
     try:
         return TUNNEL_CONDITIONS[name]
     except (KeyError, TypeError):
