@@ -516,7 +516,7 @@ def _replay_job(args: tuple) -> SimulatedFlight:
     flight = read_flight(path)
     scenario = Scenario.from_flight(flight)
     if tunnel is not None:
-        scenario = dataclasses.replace(scenario, tunnel=tunnel_condition(tunnel))
+        scenario = dataclasses.replace(scenario, tunnel=tunnel)
     return fly_scenario(scenario, seed, env_kwargs=env_kwargs, log_flight=flight)
 
 
@@ -551,7 +551,7 @@ def validate(
     summaries = [summarize(f) for f in flights]
     scenarios = [Scenario.from_flight(f) for f in flights]
     if tunnel is not None:
-        scenarios = [dataclasses.replace(sc, tunnel=tunnel_condition(tunnel)) for sc in scenarios]
+        scenarios = [dataclasses.replace(sc, tunnel=tunnel) for sc in scenarios]
     jobs = [(str(p), first_seed + k, env_kwargs, tunnel) for p in log_paths for k in range(seeds)]
     results: list[SimulatedFlight] = run_jobs(
         _replay_job, jobs, workers, desc="replaying flights", unit="flight", progress=progress, pool=pool

@@ -79,8 +79,7 @@ def test_the_live_views_tunnels_switch_the_disturbances():
 
     configs = {}
     for tunnel in view.TUNNELS:
-        name, env, controller = view.build("baseline", 1.2, tunnel)
-        configs[tunnel] = env.config
+        _, env, controller = view.build("baseline", 1.2, tunnel)
         obs, _ = env.reset(seed=5)
         errors = []
         for _ in range(2400):

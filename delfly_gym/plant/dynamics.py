@@ -872,7 +872,7 @@ class CompiledPeriod:
     ) -> None:
         if not HAVE_COMPILED_STEP:
             raise RuntimeError("MuJoCo's mj_step could not be loaded for compiled code")
-        self._keep = (model, data, arrays)  # the addresses below stay valid while these live
+        self._keep = (model, data)  # the addresses below stay valid while these live (the arrays are in args)
         self.args = (
             _MJ_STEP_ADDR,
             model._address,

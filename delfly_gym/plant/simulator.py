@@ -119,9 +119,6 @@ class _Shard:
         self.qpos = self.data.qpos.reshape(n, 7)
         self.qvel = self.data.qvel.reshape(n, 6)
         self.qfrc = self.data.qfrc_applied.reshape(n, 6)
-        self.addresses = (
-            (self.model._address, self.data._address, self.data.warning.number) if HAVE_COMPILED_STEP else None
-        )
 
     def __getstate__(self) -> dict:
         return {k: getattr(self, k) for k in ("lo", "hi", "model", "data")}
@@ -739,7 +736,6 @@ class TunnelSimulator:
                         c.control_dt_s,
                         self.max_sends,
                         compiled,
-                        sh.addresses,
                     )
         finally:
             if len(held):
