@@ -62,6 +62,37 @@ def test_compiled_and_python_stepping_agree_bit_for_bit():
     np.testing.assert_array_equal(sims[0].state, sims[1].state)
 
 
+def test_the_compiled_period_skips_mujocos_profiler_and_puts_it_back():
+    """The compiled period steps with MuJoCo's profiler callback switched off (its timers count
+    none of the substeps) and leaves the callback as it found it: other models keep timing."""
+    import ctypes
+
+    import mujoco
+
+    from delfly_gym.plant import dynamics
+
+    if not (dynamics.HAVE_COMPILED_STEP and dynamics._MJCB_TIME_ADDR):
+        pytest.skip("MuJoCo's library does not export mjcb_time here")
+    slot = ctypes.c_void_p.from_address(dynamics._MJCB_TIME_ADDR)
+    callback = slot.value
+    assert callback  # importing mujoco installs it
+    sim = TunnelSimulator(PlantConfig(wind_speed_mps=1.2))
+    sim.reset_vehicle(0, np.random.default_rng(0))
+    step_timer = sim.data.timer[mujoco.mjtTimer.mjTIMER_STEP]  # MuJoCo counts calls either way
+    for _ in range(5):
+        sim.step()
+    assert slot.value == callback
+    assert step_timer.number == 5 * sim.config.physics_substeps and step_timer.duration == 0.0  # untimed
+    sim.step(compiled=False)  # Python's mujoco.mj_step: timed as usual
+    assert step_timer.duration > 0.0
+    other = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><freejoint/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
+    data = mujoco.MjData(other)
+    mujoco.mj_step(other, data, nstep=3)
+    assert data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0.0
+
+
 def test_physics_rate_must_resolve_the_flapping():
     with pytest.raises(ValueError, match="physics_substeps"):
         PlantConfig(control_rate_hz=30.0, physics_substeps=4)

@@ -253,22 +253,27 @@ def period_normals(n_sub: int) -> int:
     return fast_normals(n_sub) + N_SLOW_NOISE
 
 
-def _load_mj_step_address() -> int:
-    """The address of ``mj_step`` in MuJoCo's shared library (the one the ``mujoco`` module
-    links), or 0 where it cannot be loaded. The kernel receives it as an argument and calls it
-    through :func:`_call_mj_step`, so no address is baked into compiled code and every kernel
-    loads from numba's cache."""
+def _load_mujoco_addresses() -> tuple[int, int]:
+    """The addresses of ``mj_step`` and of the ``mjcb_time`` callback pointer in MuJoCo's shared
+    library (the one the ``mujoco`` module links), or zeros where it cannot be loaded. The
+    kernel receives them as arguments and calls ``mj_step`` through :func:`_call_mj_step`, so
+    no address is baked into compiled code and every kernel loads from numba's cache."""
     pkg = Path(mujoco.__file__).parent
     for lib_path in sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib")):
         try:
             lib = ctypes.CDLL(str(lib_path))
         except OSError:
             continue
-        return ctypes.cast(lib.mj_step, ctypes.c_void_p).value or 0
-    return 0
+        step = ctypes.cast(lib.mj_step, ctypes.c_void_p).value or 0
+        try:
+            timer = ctypes.addressof(ctypes.c_void_p.in_dll(lib, "mjcb_time"))
+        except ValueError:  # not exported: the profiler stays as it is
+            timer = 0
+        return step, timer
+    return 0, 0
 
 
-_MJ_STEP_ADDR = _load_mj_step_address()
+_MJ_STEP_ADDR, _MJCB_TIME_ADDR = _load_mujoco_addresses()
 W_BADQPOS = int(mujoco.mjtWarning.mjWARN_BADQPOS)
 W_BADQVEL = int(mujoco.mjtWarning.mjWARN_BADQVEL)
 W_BADQACC = int(mujoco.mjtWarning.mjWARN_BADQACC)
@@ -717,8 +722,62 @@ def _call_mj_step_compiled(step_addr, model, data):
     return None
 
 
+def _pause_profiler(timer_addr: int) -> int:
+    """Switch MuJoCo's built-in profiler off for the substeps: store 0 in its ``mjcb_time``
+    callback pointer at ``timer_addr`` and return the callback, for :func:`_resume_profiler`.
+    In Python (the uncompiled control period) it does nothing."""
+    return 0
+
+
+def _resume_profiler(timer_addr: int, callback: int) -> None:
+    """Put back the ``mjcb_time`` callback that :func:`_pause_profiler` took (Python: nothing)."""
+
+
+@intrinsic
+def _word_at(typingctx, addr):
+    """The integer address ``addr`` as a pointer to one machine word."""
+    if not isinstance(addr, types.Integer):
+        return None
+    ptr = types.CPointer(types.uintp)
+    sig = ptr(addr)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(ptr))
+
+    return sig, codegen
+
+
+@overload(_pause_profiler)
+def _pause_profiler_compiled(timer_addr):
+    if isinstance(timer_addr, types.Integer):
+
+        def impl(timer_addr):
+            if timer_addr == 0:
+                return 0
+            slot = carray(_word_at(timer_addr), (1,))
+            callback = slot[0]
+            slot[0] = 0
+            return callback
+
+        return impl
+    return None
+
+
+@overload(_resume_profiler)
+def _resume_profiler_compiled(timer_addr, callback):
+    if isinstance(timer_addr, types.Integer):
+
+        def impl(timer_addr, callback):
+            if timer_addr != 0:
+                carray(_word_at(timer_addr), (1,))[0] = callback
+
+        return impl
+    return None
+
+
 def _control_period_body(
     step_addr,
+    timer_addr,
     model_addr,
     data_addr,
     qpos,
@@ -748,8 +807,9 @@ def _control_period_body(
 ):
     """The fused control period (see :func:`control_period`), ``mj_step`` through
     :func:`_call_mj_step`: compiled (``_control_period_compiled``) with ``step_addr``,
-    ``model_addr`` and ``data_addr`` the addresses of ``mj_step``, the MjModel and the MjData;
-    in Python with MuJoCo's objects."""
+    ``timer_addr``, ``model_addr`` and ``data_addr`` the addresses of ``mj_step``, of the
+    ``mjcb_time`` callback pointer (0: leave the profiler alone), the MjModel and the MjData;
+    in Python with MuJoCo's objects (and the profiler left on)."""
     # every array borrowed once: the calls and row views below count no references
     qpos, qvel, qfrc, state, cmd = borrowed(qpos), borrowed(qvel), borrowed(qfrc), borrowed(state), borrowed(cmd)
     pp, ap, gains, turb, normals = borrowed(pp), borrowed(ap), borrowed(gains), borrowed(turb), borrowed(normals)
@@ -766,6 +826,10 @@ def _control_period_body(
     slow_processes(state, pp, gains, normals[:, n_fast : n_fast + N_SLOW_NOISE], control_dt, held, scratch)
     hold_joints(qpos, qvel, held, scratch, False)
     bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
+    # MuJoCo's profiler (the mjcb_time callback that importing mujoco installs) reads the clock
+    # about 14 times per mj_step: two thirds of a one-vehicle substep, and nothing reads this
+    # model's timers. Off for the substeps, back before any other code runs (the GIL is held).
+    profiler = _pause_profiler(timer_addr)
     for k in range(n_sub):
         substep_forces(
             qpos,
@@ -788,6 +852,7 @@ def _control_period_body(
             dt,
         )
         _call_mj_step(step_addr, model_addr, data_addr)
+    _resume_profiler(timer_addr, profiler)
     hold_joints(qpos, qvel, held, scratch, True)
     battery_period(state, pp, held, scratch, n_sub, control_dt)
     uplink(state, ring, link, pending, lp, stream, pp, held, max_sends)
@@ -836,15 +901,21 @@ def control_period(
     With ``compiled`` (and MuJoCo's library loadable) the whole period, ``mj_step`` included,
     is one compiled call (``addresses``: the model and data addresses and the live warning
     counters, if already at hand); otherwise Python calls ``mujoco.mj_step`` between the same
-    compiled pieces. Both give the same numbers. Returns whether MuJoCo itself flagged bad
-    values (then every vehicle not held is marked blown).
+    compiled pieces. Both give the same numbers. The compiled period switches MuJoCo's
+    built-in profiler (``mjcb_time``, which ``import mujoco`` installs) off for its substeps
+    and puts it back before it returns, so this model's ``data.timer`` does not count them; a
+    thread stepping another model in those microseconds may record one timer sample short.
+    Returns whether MuJoCo itself flagged bad values (then every vehicle not held is marked
+    blown).
     """
     if compiled and HAVE_COMPILED_STEP:
         m_addr, d_addr, warnings = addresses or (model._address, data._address, data.warning.number)
         return bool(
-            _control_period_compiled(_MJ_STEP_ADDR, m_addr, d_addr, *arrays, warnings, n_sub, dt, control_dt, max_sends)
+            _control_period_compiled(
+                _MJ_STEP_ADDR, _MJCB_TIME_ADDR, m_addr, d_addr, *arrays, warnings, n_sub, dt, control_dt, max_sends
+            )
         )
-    return bool(_control_period_body(0, model, data, *arrays, data.warning.number, n_sub, dt, control_dt, max_sends))
+    return bool(_control_period_body(0, 0, model, data, *arrays, data.warning.number, n_sub, dt, control_dt, max_sends))
 
 
 class CompiledPeriod:
@@ -875,6 +946,7 @@ class CompiledPeriod:
         self._keep = (model, data)  # the addresses below stay valid while these live (the arrays are in args)
         self.args = (
             _MJ_STEP_ADDR,
+            _MJCB_TIME_ADDR,
             model._address,
             data._address,
             *arrays,

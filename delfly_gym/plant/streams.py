@@ -122,23 +122,34 @@ def _ziggurat_slow(state: np.ndarray, b: int, i: int, x: float) -> tuple[bool, f
     return (_F[i - 1] - _F[i]) * next_uniform(state, b) + _F[i] < math.exp(-0.5 * x * x), x
 
 
+@njit(cache=True, error_model="numpy")
+def _finish_normal(state: np.ndarray, b: int, i: int, x: float) -> float:
+    """The rest of a normal whose first try (layer ``i``, draw ``x``) the fast test rejected:
+    the second stage and, while it rejects, fresh tries, all from row ``b``'s stream (kept out
+    of line: about one draw in a hundred comes here)."""
+    while True:
+        accepted, x = _ziggurat_slow(state, b, i, x)
+        if accepted:
+            return x
+        accepted, x, i, _ = _ziggurat_fast(next_word(state, b))
+        if accepted:
+            return x
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _normal(
     state: np.ndarray, b: int, s0: uint64, s1: uint64, s2: uint64, s3: uint64
 ) -> tuple[float, uint64, uint64, uint64, uint64]:
     """A standard normal from row ``b``'s stream whose state ``(s0, s1, s2, s3)`` is held in
     registers (``state`` is brought up to date only for the rare second stage); returns the
-    normal and the next state."""
-    while True:
-        word, s0, s1, s2, s3 = _advance(s0, s1, s2, s3)
-        accepted, x, i, _ = _ziggurat_fast(word)
-        if accepted:
-            return x, s0, s1, s2, s3
+    normal and the next state. The fast test is inline and the rest out of line."""
+    word, s0, s1, s2, s3 = _advance(s0, s1, s2, s3)
+    accepted, x, i, _ = _ziggurat_fast(word)
+    if not accepted:
         state[b, 0], state[b, 1], state[b, 2], state[b, 3] = s0, s1, s2, s3
-        accepted, x = _ziggurat_slow(state, b, i, x)
+        x = _finish_normal(state, b, i, x)
         s0, s1, s2, s3 = state[b, 0], state[b, 1], state[b, 2], state[b, 3]
-        if accepted:
-            return x, s0, s1, s2, s3
+    return x, s0, s1, s2, s3
 
 
 @njit(cache=True, error_model="numpy")
@@ -154,8 +165,14 @@ def fill_row(state: np.ndarray, b: int, normals: np.ndarray) -> None:
     """Row ``b`` of ``normals`` (B, n) with standard normals from row ``b``'s stream: the
     numbers :func:`next_normal` gives one after the other, with the state held in registers."""
     s0, s1, s2, s3 = state[b, 0], state[b, 1], state[b, 2], state[b, 3]
-    for j in range(normals.shape[1]):
-        normals[b, j], s0, s1, s2, s3 = _normal(state, b, s0, s1, s2, s3)
+    for j in range(normals.shape[1]):  # _normal written out: numba's inlining of it ran 6x slower (15 ns a normal)
+        word, s0, s1, s2, s3 = _advance(s0, s1, s2, s3)
+        accepted, x, i, _ = _ziggurat_fast(word)
+        if not accepted:
+            state[b, 0], state[b, 1], state[b, 2], state[b, 3] = s0, s1, s2, s3
+            x = _finish_normal(state, b, i, x)
+            s0, s1, s2, s3 = state[b, 0], state[b, 1], state[b, 2], state[b, 3]
+        normals[b, j] = x
     state[b, 0], state[b, 1], state[b, 2], state[b, 3] = s0, s1, s2, s3
 
 
