@@ -6,7 +6,9 @@ process so that its peak memory is its own): the single env, the native vector e
 1/16/64/256 sub-envs, SB3's ``SubprocVecEnv`` with 2 workers, Gymnasium's Hopper-v5 as the
 reference, and the bare MuJoCo substep (``mj_step`` in a C loop) of the env's physics model (free
 bodies, no visual geometry: `delfly_gym.plant.mjcf.physics_model`) of one vehicle and,
-per vehicle, of the 64-vehicle model. Steps/s count env steps (sub-env steps for vector envs);
+per vehicle, of the 64-vehicle model: with MuJoCo's profiler off, as the env's compiled
+period runs its substeps (the reference of the ratios), and on, as a plain ``mujoco.mj_step``
+loop runs after ``import mujoco`` installs its timer callback. Steps/s count env steps (sub-env steps for vector envs);
 the real-time factor is simulated seconds per wall second. The rows run in ``--repeats`` (3)
 interleaved rounds and each keeps its fastest round: on a shared machine single runs of a row
 vary by 10-20 %.
@@ -117,8 +119,11 @@ def _subproc(steps: int) -> dict[str, Any]:
 
 
 def _bare_mujoco(num_vehicles: int, n: int = 50_000) -> dict[str, Any]:
+    import ctypes
+
     import mujoco
 
+    from delfly_gym.plant.dynamics import _MJCB_TIME_ADDR
     from delfly_gym.plant.mjcf import physics_model
     from delfly_gym.plant.simulator import PlantConfig
 
@@ -127,10 +132,24 @@ def _bare_mujoco(num_vehicles: int, n: int = 50_000) -> dict[str, Any]:
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     n = max(1000, n // num_vehicles)
-    t0 = time.perf_counter()
-    mujoco.mj_step(model, data, nstep=n)
-    per_step = (time.perf_counter() - t0) / n
-    return {"substep_us_per_vehicle": per_step / num_vehicles * 1e6, "peak_rss_mib": _peak_rss_mib()}
+    out: dict[str, Any] = {"peak_rss_mib": 0.0}
+    # as a plain mujoco.mj_step loop runs (the profiler callback that import mujoco installs),
+    # then as the env's compiled period runs its substeps (profiler off)
+    slot = ctypes.c_void_p.from_address(_MJCB_TIME_ADDR) if _MJCB_TIME_ADDR else None
+    for key in ("substep_us_per_vehicle_profiler_on", "substep_us_per_vehicle"):
+        callback = slot.value if slot is not None else None
+        if key == "substep_us_per_vehicle" and slot is not None:
+            slot.value = None
+        try:
+            t0 = time.perf_counter()
+            mujoco.mj_step(model, data, nstep=n)
+            per_step = (time.perf_counter() - t0) / n
+        finally:
+            if slot is not None:
+                slot.value = callback
+        out[key] = per_step / num_vehicles * 1e6
+    out["peak_rss_mib"] = _peak_rss_mib()
+    return out
 
 
 def _child(queue: Any, fn: Any, args: tuple) -> None:
@@ -198,12 +217,18 @@ def main(argv: list[str] | None = None) -> dict:
     single = rows["DelFly-PositionHold-v0 (1 env)"]
     bare1 = rows["bare mj_step, 1-vehicle model"]["substep_us_per_vehicle"]
     bare64 = rows["bare mj_step, 64-vehicle model"]["substep_us_per_vehicle"]
+    bare1_on = rows["bare mj_step, 1-vehicle model"]["substep_us_per_vehicle_profiler_on"]
+    bare64_on = rows["bare mj_step, 64-vehicle model"]["substep_us_per_vehicle_profiler_on"]
     result = {
         "machine": f"{platform.machine()} {os.cpu_count()} cores, Python {platform.python_version()}",
         "steps": steps,
         "rows": rows,
         "physics_substeps": n_sub,
         "bare_mujoco_per_env_step_us": {"1-vehicle model": bare1 * n_sub, "64-vehicle model": bare64 * n_sub},
+        "bare_mujoco_per_env_step_us_profiler_on": {
+            "1-vehicle model": bare1_on * n_sub,
+            "64-vehicle model": bare64_on * n_sub,
+        },
     }
     hopper = rows.get("Gymnasium Hopper-v5 (reference)", {}).get("steps_per_s")
     v64 = rows["native vector env, 64 envs"]
@@ -212,6 +237,7 @@ def main(argv: list[str] | None = None) -> dict:
         "vector64_over_single": v64["steps_per_s"] / single["steps_per_s"],
         "vector64_cost_over_bare_batched": v64["us_per_env_step"] / (bare64 * n_sub),
         "vector64_cost_over_bare_single_model": v64["us_per_env_step"] / (bare1 * n_sub),
+        "vector64_cost_over_bare_batched_profiler_on": v64["us_per_env_step"] / (bare64_on * n_sub),
     }
     if args.json:
         print(json.dumps(result, indent=2))
@@ -237,7 +263,10 @@ def main(argv: list[str] | None = None) -> dict:
                 f"{us * n_sub:8.1f} | {r['peak_rss_mib']:8.0f} |"
             )
     q = result["ratios"]
-    print(f"(bare mj_step rows: {n_sub} substeps = one env step, per vehicle)")
+    print(
+        f"(bare mj_step rows: {n_sub} substeps = one env step, per vehicle, MuJoCo's profiler off as in the env; "
+        f"on, as a plain mujoco.mj_step loop: {bare1_on * n_sub:.1f} and {bare64_on * n_sub:.1f} us)"
+    )
     print(f"single env reset: {single['reset_ms']:.3f} ms; {single['resets']} resets in the single-env row")
     if q["single_over_hopper"]:
         print(f"single env / Hopper-v5: {q['single_over_hopper']:.2f}x")
@@ -246,7 +275,8 @@ def main(argv: list[str] | None = None) -> dict:
         f"vector env (64) cost per env step: {v64['us_per_env_step']:.1f} us = "
         f"{q['vector64_cost_over_bare_batched']:.2f}x the bare MuJoCo cost of its substeps in the 64-vehicle model "
         f"({bare64 * n_sub:.1f} us), {q['vector64_cost_over_bare_single_model']:.2f}x in the one-vehicle model "
-        f"({bare1 * n_sub:.1f} us)"
+        f"({bare1 * n_sub:.1f} us); {q['vector64_cost_over_bare_batched_profiler_on']:.2f}x the 64-vehicle model's "
+        "with the profiler on"
     )
     return result
 
