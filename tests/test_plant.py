@@ -354,3 +354,55 @@ def test_first_observation_is_the_kernels_estimate():
         obs1, *_ = env.step(env.trim_action())
         assert np.max(np.abs(np.degrees(obs1[7:10] - obs0[7:10]))) < 1.0
     env.sim.set_attitude_gains(env.attitude_gains, [])  # no rows: nothing changes
+
+
+def test_intermittent_unsteadiness_switches_calm_and_gusty_spells():
+    """PlantConfig.intermittency_*: off (the defaults) the regime stays 0 and nothing is drawn
+    for it; on, a two-state chain of calm and gusty spells (mean dwell times as configured)
+    scales the mean-speed drift and the lateral floor, with a mean square intensity of 1."""
+    from delfly_gym.plant.dynamics import S_INTENSITY, S_LAT_FACTOR, S_REGIME
+
+    with pytest.raises(ValueError, match="intermittency_gusty_s must be in"):
+        PlantConfig(intermittency_calm_s=5.0)
+    with pytest.raises(ValueError, match="intermittency_calm_scale"):
+        PlantConfig(intermittency_calm_s=5.0, intermittency_gusty_s=7.0, intermittency_calm_scale=1.5)
+    assert PlantConfig().intermittency_gusty_scale == 1.0 and not PlantConfig().intermittent
+
+    def fly(**kwargs):
+        from baselines import CascadeController
+
+        env = gym.make(ENV_ID, wind_speed_mps=0.8, episode_duration_s=300.0, **kwargs)
+        controller = CascadeController(env)
+        obs, _ = env.reset(seed=3)
+        rows = []
+        for _ in range(30 * 240):  # 4 min (the battery ends the flight near 5)
+            action, _ = controller.predict(obs)
+            obs, _, terminated, truncated, _ = env.step(action)
+            assert not (terminated or truncated)
+            rows.append(env.unwrapped.sim.state[0, [S_REGIME, S_INTENSITY, S_LAT_FACTOR]].copy())
+        return env.unwrapped.config, np.array(rows)
+
+    _, off = fly()
+    assert (off == 0.0).all()
+    config, on = fly(intermittency_calm_s=5.0, intermittency_gusty_s=7.0, intermittency_calm_scale=0.3)
+    regime, intensity, factor = on.T
+    assert set(np.unique(regime)) == {1.0, 2.0}
+    assert 0.3 - 1e-12 <= intensity.min() and intensity.max() <= config.intermittency_gusty_scale + 1e-12
+    assert 0.35 < (regime == 1.0).mean() < 0.5  # 5 / 12 of the time calm
+    starts = np.flatnonzero(np.diff(regime) != 0.0)
+    assert 2.5 < np.mean(np.diff(starts)) / 30.0 < 12.0  # spells of 5 and 7 s on average
+    assert 0.85 < np.mean(intensity**2) < 1.15
+    assert (factor > 0.0).all() and factor.max() > 1.0 > factor.min()
+
+
+def test_the_intermittent_tunnel_condition_is_plant_arguments():
+    from delfly_gym.plant.tunnel import TUNING_DAYS_2016_07, TUNING_DAYS_2016_07_INTERMITTENT, TunnelCondition
+
+    assert "intermittency_calm_s" not in TUNING_DAYS_2016_07.env_kwargs()  # off: the plant's defaults fly
+    config = PlantConfig(wind_speed_mps=0.8, **TUNING_DAYS_2016_07_INTERMITTENT.env_kwargs())
+    assert config.intermittent and (config.intermittency_calm_s, config.intermittency_gusty_s) == (5.0, 7.0)
+    assert config.wind_drift == TUNING_DAYS_2016_07.wind_drift
+    with pytest.raises(ValueError, match=r"TunnelCondition\.intermittency_gusty_s must be in"):
+        TunnelCondition("gusty", 0.05, 10.0, 0.04, "", intermittency_calm_s=5.0)
+    with pytest.raises(TypeError, match="intermittency_calm_scale must be a number"):
+        TunnelCondition("gusty", 0.05, 10.0, 0.04, "", 5.0, 7.0, "0.3")

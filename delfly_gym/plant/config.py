@@ -74,6 +74,16 @@ class PlantConfig:
         wind_drift: std of the slow mean-speed drift as a fraction of V_W, [0, 0.2]
             (calibrated: 0.02).
         wind_drift_time_s: its correlation time, [0.1, 600] s.
+        intermittency_calm_s, intermittency_gusty_s: the open jet's slow unsteadiness in
+            episodes (off while both are 0, the default): the mean dwell times (s, both in
+            [0.5, 600] when on) of the calm and the gusty spells of a two-state Markov chain
+            whose intensity scales the mean-speed drift and the lateral gust floor (the drift
+            by the intensity, the floor's share of the lateral gusts' variance by its square).
+            The gusty spells' intensity (:attr:`intermittency_gusty_scale`) keeps the mean
+            square intensity at 1: over a long flight the drift's and the floor's stds are
+            ``wind_drift`` and ``lateral_gust_floor_mps``, redistributed into spells.
+        intermittency_calm_scale: the calm spells' intensity, [0, 1].
+        intermittency_ramp_s: the intensity's time constant between spells, [0, 60] s.
         link_latency_scale: multiplies the network delay of every packet, [0, 10] (0: none).
         link_loss_probability: i.i.d. packet loss, [0, 0.9].
         link_outage_rate_hz: rate of multi-second link outages, [0, 1] per s.
@@ -100,6 +110,10 @@ class PlantConfig:
     lateral_gust_floor_mps: float = 0.015
     wind_drift: float = 0.02
     wind_drift_time_s: float = 10.0
+    intermittency_calm_s: float = 0.0
+    intermittency_gusty_s: float = 0.0
+    intermittency_calm_scale: float = 0.3
+    intermittency_ramp_s: float = 1.0
     link_latency_scale: float = 1.0
     link_loss_probability: float = 0.008
     link_outage_rate_hz: float = 1.0 / 120.0
@@ -157,6 +171,9 @@ class PlantConfig:
         _check_range("lateral_gust_floor_mps", self.lateral_gust_floor_mps, 0.0, 0.5)
         _check_range("wind_drift", self.wind_drift, 0.0, 0.2)
         _check_range("wind_drift_time_s", self.wind_drift_time_s, 0.1, 600.0)
+        check_intermittency(self.intermittency_calm_s, self.intermittency_gusty_s, "")
+        _check_range("intermittency_calm_scale", self.intermittency_calm_scale, 0.0, 1.0)
+        _check_range("intermittency_ramp_s", self.intermittency_ramp_s, 0.0, 60.0)
         _check_range("link_latency_scale", self.link_latency_scale, 0.0, 10.0)
         _check_range("link_loss_probability", self.link_loss_probability, 0.0, 0.9)
         _check_range("link_outage_rate_hz", self.link_outage_rate_hz, 0.0, 1.0)
@@ -183,6 +200,20 @@ class PlantConfig:
         return 1.0 / (self.control_rate_hz * self.physics_substeps)
 
     @property
+    def intermittent(self) -> bool:
+        """Whether the tunnel's slow unsteadiness comes in calm and gusty spells."""
+        return self.intermittency_calm_s > 0.0
+
+    @property
+    def intermittency_gusty_scale(self) -> float:
+        """The gusty spells' intensity (1.0 while the option is off): the one that keeps the
+        mean square intensity at 1."""
+        if not self.intermittent:
+            return 1.0
+        p_calm = self.intermittency_calm_s / (self.intermittency_calm_s + self.intermittency_gusty_s)
+        return math.sqrt((1.0 - p_calm * self.intermittency_calm_scale**2) / (1.0 - p_calm))
+
+    @property
     def lateral_gust_std_mps(self) -> float:
         """The lateral gusts' std (m/s): the turbulence's and the lateral floor's."""
         return math.hypot(self.turbulence_intensity * self.wind_speed_mps, self.lateral_gust_floor_mps)
@@ -196,6 +227,21 @@ class PlantConfig:
         tunnel speed, with the tunnel speed's pitch offset where it has none."""
         g = self.attitude_gains or AttitudeGains.for_wind_speed(self.wind_speed_mps)
         return g.resolved(self.wind_speed_mps)
+
+
+def check_intermittency(calm_s: float, gusty_s: float, owner: str) -> None:
+    """``ValueError`` unless the two mean dwell times are both 0 (off) or both in [0.5, 600] s
+    (``owner``: the class name to prefix the fields with, e.g. ``"TunnelCondition."``)."""
+    _check_range(f"{owner}intermittency_calm_s", calm_s, 0.0, 600.0)
+    _check_range(f"{owner}intermittency_gusty_s", gusty_s, 0.0, 600.0)
+    if calm_s == 0.0 and gusty_s == 0.0:
+        return
+    for name, v in (("intermittency_calm_s", calm_s), ("intermittency_gusty_s", gusty_s)):
+        if v < 0.5:
+            raise ValueError(
+                f"{owner}{name} must be in [0.5, 600] s when the intermittency is on "
+                f"(both dwell times 0: off), got {v!r}"
+            )
 
 
 def check_compatible(configs: Sequence[PlantConfig]) -> None:

@@ -49,8 +49,8 @@ from .sensors import (
     ou_coefficients,
     record_capture_row,
 )
-from .streams import fill_row
-from .turbulence import N_TURB_STATE, turbulence_step_row
+from .streams import fill_row, next_uniform
+from .turbulence import N_TURB_STATE, T_SIGMA_V, T_SIGMA_W, turbulence_step_row
 
 # ---- per-vehicle state -------------------------------------------------------------------------
 STATE_FIELDS: tuple[str, ...] = (
@@ -83,6 +83,13 @@ STATE_FIELDS: tuple[str, ...] = (
     "gyro_r_rad_s",
     "elevator_cmd",
     "rudder_cmd",
+    # the tunnel's intermittent unsteadiness (PlantConfig.intermittency_*; zero while it is off):
+    # the regime (0 at reset, until the first period draws it; 1 calm, 2 gusty), the intensity
+    # that scales the mean-speed drift and the lateral gust floor, and the factor it makes of
+    # the lateral gusts' std
+    "tunnel_regime",
+    "tunnel_intensity",
+    "tunnel_lateral_factor",
 )
 N_STATE = len(STATE_FIELDS)
 S = {name: i for i, name in enumerate(STATE_FIELDS)}
@@ -105,6 +112,9 @@ S_EST = S["est_roll_rad"]
 S_GYRO = S["gyro_p_rad_s"]
 S_ELEV_CMD = S["elevator_cmd"]
 S_RUDDER_CMD = S["rudder_cmd"]
+S_REGIME = S["tunnel_regime"]
+S_INTENSITY = S["tunnel_intensity"]
+S_LAT_FACTOR = S["tunnel_lateral_factor"]
 
 # ---- commands ----------------------------------------------------------------------------------
 # mode 0: attitude (pitch and heading set-points to the attitude loop); 1: actuator (direct
@@ -167,6 +177,18 @@ PLANT_FIELDS: tuple[str, ...] = (
     "ahrs_heading_gain",
     "gyro_bias_decay",
     "gyro_bias_gain",
+    # the tunnel's intermittent unsteadiness (PlantConfig.intermittency_*): mean dwell times of
+    # the calm and the gusty spells (s; 0: off), the calm spells' intensity, the intensity's
+    # ramp time (s); derived: the gusty spells' intensity, the ramp's decay per period and the
+    # probabilities per period of leaving a calm and a gusty spell
+    "intermittency_calm_s",
+    "intermittency_gusty_s",
+    "intermittency_calm_scale",
+    "intermittency_ramp_s",
+    "intermittency_gusty_scale",
+    "intermittency_ramp_decay",
+    "intermittency_leave_calm",
+    "intermittency_leave_gusty",
 )
 N_PLANT = len(PLANT_FIELDS)
 P = {name: i for i, name in enumerate(PLANT_FIELDS)}
@@ -212,6 +234,10 @@ P_CAPTURE_PERIOD = P["capture_period_s"]
 P_MARKER_SCALE = P["marker_noise_scale"]
 P_MOUNT_ROCK = P["mount_rocking_roll_rad_per_n"]  # roll, pitch, yaw: three consecutive entries
 P_AHRS_HDG_RESET = P["ahrs_heading_reset"]
+P_INT_CALM_S, P_INT_GUSTY_S = P["intermittency_calm_s"], P["intermittency_gusty_s"]
+P_INT_CALM_SCALE, P_INT_RAMP_S = P["intermittency_calm_scale"], P["intermittency_ramp_s"]
+P_INT_GUSTY_SCALE, P_INT_RAMP_DECAY = P["intermittency_gusty_scale"], P["intermittency_ramp_decay"]
+P_INT_LEAVE_CALM, P_INT_LEAVE_GUSTY = P["intermittency_leave_calm"], P["intermittency_leave_gusty"]
 
 N_GYRO_NOISE = 2  # per substep: gyro q and r (the attitude loop's rates)
 N_SLOW_NOISE = 7  # per period: wind drift, AHRS errors (3), gyro biases (3)
@@ -294,6 +320,65 @@ def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
     )
     pp[P_AHRS_HDG_DECAY], pp[P_AHRS_HDG_GAIN] = ou_coefficients(pp[P_AHRS_HDG_STD], pp[P_AHRS_HDG_TIME], control_dt)
     pp[P_GYRO_BIAS_DECAY], pp[P_GYRO_BIAS_GAIN] = ou_coefficients(pp[P_GYRO_BIAS_STD], pp[P_GYRO_BIAS_TIME], control_dt)
+    (
+        pp[P_INT_GUSTY_SCALE],
+        pp[P_INT_RAMP_DECAY],
+        pp[P_INT_LEAVE_CALM],
+        pp[P_INT_LEAVE_GUSTY],
+    ) = intermittency_coefficients(
+        pp[P_INT_CALM_S], pp[P_INT_GUSTY_S], pp[P_INT_CALM_SCALE], pp[P_INT_RAMP_S], control_dt
+    )
+
+
+@register_jitable
+def intermittency_coefficients(
+    calm_s: float, gusty_s: float, calm_scale: float, ramp_s: float, control_dt: float
+) -> tuple[float, float, float, float]:
+    """The intermittent unsteadiness's derived constants: the gusty spells' intensity (the one
+    that keeps the mean square intensity at 1, so that the drift's and the lateral floor's
+    stds over a long flight are the configured ones), the intensity ramp's decay per control
+    period and the probabilities per period of leaving a calm and a gusty spell (mean dwell
+    times ``calm_s`` and ``gusty_s``); all zero while the option is off (``calm_s`` 0)."""
+    if not (calm_s > 0.0 and gusty_s > 0.0):
+        return 0.0, 0.0, 0.0, 0.0
+    p_calm = calm_s / (calm_s + gusty_s)
+    gusty_scale = math.sqrt((1.0 - p_calm * calm_scale * calm_scale) / (1.0 - p_calm))
+    decay = math.exp(-control_dt / ramp_s) if ramp_s > 0.0 else 0.0
+    return gusty_scale, decay, -math.expm1(-control_dt / calm_s), -math.expm1(-control_dt / gusty_s)
+
+
+@njit(cache=True, error_model="numpy")
+def tunnel_intermittency(
+    state: np.ndarray, pp: np.ndarray, turb: np.ndarray, stream: np.ndarray, held: np.ndarray
+) -> None:
+    """Once per control period, for the vehicles whose plant has the intermittent unsteadiness
+    on (``P_INT_CALM_S`` > 0; the others draw nothing): a two-state Markov chain of calm and
+    gusty spells (one uniform from the vehicle's stream per period; the first period of an
+    episode draws the regime from the chain's stationary distribution and starts at its
+    intensity), the intensity ramping to the regime's with ``P_INT_RAMP_DECAY``, and the factor
+    it makes of the lateral gusts' std: ``sqrt((I V_W)^2 + (k floor)^2) / sqrt((I V_W)^2 +
+    floor^2)`` for intensity ``k``, turbulence intensity ``I`` (the floor's share only)."""
+    for b in range(state.shape[0]):
+        if held[b] != 0.0 or not pp[b, P_INT_CALM_S] > 0.0:
+            continue
+        regime = state[b, S_REGIME]
+        u = next_uniform(stream, b)
+        if regime == 0.0:  # the episode's first period: the stationary regime, no ramp
+            p_calm = pp[b, P_INT_CALM_S] / (pp[b, P_INT_CALM_S] + pp[b, P_INT_GUSTY_S])
+            regime = 1.0 if u < p_calm else 2.0
+            state[b, S_INTENSITY] = pp[b, P_INT_CALM_SCALE] if regime == 1.0 else pp[b, P_INT_GUSTY_SCALE]
+        else:
+            if regime == 1.0 and u < pp[b, P_INT_LEAVE_CALM]:
+                regime = 2.0
+            elif regime == 2.0 and u < pp[b, P_INT_LEAVE_GUSTY]:
+                regime = 1.0
+            target = pp[b, P_INT_CALM_SCALE] if regime == 1.0 else pp[b, P_INT_GUSTY_SCALE]
+            state[b, S_INTENSITY] = target + (state[b, S_INTENSITY] - target) * pp[b, P_INT_RAMP_DECAY]
+        state[b, S_REGIME] = regime
+        k = state[b, S_INTENSITY]
+        sv, sw = turb[b, T_SIGMA_V], turb[b, T_SIGMA_W]
+        floor2 = max(sv * sv - sw * sw, 0.0)
+        state[b, S_LAT_FACTOR] = math.sqrt(sw * sw + k * k * floor2) / sv if sv > 0.0 else 1.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -419,12 +504,17 @@ def substep_forces(
 
         if turb_sample:
             gu, gv, gw = turbulence_step_row(state, b, S_TURB, turb, normals, i_turb, 1.0)
+            if pp[b, P_INT_CALM_S] > 0.0:  # the intermittent lateral floor
+                gv *= state[b, S_LAT_FACTOR]
             state[b, S_GUST_U], state[b, S_GUST_U + 1], state[b, S_GUST_U + 2] = gu, gv, gw
         else:
             gu, gv, gw = state[b, S_GUST_U], state[b, S_GUST_U + 1], state[b, S_GUST_U + 2]
         # air velocity in the tunnel frame (the wind blows towards -x_w), then relative velocity
         # (tunnel frame = D * MuJoCo world, D = diag(1, -1, -1))
-        wx = -(pp[b, P_WIND] * (1.0 + state[b, S_DRIFT]) + gu)
+        drift = state[b, S_DRIFT]
+        if pp[b, P_INT_CALM_S] > 0.0:  # the intermittent drift
+            drift *= state[b, S_INTENSITY]
+        wx = -(pp[b, P_WIND] * (1.0 + drift) + gu)
         rel_m0 = qvel[b, 0] - wx
         rel_m1 = qvel[b, 1] + gv  # MuJoCo y = -y_w
         rel_m2 = qvel[b, 2] + gw  # MuJoCo z = -z_w
@@ -764,6 +854,7 @@ def _control_period_body(
     draw_noise(stream, held, normals)
     n_fast = fast_normals(n_sub)
     slow_processes(state, pp, gains, normals[:, n_fast : n_fast + N_SLOW_NOISE], control_dt, held, scratch)
+    tunnel_intermittency(state, pp, turb, stream, held)
     hold_joints(qpos, qvel, held, scratch, False)
     bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
     for k in range(n_sub):

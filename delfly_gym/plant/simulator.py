@@ -227,6 +227,10 @@ def plant_vector(config: PlantConfig) -> np.ndarray:
         "mount_rocking_pitch_rad_per_n": c.ahrs.mount_rocking_pitch_rad_per_n,
         "mount_rocking_yaw_rad_per_n": c.ahrs.mount_rocking_yaw_rad_per_n,
         "ahrs_heading_reset": 1.0 if c.ahrs.heading_reset_on_tracking else 0.0,
+        "intermittency_calm_s": c.intermittency_calm_s,
+        "intermittency_gusty_s": c.intermittency_gusty_s,
+        "intermittency_calm_scale": c.intermittency_calm_scale,
+        "intermittency_ramp_s": c.intermittency_ramp_s,
     }
     for k, v in values.items():
         pp[P[k]] = v

@@ -25,8 +25,16 @@ import math
 from dataclasses import dataclass
 
 from .checks import check_number_fields
+from .config import check_intermittency
 
-__all__ = ["PIV_DAYS", "TUNING_DAYS_2016_07", "TUNNEL_CONDITIONS", "TunnelCondition", "tunnel_condition"]
+__all__ = [
+    "PIV_DAYS",
+    "TUNING_DAYS_2016_07",
+    "TUNING_DAYS_2016_07_INTERMITTENT",
+    "TUNNEL_CONDITIONS",
+    "TunnelCondition",
+    "tunnel_condition",
+]
 
 
 @dataclass(frozen=True)
@@ -41,6 +49,13 @@ class TunnelCondition:
         lateral_gust_floor_mps: the lateral unsteadiness that does not scale with the tunnel
             speed (m/s, ``PlantConfig.lateral_gust_floor_mps``).
         evidence: where the values come from.
+        intermittency_calm_s, intermittency_gusty_s: mean dwell times (s) of the calm and the
+            gusty spells of the slow unsteadiness (both 0, the default: steady in its
+            statistics; ``PlantConfig.intermittency_calm_s`` / ``_gusty_s``).
+        intermittency_calm_scale: the calm spells' intensity of the drift and the lateral floor
+            (``PlantConfig.intermittency_calm_scale``).
+        intermittency_ramp_s: the intensity's time constant between spells
+            (``PlantConfig.intermittency_ramp_s``).
     """
 
     name: str
@@ -48,6 +63,10 @@ class TunnelCondition:
     wind_drift_time_s: float
     lateral_gust_floor_mps: float
     evidence: str
+    intermittency_calm_s: float = 0.0
+    intermittency_gusty_s: float = 0.0
+    intermittency_calm_scale: float = 0.3
+    intermittency_ramp_s: float = 1.0
 
     def __post_init__(self) -> None:
         check_number_fields(self)
@@ -55,20 +74,37 @@ class TunnelCondition:
             ("wind_drift", 0.0, 0.2),
             ("wind_drift_time_s", 0.1, 600.0),
             ("lateral_gust_floor_mps", 0.0, 1.0),
+            ("intermittency_calm_scale", 0.0, 1.0),
+            ("intermittency_ramp_s", 0.0, 60.0),
         ):
             value = getattr(self, field)
             if not (math.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"TunnelCondition.{field} must be in [{lo}, {hi}], got {value!r}")
+        check_intermittency(self.intermittency_calm_s, self.intermittency_gusty_s, "TunnelCondition.")
         if not (isinstance(self.name, str) and self.name):
             raise ValueError(f"TunnelCondition.name must be a non-empty string, got {self.name!r}")
 
+    @property
+    def intermittent(self) -> bool:
+        """Whether the slow unsteadiness comes in calm and gusty spells."""
+        return self.intermittency_calm_s > 0.0
+
     def env_kwargs(self) -> dict[str, float]:
-        """The env (plant) arguments that fly this condition."""
-        return {
+        """The env (plant) arguments that fly this condition (the intermittency's only where it
+        is on: off, the plant's defaults fly)."""
+        kwargs = {
             "wind_drift": self.wind_drift,
             "wind_drift_time_s": self.wind_drift_time_s,
             "lateral_gust_floor_mps": self.lateral_gust_floor_mps,
         }
+        if self.intermittent:
+            kwargs.update(
+                intermittency_calm_s=self.intermittency_calm_s,
+                intermittency_gusty_s=self.intermittency_gusty_s,
+                intermittency_calm_scale=self.intermittency_calm_scale,
+                intermittency_ramp_s=self.intermittency_ramp_s,
+            )
+        return kwargs
 
 
 PIV_DAYS = TunnelCondition(
@@ -93,7 +129,31 @@ TUNING_DAYS_2016_07 = TunnelCondition(
     ),
 )
 
-TUNNEL_CONDITIONS: dict[str, TunnelCondition] = {c.name: c for c in (PIV_DAYS, TUNING_DAYS_2016_07)}
+TUNING_DAYS_2016_07_INTERMITTENT = TunnelCondition(
+    "tuning-days-2016-07-intermittent",
+    wind_drift=0.05,
+    wind_drift_time_s=10.0,
+    lateral_gust_floor_mps=0.04,
+    intermittency_calm_s=5.0,
+    intermittency_gusty_s=7.0,
+    intermittency_calm_scale=0.5,
+    intermittency_ramp_s=1.0,
+    evidence=(
+        "the tuning days' tunnel with its slow unsteadiness in spells: the three 13 July step flights "
+        "alternate calm spells (runs of PIV-ready windows 2.0-2.9 s on average, up to 6.8-11.5 s, i.e. calm "
+        "spells of ~4-5 s, 2 s rms 15-19 mm in x and y) and wander (non-ready runs 3.3-7.0 s on average, up "
+        "to 7.8-12.5 s; 2 s rms 26-57 mm in x, 40-84 mm in y), the wander in x and y together (their 2 s "
+        "rms correlate by 0.14-0.48); the calm spells' intensity 0.5 against the gusty ones' 1.24 (the logs' "
+        "calm 2 s rms 0.2-0.6 of the wander's); chosen among six sets of dwell times 4-8 s / 6-10 s and calm "
+        "intensities 0.2-0.5 (python -m baselines.replay validate, 4 seeds: 77-81/100, the tuning days' "
+        "78/100), 80/100 at 10 seeds (77 without the spells); the 11 July hold flights show no calm spell "
+        "(ready runs at most 2-3.3 s in 110 and 156 s), and their replays' PIV-ready shares rise above the logs'"
+    ),
+)
+
+TUNNEL_CONDITIONS: dict[str, TunnelCondition] = {
+    c.name: c for c in (PIV_DAYS, TUNING_DAYS_2016_07, TUNING_DAYS_2016_07_INTERMITTENT)
+}
 
 
 def tunnel_condition(name: str | TunnelCondition) -> TunnelCondition:
