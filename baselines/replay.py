@@ -741,7 +741,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         choices=sorted(TUNNEL_CONDITIONS),
         default=TUNING_DAYS_2016_07.name,
         help="the tunnel's condition to fly (default: the campaign's tuning days, when the logs were flown; "
-        "piv-days: the plant's defaults, calibrated on the paper's PIV flights)",
+        "piv-days: the plant's defaults, calibrated on the paper's PIV flights; tuning-days-2016-07-intermittent: "
+        "the tuning days with calm and gusty spells, as the 13 July flights show them)",
     )
     args = parser.parse_args(argv)
 
