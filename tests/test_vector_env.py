@@ -62,11 +62,16 @@ def test_env_i_with_seed_s_flies_like_the_single_env_with_seed_s(mode):
         assert s_rew[:, 2].sum() >= 3  # the comparison spans several auto-resets
 
 
-def test_staggered_resets_of_randomised_airframes_match_the_single_env():
+SPELLS = {"intermittency_calm_s": 1.0, "intermittency_gusty_s": 1.5, "intermittency_calm_scale": 0.2}
+
+
+@pytest.mark.parametrize("extra", [{}, SPELLS], ids=["steady-tunnel", "calm-and-gusty-spells"])
+def test_staggered_resets_of_randomised_airframes_match_the_single_env(extra):
     """Sub-envs whose episodes end at different steps (a tight box, so they leave it at
     different times) restart from their own trims (domain randomisation: every airframe trims
-    differently), as the single env does."""
-    kw = {**KW, "episode_duration_s": 3.0, "domain_randomization": 1.0, "safety_box_m": (0.06, 0.06, 0.06)}
+    differently), as the single env does; also with the tunnel's calm and gusty spells, whose
+    chain restarts with each episode and draws from the vehicle's own stream."""
+    kw = {**KW, "episode_duration_s": 3.0, "domain_randomization": 1.0, "safety_box_m": (0.06, 0.06, 0.06), **extra}
     n, steps = 4, 150
     venv = DelFlyPositionHoldVectorEnv(num_envs=n, **kw)
     acts = _actions(steps, n, seed=3) * 3.0
