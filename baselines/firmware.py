@@ -186,11 +186,19 @@ class FirmwareGains:
             gamma=self.fb_i2 / 100.0,
         )
 
-    def attitude_gains(self) -> AttitudeGains:
-        """The on-board attitude loop's gains (the plant's), in per-unit form."""
+    def attitude_gains(self, call_rate_hz: float = 512.0) -> AttitudeGains:
+        """The on-board attitude loop's gains (the plant's), in per-unit form, the loop run at
+        ``call_rate_hz`` (:class:`~delfly_gym.plant.attitude.AttitudeGains`)."""
         offset = None if self.pitch_offset_deg is None else math.radians(self.pitch_offset_deg)
         return AttitudeGains.from_firmware(
-            self.theta_p, self.theta_d, self.theta_i, self.psi_p, self.psi_d, self.psi_i, pitch_offset_rad=offset
+            self.theta_p,
+            self.theta_d,
+            self.theta_i,
+            self.psi_p,
+            self.psi_d,
+            self.psi_i,
+            pitch_offset_rad=offset,
+            call_rate_hz=call_rate_hz,
         )
 
 

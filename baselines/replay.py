@@ -89,6 +89,9 @@ class Scenario:
             the tracked heading at every packet (``AhrsParams.heading_reset_on_tracking``).
         tunnel: the tunnel's condition on the flight's day (default the July 2016 campaign's
             tuning days, when every flight that logs a tunnel-speed setting was flown).
+        attitude_call_rate_hz: the rate the on-board attitude loop runs at (default 512, the
+            rate the plant is calibrated with; the campaign firmware's is 256:
+            :class:`~delfly_gym.plant.attitude.AttitudeGains`).
     """
 
     name: str
@@ -104,10 +107,18 @@ class Scenario:
     initial_voltage_v: float
     ahrs_heading_reset: bool = False
     tunnel: TunnelCondition = TUNING_DAYS_2016_07
+    attitude_call_rate_hz: float = 512.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.tunnel, TunnelCondition):
             raise ValueError(f"Scenario.tunnel must be a TunnelCondition (tunnel_condition(name)), got {self.tunnel!r}")
+        rate = self.attitude_call_rate_hz
+        if (
+            isinstance(rate, bool)
+            or not isinstance(rate, (int, float, np.integer, np.floating))
+            or not 1.0 <= rate <= 2048.0
+        ):
+            raise ValueError(f"Scenario.attitude_call_rate_hz must be a number in [1, 2048] Hz, got {rate!r}")
 
     @property
     def duration_s(self) -> float:
@@ -197,7 +208,7 @@ class Scenario:
             **self.tunnel.env_kwargs(),
             "wind_speed_mps": self.wind_speed_mps,
             "episode_duration_s": self.duration_s,
-            "attitude_gains": self.gains.attitude_gains(),
+            "attitude_gains": self.gains.attitude_gains(self.attitude_call_rate_hz),
             "initial_voltage_v": min(max(self.initial_voltage_v, 3.3), 4.1),
             "ahrs": ahrs,
         }
@@ -268,7 +279,7 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
             obs = base.move_set_point(np.asarray(schedule.pop(0)[1], dtype=np.float64))
         while changes and changes[0].t_s <= now + 1e-9:
             change = changes.pop(0)
-            base.set_attitude_gains(change.gains.attitude_gains())
+            base.set_attitude_gains(change.gains.attitude_gains(scenario.attitude_call_rate_hz))
             controller.set_gains(change.gains.cascade_gains())
         action, _ = controller.predict(obs)
         obs, _, terminated, truncated, info = env.step(action)
@@ -510,13 +521,15 @@ class FlightValidation:
 
 
 def _replay_job(args: tuple) -> SimulatedFlight:
-    path, seed, env_kwargs, tunnel = args  # tunnel: a TunnelCondition (picklable) or None
+    path, seed, env_kwargs, tunnel, call_rate = args  # tunnel: a TunnelCondition (picklable) or None
     from delfly_gym.flightlogs import read_flight
 
     flight = read_flight(path)
     scenario = Scenario.from_flight(flight)
     if tunnel is not None:
         scenario = dataclasses.replace(scenario, tunnel=tunnel)
+    if call_rate is not None:
+        scenario = dataclasses.replace(scenario, attitude_call_rate_hz=call_rate)
     return fly_scenario(scenario, seed, env_kwargs=env_kwargs, log_flight=flight)
 
 
@@ -529,12 +542,15 @@ def validate(
     progress: bool = True,
     pool: Any = None,
     tunnel: str | TunnelCondition | None = None,
+    attitude_call_rate_hz: float | None = None,
 ) -> list[FlightValidation]:
     """Replay every flight ``seeds`` times (seeds ``first_seed ..``) and compare its figures
     with the log's (:func:`compare`). ``workers`` > 1 flies the replays in spawned processes;
     ``pool``: an executor to fly them in instead (kept across calls by a fit). ``tunnel``: the
     tunnel condition to fly, or its name (:data:`~delfly_gym.plant.tunnel.TUNNEL_CONDITIONS`;
     None: the scenario's, the campaign's tuning days); ``env_kwargs`` override it.
+    ``attitude_call_rate_hz``: the rate the on-board attitude loop runs at
+    (:class:`~delfly_gym.plant.attitude.AttitudeGains`; None: the scenario's, 512 Hz).
 
     Raises:
         ValueError: ``seeds`` or ``workers`` below 1, or a log that cannot be replayed.
@@ -552,7 +568,11 @@ def validate(
     scenarios = [Scenario.from_flight(f) for f in flights]
     if tunnel is not None:
         scenarios = [dataclasses.replace(sc, tunnel=tunnel) for sc in scenarios]
-    jobs = [(str(p), first_seed + k, env_kwargs, tunnel) for p in log_paths for k in range(seeds)]
+    if attitude_call_rate_hz is not None:  # checked by the scenario, before any flying
+        scenarios = [dataclasses.replace(sc, attitude_call_rate_hz=attitude_call_rate_hz) for sc in scenarios]
+    jobs = [
+        (str(p), first_seed + k, env_kwargs, tunnel, attitude_call_rate_hz) for p in log_paths for k in range(seeds)
+    ]
     results: list[SimulatedFlight] = run_jobs(
         _replay_job, jobs, workers, desc="replaying flights", unit="flight", progress=progress, pool=pool
     )
@@ -744,7 +764,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         "piv-days: the plant's defaults, calibrated on the paper's PIV flights; tuning-days-2016-07-intermittent: "
         "the tuning days with calm and gusty spells, as the 13 July flights show them)",
     )
+    p.add_argument(
+        "--attitude-call-rate",
+        type=float,
+        default=512.0,
+        metavar="HZ",
+        help="the rate the on-board attitude loop runs at: 512 (default, the rate the plant is calibrated with) "
+        "or 256 (the campaign firmware's: its speed control calls it at 256 Hz)",
+    )
     args = parser.parse_args(argv)
+    if not 1.0 <= args.attitude_call_rate <= 2048.0:
+        parser.error(f"--attitude-call-rate must be in [1, 2048] Hz, got {args.attitude_call_rate}")
 
     paths = [str(x) for x in (args.logs or shipped_log_paths())]
     for path in paths:
@@ -752,7 +782,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"no such log: {path}")
     try:
         results = validate(
-            paths, seeds=args.seeds, first_seed=args.first_seed, workers=args.workers, progress=True, tunnel=args.tunnel
+            paths,
+            seeds=args.seeds,
+            first_seed=args.first_seed,
+            workers=args.workers,
+            progress=True,
+            tunnel=args.tunnel,
+            attitude_call_rate_hz=args.attitude_call_rate,
         )
     except ValueError as exc:
         parser.error(str(exc))
@@ -761,6 +797,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "command": "python -m baselines.replay " + " ".join(argv if argv is not None else __import__("sys").argv[1:]),
         "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
         "tunnel": dataclasses.asdict(tunnel_condition(args.tunnel)),
+        "attitude_call_rate_hz": args.attitude_call_rate,
         "flights": [v.as_dict() for v in results],
         "campaign": [effect.as_dict()] if effect else [],
     }
@@ -776,7 +813,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"| {effect.quantity} | {effect.log:.2f} | {effect.sim_mean:.2f} [{effect.sim_p10:.2f}, "
             f"{effect.sim_p90:.2f}] | {effect.tolerance_text} | {'yes' if effect.ok else '**no**'} |"
         )
-    tables.append(f"{n_ok}/{n_all} figures within tolerance (tunnel: {args.tunnel})")
+    tables.append(
+        f"{n_ok}/{n_all} figures within tolerance (tunnel: {args.tunnel}; "
+        f"attitude loop at {args.attitude_call_rate:g} Hz)"
+    )
     (args.out / "validation.md").write_text("\n\n".join(tables) + "\n")
     summary = summary_table(results, effect)
     (args.out / "validation_summary.md").write_text(summary + "\n")

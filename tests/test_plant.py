@@ -196,6 +196,50 @@ def test_attitude_loop_frame_and_firmware_gains():
         AttitudeGains.paper_low_speed().to_array()
 
 
+def test_the_attitude_loop_counts_in_firmware_ticks_at_its_call_rate():
+    """The firmware's reference model and integrator count in nominal 512 Hz ticks: called at
+    256 Hz (the campaign's speed control) they run at half speed in real time. So a loop at 256
+    Hz ticking every dt goes exactly (bit for bit) as one at 512 Hz ticking every dt / 2, and
+    its reference takes twice as long to follow a step; with the estimate held at the
+    reference (no error) the default 512 Hz integrator accumulates ``4 q_err dt`` by hand."""
+    from delfly_gym.plant.attitude import (
+        A_INT_TH,
+        A_TH,
+        AttitudeGains,
+        attitude_step,
+        initial_attitude_state,
+    )
+
+    base = dataclasses.replace(AttitudeGains.paper_low_speed(), pitch_offset_rad=0.0)
+    assert base.call_rate_hz == 512.0  # the plant's calibrated default
+    slow = dataclasses.replace(base, call_rate_hz=256.0)
+    with pytest.raises(ValueError, match="call_rate_hz"):
+        dataclasses.replace(base, call_rate_hz=0.0)
+    assert AttitudeGains.from_firmware(2024, 200, 800, 1300, 300, 60, call_rate_hz=256.0).call_rate_hz == 256.0
+    dt = 1.0 / 480.0
+    runs = {}
+    for name, g, tick in (("slow", slow, dt), ("nominal-half", base, dt / 2.0), ("nominal", base, dt)):
+        s = initial_attitude_state(0.0, 0.0, 0.0, g)
+        outs, refs = [], []
+        for _ in range(240):  # a 0.2 rad pitch step; the estimate stays level
+            outs.append(attitude_step(s, 0.2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, tick, g.to_array()))
+            refs.append(s[A_TH])
+        runs[name] = (np.array(outs), np.array(refs), s.copy())
+    np.testing.assert_array_equal(runs["slow"][0], runs["nominal-half"][0])
+    np.testing.assert_array_equal(runs["slow"][2], runs["nominal-half"][2])
+    rise = {k: int(np.argmax(v[1] > 0.18)) for k, v in runs.items()}
+    assert rise["slow"] == pytest.approx(2 * rise["nominal"], abs=2)
+    # the integrator: with the error e = the reference's quaternion error, 4 e dt per tick at 512 Hz
+    s = initial_attitude_state(0.0, 0.0, 0.0, base)
+    s[A_TH] = 0.1  # a reference held 0.1 rad above the level estimate
+    attitude_step(s, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, dt, base.to_array())
+    assert s[A_INT_TH] == pytest.approx(4.0 * math.sin(0.05) * dt, rel=1e-9)
+    s = initial_attitude_state(0.0, 0.0, 0.0, slow)
+    s[A_TH] = 0.1
+    attitude_step(s, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, dt, slow.to_array())
+    assert s[A_INT_TH] == pytest.approx(2.0 * math.sin(0.05) * dt, rel=1e-9)
+
+
 def test_the_estimate_of_the_paparazzi_frame_converts_back_to_fuselage_angles():
     """The kernel hands the observation the Paparazzi-frame estimate as fuselage Euler angles
     and the frame-p gyro rates in frame f: checked against the flight-log reader's own

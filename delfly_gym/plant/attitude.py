@@ -9,7 +9,7 @@ error itself, and its yaw rate ``r_p = cos(offset) r_f - sin(offset) p_f`` is mo
 fuselage's roll rate at high body pitch. The plant kernel hands this loop the estimate and gyro
 rates of frame p (:mod:`~delfly_gym.plant.dynamics`).
 
-Per firmware tick (the physics rate, ~512 Hz on the vehicle):
+Per tick (the plant runs it at the physics rate, 480 Hz):
 
 1. a second-order reference model per axis shapes the pitch and heading set-points
    (natural frequency 800 deg/s, damping 0.85, rate limit 400 deg/s);
@@ -17,6 +17,17 @@ Per firmware tick (the physics rate, ~512 Hz on the vehicle):
 3. ``cmd = k_p q_err + k_d (omega_ref - omega_gyro) + k_i I + k_ff alpha_ref``, with ``I``
    accumulating ``4 q_err dt`` (the firmware's 512 Hz sum of ``q_err / 128``) clamped to
    +-3.05, and the output bounded to +-1 (MAX_PPRZ).
+
+The firmware's reference model and integrator count in ticks of its nominal 512 Hz
+(``attitude_ref_quat_int``'s ``F_UPDATE_RES 9``, one ``q_err / 128`` per call), but the
+campaign's firmware (``DelFly_OJF_jul2016``) calls ``stabilization_attitude_run`` from its
+speed control, a 256 Hz periodic (``delfly_control.xml``; ``speed_control.c``): in real time its
+references move at half their nominal speed (natural frequency 400 deg/s, rate limit 200 deg/s,
+their rates reported at the nominal scale) and the integrator accumulates ``2 q_err dt``.
+``AttitudeGains.call_rate_hz`` sets the rate: the references and the integrator advance by ``dt
+x call_rate_hz / 512`` per plant tick. Its default is 512, the rate the plant's calibration on
+the paper's table was made with; 256 is the campaign firmware's (README "Against real flights":
+the replays gain on the logs, the paper's table needs re-fitting with it).
 
 The gains are the paper's, already in the per-unit scaling (prescaler x gain / 9600). The yaw
 feed-forward ``k_ff`` acts on the reference yaw acceleration in units of 1e-3 per rad/s^2 (the
@@ -79,6 +90,11 @@ class AttitudeGains:
     pitch minus the offset, its yaw axis is near vertical (the heading), and its "yaw" rate is
     mostly the fuselage's roll rate at high body pitch. ``None`` (default): the offset for the
     tunnel speed (:func:`default_pitch_offset_rad`), resolved by the plant's configuration.
+
+    ``call_rate_hz``: how often the firmware runs the loop (Hz). Its reference model and
+    integrator count in ticks of a nominal 512 Hz, so at another call rate they run at
+    ``call_rate_hz / 512`` of their nominal speed in real time; the campaign's firmware called
+    it at 256 Hz (module docstring). Default 512: the rate the plant is calibrated with.
     """
 
     k_p_theta: float
@@ -92,6 +108,7 @@ class AttitudeGains:
     ref_zeta: float = 0.85
     ref_rate_limit_rad_s: float = math.radians(400.0)
     integrator_limit: float = 3.05
+    call_rate_hz: float = 512.0
     pitch_offset_rad: float | None = None
 
     def __post_init__(self) -> None:
@@ -100,7 +117,7 @@ class AttitudeGains:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"AttitudeGains.{name} must be finite and >= 0, got {v!r}")
-        for name in ("ref_omega_rad_s", "ref_zeta", "ref_rate_limit_rad_s", "integrator_limit"):
+        for name in ("ref_omega_rad_s", "ref_zeta", "ref_rate_limit_rad_s", "integrator_limit", "call_rate_hz"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"AttitudeGains.{name} must be finite and > 0, got {v!r}")
@@ -142,12 +159,14 @@ class AttitudeGains:
         psi_i: float,
         k_ff_psi: float = 0.0,
         pitch_offset_rad: float | None = None,
+        call_rate_hz: float = 512.0,
     ) -> AttitudeGains:
         """The loop's gains from the firmware's integer settings (``STABILIZATION_ATTITUDE``
         ``THETA_PGAIN`` ..., as in the airframe file and the flight logs): ``prescaler x gain /
         9600`` with prescalers 12 (P), 3 (D) and 3 (I). THETA 2024 / 200 / 800 gives the paper's
         2.53 / 0.063 / 0.25. ``k_ff_psi`` is in the paper's units (the logs fly without it);
-        ``pitch_offset_rad``: the ``pitch_offset`` setting (None: the tunnel speed's).
+        ``pitch_offset_rad``: the ``pitch_offset`` setting (None: the tunnel speed's);
+        ``call_rate_hz``: how often the firmware runs the loop (:class:`AttitudeGains`).
 
         Raises:
             ValueError: a gain that is not a finite number >= 0 (named).
@@ -175,6 +194,7 @@ class AttitudeGains:
             k_i_psi=i * float(psi_i),
             k_d_psi=d * float(psi_d),
             k_ff_psi=float(k_ff_psi),
+            call_rate_hz=float(call_rate_hz),
             pitch_offset_rad=None if pitch_offset_rad is None else float(pitch_offset_rad),
         )
 
@@ -209,9 +229,12 @@ class AttitudeGains:
     G_ZETA,
     G_RATE_LIM,
     G_ILIM,
+    G_CALL_RATE,
     G_PITCH_OFFSET,
-) = range(12)
-N_GAINS = 12
+) = range(13)
+N_GAINS = 13
+FIRMWARE_NOMINAL_RATE_HZ = 512.0
+"""The rate the firmware's reference model and integrator scale assume (``PERIODIC_FREQUENCY``)."""
 
 # Firmware state layout: reference angle/rate/acceleration per axis, the two integrators, and
 # the cosine and sine of half of each reference angle (kept with the angles, see _half_angle_after).
@@ -353,11 +376,13 @@ def attitude_step_row(
     per-vehicle array view). ``exact``: take the references' half-angle trigonometry from the
     angles rather than advancing it (the kernel does so once a control period)."""
     wn, zeta, rate_limit = gains[b, G_WN], gains[b, G_ZETA], gains[b, G_RATE_LIM]
+    # the firmware's time: its nominal 512 Hz ticks, at the rate it is called (AttitudeGains.call_rate_hz)
+    dt_fw = dt * (gains[b, G_CALL_RATE] * (1.0 / FIRMWARE_NOMINAL_RATE_HZ))
     th, th_rate, th_acc, th_step, _ = _reference_axis(
-        x[b, i0 + A_TH], x[b, i0 + A_TH_RATE], pitch_cmd, dt, wn, zeta, rate_limit, False
+        x[b, i0 + A_TH], x[b, i0 + A_TH_RATE], pitch_cmd, dt_fw, wn, zeta, rate_limit, False
     )
     ps, ps_rate, ps_acc, ps_step, ps_wrapped = _reference_axis(
-        x[b, i0 + A_PS], x[b, i0 + A_PS_RATE], heading_cmd, dt, wn, zeta, rate_limit, True
+        x[b, i0 + A_PS], x[b, i0 + A_PS_RATE], heading_cmd, dt_fw, wn, zeta, rate_limit, True
     )
     # the half-angle cosines and sines of the references, advanced with them (trigonometry of
     # the angles themselves when ``exact``, and where the heading wrapped)
@@ -380,8 +405,8 @@ def attitude_step_row(
     )
 
     lim = gains[b, G_ILIM]
-    i_th = x[b, i0 + A_INT_TH] + 4.0 * ey * dt
-    i_ps = x[b, i0 + A_INT_PS] + 4.0 * ez * dt
+    i_th = x[b, i0 + A_INT_TH] + 4.0 * ey * dt_fw
+    i_ps = x[b, i0 + A_INT_PS] + 4.0 * ez * dt_fw
     i_th = min(max(i_th, -lim), lim)
     i_ps = min(max(i_ps, -lim), lim)
     x[b, i0 + A_INT_TH] = i_th
