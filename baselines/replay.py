@@ -89,9 +89,8 @@ class Scenario:
             the tracked heading at every packet (``AhrsParams.heading_reset_on_tracking``).
         tunnel: the tunnel's condition on the flight's day (default the July 2016 campaign's
             tuning days, when every flight that logs a tunnel-speed setting was flown).
-        attitude_call_rate_hz: the rate the on-board attitude loop runs at (default 512, the
-            rate the plant is calibrated with; the campaign firmware's is 256:
-            :class:`~delfly_gym.plant.attitude.AttitudeGains`).
+        attitude_call_rate_hz: the rate the on-board attitude loop runs at (default 256, the
+            campaign firmware's: :class:`~delfly_gym.plant.attitude.AttitudeGains`).
     """
 
     name: str
@@ -107,7 +106,7 @@ class Scenario:
     initial_voltage_v: float
     ahrs_heading_reset: bool = False
     tunnel: TunnelCondition = TUNING_DAYS_2016_07
-    attitude_call_rate_hz: float = 512.0
+    attitude_call_rate_hz: float = 256.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.tunnel, TunnelCondition):
@@ -550,7 +549,7 @@ def validate(
     tunnel condition to fly, or its name (:data:`~delfly_gym.plant.tunnel.TUNNEL_CONDITIONS`;
     None: the scenario's, the campaign's tuning days); ``env_kwargs`` override it.
     ``attitude_call_rate_hz``: the rate the on-board attitude loop runs at
-    (:class:`~delfly_gym.plant.attitude.AttitudeGains`; None: the scenario's, 512 Hz).
+    (:class:`~delfly_gym.plant.attitude.AttitudeGains`; None: the scenario's, 256 Hz).
 
     Raises:
         ValueError: ``seeds`` or ``workers`` below 1, or a log that cannot be replayed.
@@ -767,10 +766,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--attitude-call-rate",
         type=float,
-        default=512.0,
+        default=256.0,
         metavar="HZ",
-        help="the rate the on-board attitude loop runs at: 512 (default, the rate the plant is calibrated with) "
-        "or 256 (the campaign firmware's: its speed control calls it at 256 Hz)",
+        help="the rate the on-board attitude loop runs at: 256 (default, the campaign firmware's: its speed "
+        "control calls it at 256 Hz) or 512 (the nominal rate its reference model and integrator assume)",
     )
     args = parser.parse_args(argv)
     if not 1.0 <= args.attitude_call_rate <= 2048.0:

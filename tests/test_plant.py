@@ -200,8 +200,8 @@ def test_the_attitude_loop_counts_in_firmware_ticks_at_its_call_rate():
     """The firmware's reference model and integrator count in nominal 512 Hz ticks: called at
     256 Hz (the campaign's speed control) they run at half speed in real time. So a loop at 256
     Hz ticking every dt goes exactly (bit for bit) as one at 512 Hz ticking every dt / 2, and
-    its reference takes twice as long to follow a step; with the estimate held at the
-    reference (no error) the default 512 Hz integrator accumulates ``4 q_err dt`` by hand."""
+    its reference takes twice as long to follow a step; with a reference held above the
+    estimate the integrator accumulates ``4 q_err dt`` at 512 Hz and ``2 q_err dt`` at 256 Hz."""
     from delfly_gym.plant.attitude import (
         A_INT_TH,
         A_TH,
@@ -210,9 +210,9 @@ def test_the_attitude_loop_counts_in_firmware_ticks_at_its_call_rate():
         initial_attitude_state,
     )
 
-    base = dataclasses.replace(AttitudeGains.paper_low_speed(), pitch_offset_rad=0.0)
-    assert base.call_rate_hz == 512.0  # the plant's calibrated default
-    slow = dataclasses.replace(base, call_rate_hz=256.0)
+    slow = dataclasses.replace(AttitudeGains.paper_low_speed(), pitch_offset_rad=0.0)
+    assert slow.call_rate_hz == 256.0  # the campaign firmware's, the default
+    base = dataclasses.replace(slow, call_rate_hz=512.0)
     with pytest.raises(ValueError, match="call_rate_hz"):
         dataclasses.replace(base, call_rate_hz=0.0)
     assert AttitudeGains.from_firmware(2024, 200, 800, 1300, 300, 60, call_rate_hz=256.0).call_rate_hz == 256.0

@@ -193,11 +193,13 @@ def test_compare_reports_band_tolerance_and_verdict(step_flight):
 
 
 def test_reduced_validation_of_two_flights():
-    """Two flights, two seeds each: the replays fly the logged schedule without crashing, and
+    """Two flights, four seeds each: the replays fly the logged schedule without crashing, and
     the figures the plant was identified on land within their tolerances (the full validation
-    is ``python -m baselines.replay validate``)."""
+    is ``python -m baselines.replay validate``). Four seeds, not two: the tolerances are for a
+    mean over seeds, and two-seed means of the steps flight's x rms range over 49-59 mm (log
+    43.5, bound 58.7)."""
     paths = [str(shipped_flights()[HOLD_08]), str(shipped_flights()[STEPS_08])]
-    results = validate(paths, seeds=2, first_seed=500, workers=1, progress=False)
+    results = validate(paths, seeds=4, first_seed=500, workers=1, progress=False)
     assert [v.name for v in results] == [HOLD_08, STEPS_08]
     expected = {
         HOLD_08: (

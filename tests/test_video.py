@@ -90,7 +90,7 @@ def test_the_live_views_tunnels_switch_the_disturbances():
         configs[tunnel] = (env.config, float(np.sqrt(np.mean(np.square(errors[900:])))))  # after 30 s
     calm, _ = configs["calm"]
     assert calm.turbulence_intensity == calm.wind_drift == calm.lateral_gust_floor_mps == 0.0
-    assert configs["tuning-days-2016-07"][0].wind_drift == 0.05 and configs["piv-days"][0].wind_drift == 0.02
+    assert configs["tuning-days-2016-07"][0].wind_drift == 0.05 and configs["piv-days"][0].wind_drift == 0.017
     assert configs["calm"][1] < configs["piv-days"][1] < configs["tuning-days-2016-07"][1]
     with pytest.raises(ValueError, match="tunnel must be one of"):
         view.build("baseline", 1.2, "stormy")

@@ -199,7 +199,10 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
       re-identified on the July 2016 flight logs in 0.1); the calibrated statistics are
       re-checked each time (README "Calibration", "Against real flights"). In 0.2 the single
       and the vector env became one core (trajectories unchanged bit for bit, checked by
-      ``scripts/digest.py``) and the vector env took per-sub-env settings.
+      ``scripts/digest.py``) and the vector env took per-sub-env settings. In 0.3 the on-board
+      attitude loop runs at the campaign firmware's 256 Hz (its reference model and integrator
+      at half their nominal 512 Hz speed) and the PIV days' mean-speed drift is 1.7 % (from 2 %,
+      re-calibrated on the paper's table).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(_RENDER_MODES), "render_fps": 30}

@@ -25,9 +25,8 @@ speed control, a 256 Hz periodic (``delfly_control.xml``; ``speed_control.c``): 
 references move at half their nominal speed (natural frequency 400 deg/s, rate limit 200 deg/s,
 their rates reported at the nominal scale) and the integrator accumulates ``2 q_err dt``.
 ``AttitudeGains.call_rate_hz`` sets the rate: the references and the integrator advance by ``dt
-x call_rate_hz / 512`` per plant tick. Its default is 512, the rate the plant's calibration on
-the paper's table was made with; 256 is the campaign firmware's (README "Against real flights":
-the replays gain on the logs, the paper's table needs re-fitting with it).
+x call_rate_hz / 512`` per plant tick. Its default is the campaign firmware's 256 Hz (512: the
+nominal rate, as the plant flew before 0.3; README "Against real flights").
 
 The gains are the paper's, already in the per-unit scaling (prescaler x gain / 9600). The yaw
 feed-forward ``k_ff`` acts on the reference yaw acceleration in units of 1e-3 per rad/s^2 (the
@@ -94,7 +93,7 @@ class AttitudeGains:
     ``call_rate_hz``: how often the firmware runs the loop (Hz). Its reference model and
     integrator count in ticks of a nominal 512 Hz, so at another call rate they run at
     ``call_rate_hz / 512`` of their nominal speed in real time; the campaign's firmware called
-    it at 256 Hz (module docstring). Default 512: the rate the plant is calibrated with.
+    it at 256 Hz (module docstring), the default.
     """
 
     k_p_theta: float
@@ -108,7 +107,7 @@ class AttitudeGains:
     ref_zeta: float = 0.85
     ref_rate_limit_rad_s: float = math.radians(400.0)
     integrator_limit: float = 3.05
-    call_rate_hz: float = 512.0
+    call_rate_hz: float = 256.0
     pitch_offset_rad: float | None = None
 
     def __post_init__(self) -> None:
@@ -159,7 +158,7 @@ class AttitudeGains:
         psi_i: float,
         k_ff_psi: float = 0.0,
         pitch_offset_rad: float | None = None,
-        call_rate_hz: float = 512.0,
+        call_rate_hz: float = 256.0,
     ) -> AttitudeGains:
         """The loop's gains from the firmware's integer settings (``STABILIZATION_ATTITUDE``
         ``THETA_PGAIN`` ..., as in the airframe file and the flight logs): ``prescaler x gain /

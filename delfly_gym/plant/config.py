@@ -72,7 +72,7 @@ class PlantConfig:
             ``sqrt((turbulence_intensity V_W)^2 + floor^2)`` (at 0.8 m/s the jet meanders
             sideways more than its turbulence intensity says; identified on the flight logs).
         wind_drift: std of the slow mean-speed drift as a fraction of V_W, [0, 0.2]
-            (calibrated: 0.02).
+            (calibrated on the paper's table: 0.017).
         wind_drift_time_s: its correlation time, [0.1, 600] s.
         intermittency_calm_s, intermittency_gusty_s: the open jet's slow unsteadiness in
             episodes (off while both are 0, the default): the mean dwell times (s, both in
@@ -108,7 +108,7 @@ class PlantConfig:
     turbulence_intensity: float | None = None
     turbulence_length_scale_m: float = 0.5
     lateral_gust_floor_mps: float = 0.015
-    wind_drift: float = 0.02
+    wind_drift: float = 0.017
     wind_drift_time_s: float = 10.0
     intermittency_calm_s: float = 0.0
     intermittency_gusty_s: float = 0.0

@@ -109,10 +109,13 @@ class TunnelCondition:
 
 PIV_DAYS = TunnelCondition(
     "piv-days",
-    wind_drift=0.02,
+    wind_drift=0.017,
     wind_drift_time_s=10.0,
     lateral_gust_floor_mps=0.015,
-    evidence="the plant's defaults, calibrated on the paper's steady-state table (its PIV flights: pitch std 0.8 deg)",
+    evidence=(
+        "the plant's defaults, calibrated on the paper's steady-state table (its PIV flights: pitch std 0.8 deg); "
+        "the drift 1.7 % since the attitude loop runs at the firmware's 256 Hz (2 % before)"
+    ),
 )
 
 TUNING_DAYS_2016_07 = TunnelCondition(
@@ -122,10 +125,10 @@ TUNING_DAYS_2016_07 = TunnelCondition(
     lateral_gust_floor_mps=0.04,
     evidence=(
         "the five logged flights of 11 and 13 July 2016: their pitch command (std 4.1-5.8 deg against "
-        "1.0-1.1 simulated on the PIV days' tunnel), x wander and tracked heading; a grid over the "
+        "0.9 simulated on the PIV days' tunnel), x wander and tracked heading; a grid over the "
         "drift (2-8 %) and the lateral floor (0.015-0.045 m/s) of the replays (python -m baselines.replay "
-        "validate), best at 5 % and 0.04 m/s; the lateral floor agrees with the CMA-ES fit of baselines.identify "
-        "(0.04-0.045 m/s)"
+        "validate), best at 5 % and 0.04 m/s, and again at 4-5 % with the 256 Hz attitude loop; the lateral "
+        "floor agrees with the CMA-ES fit of baselines.identify (0.04-0.045 m/s)"
     ),
 )
 
