@@ -42,6 +42,7 @@ from delfly_gym.flightlogs import DenseTrace, Flight, FlightSummary, sample_like
 from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL_CONTROL, pprz_from_fuselage
 from delfly_gym.flightlogs.statistics import runs, timeline
 from delfly_gym.parallel import run_jobs
+from delfly_gym.plant.checks import is_real_number
 from delfly_gym.plant.sensors import AhrsParams
 from delfly_gym.plant.tunnel import TUNING_DAYS_2016_07, TUNNEL_CONDITIONS, TunnelCondition, tunnel_condition
 
@@ -112,12 +113,8 @@ class Scenario:
         if not isinstance(self.tunnel, TunnelCondition):
             raise ValueError(f"Scenario.tunnel must be a TunnelCondition (tunnel_condition(name)), got {self.tunnel!r}")
         rate = self.attitude_call_rate_hz
-        if (
-            isinstance(rate, bool)
-            or not isinstance(rate, (int, float, np.integer, np.floating))
-            or not 1.0 <= rate <= 2048.0
-        ):
-            raise ValueError(f"Scenario.attitude_call_rate_hz must be a number in [1, 2048] Hz, got {rate!r}")
+        if not (is_real_number(rate) and math.isfinite(rate) and rate > 0.0):
+            raise ValueError(f"Scenario.attitude_call_rate_hz must be a finite number > 0 (Hz), got {rate!r}")
 
     @property
     def duration_s(self) -> float:
@@ -772,8 +769,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "control calls it at 256 Hz) or 512 (the nominal rate its reference model and integrator assume)",
     )
     args = parser.parse_args(argv)
-    if not 1.0 <= args.attitude_call_rate <= 2048.0:
-        parser.error(f"--attitude-call-rate must be in [1, 2048] Hz, got {args.attitude_call_rate}")
+    if not (math.isfinite(args.attitude_call_rate) and args.attitude_call_rate > 0.0):
+        parser.error(f"--attitude-call-rate must be a finite number > 0 (Hz), got {args.attitude_call_rate}")
 
     paths = [str(x) for x in (args.logs or shipped_log_paths())]
     for path in paths:

@@ -432,9 +432,11 @@ def test_first_observation_is_the_kernels_estimate():
 
 
 def test_intermittent_unsteadiness_switches_calm_and_gusty_spells():
-    """PlantConfig.intermittency_*: off (the defaults) the regime stays 0 and nothing is drawn
-    for it; on, a two-state chain of calm and gusty spells (mean dwell times as configured)
-    scales the mean-speed drift and the lateral floor, with a mean square intensity of 1."""
+    """PlantConfig.intermittency_*: off (the defaults) the regime stays 0 (that it then draws
+    no random number either was checked by the trajectory digests recorded before the option
+    existed: 8/8 with it merged); on, a two-state chain of calm and gusty spells (mean dwell
+    times as configured) scales the mean-speed drift and the lateral floor, with a mean square
+    intensity near 1 (exactly 1 for sudden switches; the 1 s ramp lowers it a little)."""
     from delfly_gym.plant.dynamics import S_INTENSITY, S_LAT_FACTOR, S_REGIME
 
     with pytest.raises(ValueError, match="intermittency_gusty_s must be in"):
@@ -462,7 +464,9 @@ def test_intermittent_unsteadiness_switches_calm_and_gusty_spells():
     config, on = fly(intermittency_calm_s=5.0, intermittency_gusty_s=7.0, intermittency_calm_scale=0.3)
     regime, intensity, factor = on.T
     assert set(np.unique(regime)) == {1.0, 2.0}
-    assert 0.3 - 1e-12 <= intensity.min() and intensity.max() <= config.intermittency_gusty_scale + 1e-12
+    gusty = math.sqrt((1.0 - 5.0 / 12.0 * 0.3**2) / (7.0 / 12.0))  # by hand: mean square 1 over 5 s / 7 s spells
+    assert config.intermittency_gusty_scale == pytest.approx(gusty, rel=1e-12)
+    assert 0.3 - 1e-12 <= intensity.min() and intensity.max() <= gusty + 1e-12
     assert 0.35 < (regime == 1.0).mean() < 0.5  # 5 / 12 of the time calm
     starts = np.flatnonzero(np.diff(regime) != 0.0)
     assert 2.5 < np.mean(np.diff(starts)) / 30.0 < 12.0  # spells of 5 and 7 s on average

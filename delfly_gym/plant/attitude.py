@@ -12,10 +12,10 @@ rates of frame p (:mod:`~delfly_gym.plant.dynamics`).
 Per tick (the plant runs it at the physics rate, 480 Hz):
 
 1. a second-order reference model per axis shapes the pitch and heading set-points
-   (natural frequency 800 deg/s, damping 0.85, rate limit 400 deg/s);
+   (nominally natural frequency 800 deg/s, damping 0.85, rate limit 400 deg/s);
 2. ``q_err`` = vector part of ``q_est^-1 * q_ref`` (``q_ref`` keeps the estimated roll);
 3. ``cmd = k_p q_err + k_d (omega_ref - omega_gyro) + k_i I + k_ff alpha_ref``, with ``I``
-   accumulating ``4 q_err dt`` (the firmware's 512 Hz sum of ``q_err / 128``) clamped to
+   accumulating nominally ``4 q_err dt`` (the firmware's 512 Hz sum of ``q_err / 128``) clamped to
    +-3.05, and the output bounded to +-1 (MAX_PPRZ).
 
 The firmware's reference model and integrator count in ticks of its nominal 512 Hz
@@ -178,6 +178,7 @@ class AttitudeGains:
             "psi_d": psi_d,
             "psi_i": psi_i,
             "k_ff_psi": k_ff_psi,
+            "call_rate_hz": call_rate_hz,
         }
         for name, v in values.items():
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
@@ -269,7 +270,7 @@ def _reference_axis(
         new_rate = rate_limit
     elif new_rate < -rate_limit:
         new_rate = -rate_limit
-    acc = (new_rate - rate) * (1.0 / dt)  # the reciprocal is the same for every vehicle
+    acc = (new_rate - rate) * (1.0 / dt)
     step = new_rate * dt
     new_angle = angle + step
     wrapped = False

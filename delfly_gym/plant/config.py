@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba.extending import register_jitable
 
 from .actuators import AirframeParams, ServoParams
 from .aero import AeroParams
@@ -80,8 +81,9 @@ class PlantConfig:
             whose intensity scales the mean-speed drift and the lateral gust floor (the drift
             by the intensity, the floor's share of the lateral gusts' variance by its square).
             The gusty spells' intensity (:attr:`intermittency_gusty_scale`) keeps the mean
-            square intensity at 1: over a long flight the drift's and the floor's stds are
-            ``wind_drift`` and ``lateral_gust_floor_mps``, redistributed into spells.
+            square intensity at 1 for sudden switches: over a long flight the drift's and the
+            floor's stds are ``wind_drift`` and ``lateral_gust_floor_mps``, redistributed into
+            spells (the ramp between spells lowers them by a few per cent).
         intermittency_calm_scale: the calm spells' intensity, [0, 1].
         intermittency_ramp_s: the intensity's time constant between spells, [0, 60] s.
         link_latency_scale: multiplies the network delay of every packet, [0, 10] (0: none).
@@ -206,12 +208,12 @@ class PlantConfig:
 
     @property
     def intermittency_gusty_scale(self) -> float:
-        """The gusty spells' intensity (1.0 while the option is off): the one that keeps the
-        mean square intensity at 1."""
+        """The gusty spells' intensity (1.0 while the option is off): :func:`gusty_spell_intensity`."""
         if not self.intermittent:
             return 1.0
-        p_calm = self.intermittency_calm_s / (self.intermittency_calm_s + self.intermittency_gusty_s)
-        return math.sqrt((1.0 - p_calm * self.intermittency_calm_scale**2) / (1.0 - p_calm))
+        return gusty_spell_intensity(
+            self.intermittency_calm_s, self.intermittency_gusty_s, self.intermittency_calm_scale
+        )
 
     @property
     def lateral_gust_std_mps(self) -> float:
@@ -227,6 +229,15 @@ class PlantConfig:
         tunnel speed, with the tunnel speed's pitch offset where it has none."""
         g = self.attitude_gains or AttitudeGains.for_wind_speed(self.wind_speed_mps)
         return g.resolved(self.wind_speed_mps)
+
+
+@register_jitable
+def gusty_spell_intensity(calm_s: float, gusty_s: float, calm_scale: float) -> float:
+    """The gusty spells' intensity that keeps the calm-and-gusty chain's mean square intensity
+    at 1 (for sudden switches; mean dwell times ``calm_s`` and ``gusty_s`` > 0, the calm
+    spells' intensity ``calm_scale``): the one formula, for the configuration and the kernel."""
+    p_calm = calm_s / (calm_s + gusty_s)
+    return math.sqrt((1.0 - p_calm * calm_scale * calm_scale) / (1.0 - p_calm))
 
 
 def check_intermittency(calm_s: float, gusty_s: float, owner: str) -> None:

@@ -30,6 +30,7 @@ from .actuators import servo_advance, servo_gain
 from .aero import aero_wrench_row, flapping_thrust_row
 from .attitude import G_PITCH_OFFSET, N_ATT_STATE, attitude_step_row
 from .battery import battery_advance, battery_current_of_power, battery_decay
+from .config import gusty_spell_intensity
 from .drive import flap_frequency_command, motor_advance, motor_decay
 from .rotations import (
     add_half_angles,
@@ -339,15 +340,14 @@ def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
 def intermittency_coefficients(
     calm_s: float, gusty_s: float, calm_scale: float, ramp_s: float, control_dt: float
 ) -> tuple[float, float, float, float]:
-    """The intermittent unsteadiness's derived constants: the gusty spells' intensity (the one
-    that keeps the mean square intensity at 1, so that the drift's and the lateral floor's
-    stds over a long flight are the configured ones), the intensity ramp's decay per control
+    """The intermittent unsteadiness's derived constants: the gusty spells' intensity
+    (:func:`~delfly_gym.plant.config.gusty_spell_intensity`: the drift's and the lateral
+    floor's stds over a long flight the configured ones), the intensity ramp's decay per control
     period and the probabilities per period of leaving a calm and a gusty spell (mean dwell
     times ``calm_s`` and ``gusty_s``); all zero while the option is off (``calm_s`` 0)."""
     if not (calm_s > 0.0 and gusty_s > 0.0):
         return 0.0, 0.0, 0.0, 0.0
-    p_calm = calm_s / (calm_s + gusty_s)
-    gusty_scale = math.sqrt((1.0 - p_calm * calm_scale * calm_scale) / (1.0 - p_calm))
+    gusty_scale = gusty_spell_intensity(calm_s, gusty_s, calm_scale)
     decay = math.exp(-control_dt / ramp_s) if ramp_s > 0.0 else 0.0
     return gusty_scale, decay, -math.expm1(-control_dt / calm_s), -math.expm1(-control_dt / gusty_s)
 
@@ -843,7 +843,7 @@ def _pause_profiler_compiled(timer_addr):
 
         def impl(timer_addr):
             if timer_addr == 0:
-                return 0
+                return np.uintp(0)  # the callback's type either way (no float unification)
             slot = carray(_word_at(timer_addr), (1,))
             callback = slot[0]
             slot[0] = 0
@@ -919,7 +919,8 @@ def _control_period_body(
     bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
     # MuJoCo's profiler (the mjcb_time callback that importing mujoco installs) reads the clock
     # about 14 times per mj_step: two thirds of a one-vehicle substep, and nothing reads this
-    # model's timers. Off for the substeps, back before any other code runs (the GIL is held).
+    # model's timers. Off for the substeps, back before the period returns (a thread that steps
+    # another model meanwhile, mj_step releasing the GIL, may record one garbled timer sample).
     profiler = _pause_profiler(timer_addr)
     for k in range(n_sub):
         substep_forces(
@@ -994,8 +995,9 @@ def control_period(
     counters, if already at hand); otherwise Python calls ``mujoco.mj_step`` between the same
     compiled pieces. Both give the same numbers. The compiled period switches MuJoCo's
     built-in profiler (``mjcb_time``, which ``import mujoco`` installs) off for its substeps
-    and puts it back before it returns, so this model's ``data.timer`` does not count them; a
-    thread stepping another model in those microseconds may record one timer sample short.
+    and puts it back before it returns, so this model's ``data.timer`` counts the substeps'
+    calls but no time; a thread stepping another model in those microseconds (``mj_step``
+    releases the GIL) may record one garbled timer duration.
     Returns whether MuJoCo itself flagged bad values (then every vehicle not held is marked
     blown).
     """
