@@ -386,7 +386,8 @@ def _heading_key(summary: FlightSummary) -> str:
 def flight_quantities(log: FlightSummary) -> list[Quantity]:
     """The figures compared for a flight, with the issue's tolerances: steady rms per axis
     (35 % or 8 mm), PIV-ready share (15 points), heading and wing-axis-tilt spreads (40 %), the
-    pitch command's spread where the log has it (40 %: what the fore/aft loop had to do),
+    pitch command's spread where the log has it (40 %: what the fore/aft loop had to do), and
+    that spread split into the command's drift (2 deg/min) and its spread about the drift (40 %),
     throttle mean (4 points), std (40 %) and creep (1 %/min), flap frequency (0.5 Hz), battery
     sag (35 %); the lateral rms before the yaw D gain switch of the hold flights (35 % or
     8 mm); per complete step its 10-90 % rise time (30 %), overshoot (15 points) and cross-axis
@@ -403,6 +404,24 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
     q.append(Quantity("wing-axis tilt std", "deg", lambda s: _std(s, "wing_axis_tilt"), 0.0, 0.40))
     if "cmd_pitch" in log.attitude_deg:
         q.append(Quantity("pitch command std", "deg", lambda s: _std(s, "cmd_pitch"), 0.0, 0.40))
+    if log.pitch_command is not None:  # the std above split into a slow climb and the spread about it
+        q.append(
+            Quantity(
+                "pitch command drift",
+                "deg/min",
+                lambda s: None if s.pitch_command is None else s.pitch_command.drift_deg_per_min,
+                2.0,
+            )
+        )
+        q.append(
+            Quantity(
+                "pitch command std about its drift",
+                "deg",
+                lambda s: None if s.pitch_command is None else s.pitch_command.detrended_std_deg,
+                0.0,
+                0.40,
+            )
+        )
     q.append(Quantity("throttle mean", "%", lambda s: s.throttle_flap.throttle_pct.mean, 4.0))
     q.append(Quantity("throttle std", "%", lambda s: s.throttle_flap.throttle_pct.std, 0.0, 0.40))
     q.append(Quantity("throttle creep", "%/min", lambda s: s.throttle_flap.throttle_drift_pct_per_min, 1.0))
@@ -659,6 +678,8 @@ _SUMMARY_ROWS = (
     "heading std (AHRS)",
     "wing-axis tilt std",
     "pitch command std",
+    "pitch command drift",
+    "pitch command std about its drift",
     "throttle mean",
     "throttle std",
     "throttle creep",

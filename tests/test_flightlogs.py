@@ -358,6 +358,25 @@ def test_throttle_ramp_drift_and_battery_sag():
     assert s.battery.ctrl_duration_s == pytest.approx(117.0)
 
 
+def test_pitch_command_drift_and_spread_about_it():
+    """A pitch command climbing 6 deg/min with a 2 deg sine on top: its drift is the climb and
+    its spread about the drift the sine's rms (2 / sqrt 2 deg); the plain std holds both."""
+    t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
+    cmd = np.radians(60.0 + 0.1 * t + 2.0 * np.sin(2 * np.pi * 0.2 * t))  # 0.1 deg/s = 6 deg/min
+    s = _summary(_trace(cmd_pitch_rad=cmd))
+    pc = s.pitch_command
+    assert pc is not None and pc.n == s.attitude_deg["cmd_pitch"].n > 100
+    # least squares over the steady 15-115 s: the sine's 20 whole periods still tilt the line by
+    # -12 A / (2 pi f T^2) = -0.0019 deg/s, i.e. -0.115 deg/min
+    assert pc.drift_deg_per_min == pytest.approx(6.0 - 60.0 * 12.0 * 2.0 / (2 * math.pi * 0.2 * 100.0**2), abs=0.02)
+    assert pc.detrended_std_deg == pytest.approx(2.0 / math.sqrt(2.0), rel=0.02)
+    # the plain std holds both: a 10 deg climb over 100 s (std 10 / sqrt 12) and the sine
+    assert s.attitude_deg["cmd_pitch"].std == pytest.approx(
+        math.hypot(10.0 / math.sqrt(12.0), math.sqrt(2.0)), rel=0.03
+    )
+    assert _summary(_trace()).pitch_command is None  # no command logged
+
+
 def test_modes_gate_the_steady_segments():
     t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
     ap = np.where(t < 20.0, 14, 13)  # NAV from 20 s; reported every 1.5 s -> seen from 21.0 s

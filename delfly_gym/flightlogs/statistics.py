@@ -43,7 +43,9 @@ Yaw D gain split (hold flights)
 
 Attitude, throttle, flap, headings
     Mean, population std and count over the steady samples. Drifts are least-squares slopes over
-    the steady samples (pooled segments) per minute.
+    the steady samples (pooled segments) per minute. The pitch command also gets its drift and
+    its spread about that line (``pitch_command``: not in ``summary.json``): on the hold flights
+    a slow climb of the command (~7 deg/min) is most of its std.
 
 Battery
     Over the ENERGY samples within the control interval (first to last control sample):
@@ -203,6 +205,16 @@ class StepStats:
 
 
 @dataclass(frozen=True)
+class PitchCommandStats:
+    """The pitch command over the steady samples: its least-squares drift [deg/min] and the
+    population std of its samples about that line [deg]."""
+
+    drift_deg_per_min: float
+    detrended_std_deg: float
+    n: int
+
+
+@dataclass(frozen=True)
 class FlightSummary:
     """Every figure of one flight. ``attitude_deg`` keys: ``phi_f, the_f, psi_f`` (fuselage Euler
     angles), ``phi_p, the_p, psi_p`` (Paparazzi frame), ``wing_axis_tilt``, and where logged
@@ -231,6 +243,7 @@ class FlightSummary:
     steps: tuple[StepStats, ...]
     setting_uplinks: tuple[dict, ...]
     block_uplinks: tuple[dict, ...]
+    pitch_command: PitchCommandStats | None = None
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict (NaN -> None, tuples -> lists)."""
@@ -452,6 +465,18 @@ def attitude_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> dict[str,
     return out
 
 
+def pitch_command_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> PitchCommandStats | None:
+    """The pitch command's drift and its spread about it over the steady samples (None where
+    the flight has no pitch command)."""
+    sv = _steady_values(tl, flags, flight.cmd_pitch_rad)
+    if sv is None or len(sv[0]) < 2 or np.ptp(sv[0]) == 0:
+        return None
+    t, v = sv[0], np.degrees(sv[1])
+    slope = _slope_per_min(t, v) / 60.0  # deg/s
+    residual = v - v.mean() - slope * (t - t.mean())
+    return PitchCommandStats(slope * 60.0, float(residual.std()), len(v))
+
+
 def throttle_flap_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> ThrottleFlapStats:
     """Throttle and flap frequency over the steady samples, with linear drifts."""
     tt, th = _steady_values(tl, flags, flight.throttle_pct)
@@ -639,4 +664,5 @@ def summarize(flight: Flight, config: SummaryConfig = SummaryConfig()) -> Flight
             {"t_s": c.t_s, "index": c.index, "var": c.var, "value": c.value} for c in flight.settings_changes
         ),
         block_uplinks=tuple({"t_s": b.t_s, "block": b.block, "name": b.name} for b in flight.block_changes),
+        pitch_command=pitch_command_stats(flight, tl, flags),
     )
