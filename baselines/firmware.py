@@ -28,7 +28,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from delfly_gym.plant.attitude import AttitudeGains
+from delfly_gym.plant.attitude import FIRMWARE_CALL_RATE_HZ, AttitudeGains
 
 from .paper_tables import CascadeGains
 
@@ -186,7 +186,7 @@ class FirmwareGains:
             gamma=self.fb_i2 / 100.0,
         )
 
-    def attitude_gains(self, call_rate_hz: float = 256.0) -> AttitudeGains:
+    def attitude_gains(self, call_rate_hz: float = FIRMWARE_CALL_RATE_HZ) -> AttitudeGains:
         """The on-board attitude loop's gains (the plant's), in per-unit form, the loop run at
         ``call_rate_hz`` (:class:`~delfly_gym.plant.attitude.AttitudeGains`)."""
         offset = None if self.pitch_offset_deg is None else math.radians(self.pitch_offset_deg)

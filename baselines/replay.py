@@ -42,6 +42,7 @@ from delfly_gym.flightlogs import DenseTrace, Flight, FlightSummary, sample_like
 from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL_CONTROL, pprz_from_fuselage
 from delfly_gym.flightlogs.statistics import runs, timeline
 from delfly_gym.parallel import run_jobs
+from delfly_gym.plant.attitude import FIRMWARE_CALL_RATE_HZ
 from delfly_gym.plant.checks import is_real_number
 from delfly_gym.plant.sensors import AhrsParams
 from delfly_gym.plant.tunnel import TUNING_DAYS_2016_07, TUNNEL_CONDITIONS, TunnelCondition, tunnel_condition
@@ -107,7 +108,7 @@ class Scenario:
     initial_voltage_v: float
     ahrs_heading_reset: bool = False
     tunnel: TunnelCondition = TUNING_DAYS_2016_07
-    attitude_call_rate_hz: float = 256.0
+    attitude_call_rate_hz: float = FIRMWARE_CALL_RATE_HZ
 
     def __post_init__(self) -> None:
         if not isinstance(self.tunnel, TunnelCondition):
@@ -784,7 +785,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--attitude-call-rate",
         type=float,
-        default=256.0,
+        default=FIRMWARE_CALL_RATE_HZ,
         metavar="HZ",
         help="the rate the on-board attitude loop runs at: 256 (default, the campaign firmware's: its speed "
         "control calls it at 256 Hz) or 512 (the nominal rate its reference model and integrator assume)",

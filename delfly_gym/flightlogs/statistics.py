@@ -472,9 +472,9 @@ def pitch_command_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> Pitc
     if sv is None or len(sv[0]) < 2 or np.ptp(sv[0]) == 0:
         return None
     t, v = sv[0], np.degrees(sv[1])
-    slope = _slope_per_min(t, v) / 60.0  # deg/s
-    residual = v - v.mean() - slope * (t - t.mean())
-    return PitchCommandStats(slope * 60.0, float(residual.std()), len(v))
+    drift = _slope_per_min(t, v)
+    residual = v - v.mean() - drift / 60.0 * (t - t.mean())
+    return PitchCommandStats(drift, float(residual.std()), len(v))
 
 
 def throttle_flap_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> ThrottleFlapStats:

@@ -56,6 +56,10 @@ HIGH_SPEED_THRESHOLD_MPS = 1.6
 FF_UNIT = 1e-3
 MAX_PPRZ = 9600.0
 """Full-scale command of the Paparazzi firmware (the attitude loop's output of +-1 here)."""
+FIRMWARE_CALL_RATE_HZ = 256.0
+"""How often the campaign's firmware runs the attitude loop (its speed control's periodic): the
+default of :attr:`AttitudeGains.call_rate_hz` and of everything that builds gains from
+firmware settings."""
 FIRMWARE_PRESCALER_P = 12.0
 FIRMWARE_PRESCALER_D = 3.0
 FIRMWARE_PRESCALER_I = 3.0
@@ -107,7 +111,7 @@ class AttitudeGains:
     ref_zeta: float = 0.85
     ref_rate_limit_rad_s: float = math.radians(400.0)
     integrator_limit: float = 3.05
-    call_rate_hz: float = 256.0
+    call_rate_hz: float = FIRMWARE_CALL_RATE_HZ
     pitch_offset_rad: float | None = None
 
     def __post_init__(self) -> None:
@@ -158,7 +162,7 @@ class AttitudeGains:
         psi_i: float,
         k_ff_psi: float = 0.0,
         pitch_offset_rad: float | None = None,
-        call_rate_hz: float = 256.0,
+        call_rate_hz: float = FIRMWARE_CALL_RATE_HZ,
     ) -> AttitudeGains:
         """The loop's gains from the firmware's integer settings (``STABILIZATION_ATTITUDE``
         ``THETA_PGAIN`` ..., as in the airframe file and the flight logs): ``prescaler x gain /

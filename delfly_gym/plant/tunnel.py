@@ -21,6 +21,7 @@ set of :class:`~delfly_gym.plant.config.PlantConfig` arguments::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -132,11 +133,9 @@ TUNING_DAYS_2016_07 = TunnelCondition(
     ),
 )
 
-TUNING_DAYS_2016_07_INTERMITTENT = TunnelCondition(
-    "tuning-days-2016-07-intermittent",
-    wind_drift=0.05,
-    wind_drift_time_s=10.0,
-    lateral_gust_floor_mps=0.04,
+TUNING_DAYS_2016_07_INTERMITTENT = dataclasses.replace(
+    TUNING_DAYS_2016_07,  # the tuning days' drift and floor, in spells
+    name="tuning-days-2016-07-intermittent",
     intermittency_calm_s=5.0,
     intermittency_gusty_s=7.0,
     intermittency_calm_scale=0.5,
@@ -149,7 +148,8 @@ TUNING_DAYS_2016_07_INTERMITTENT = TunnelCondition(
         "rms correlate by 0.14-0.48); the calm spells' intensity 0.5 against the gusty ones' 1.24 (the logs' "
         "calm 2 s rms 0.2-0.6 of the wander's); chosen among six sets of dwell times 4-8 s / 6-10 s and calm "
         "intensities 0.2-0.5 (python -m baselines.replay validate, 4 seeds: 77-81/100, the tuning days' "
-        "78/100), 80/100 at 10 seeds (77 without the spells); the 11 July hold flights show no calm spell "
+        "78/100), 80/100 at 10 seeds (77 without the spells) on the 0.2 plant, 82/106 as without on 0.3; "
+        "the 11 July hold flights show no calm spell "
         "(ready runs at most 2-3.3 s in 110 and 156 s), and their replays' PIV-ready shares rise above the logs'"
     ),
 )
