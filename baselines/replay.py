@@ -6,8 +6,9 @@ the paper's cascade, the attitude gains to the simulated vehicle's own loop,
 :class:`~baselines.firmware.FirmwareGains`), every in-flight gain change at its logged time
 (the hold flights' yaw D gain 0 -> 200), the set-point schedule, the autonomous (NAV) run, the
 adaptation phase (the speed control's switch to CONTROL, where logged), the battery voltage
-at control start and the AHRS's heading mode (``AHRS_USE_GPS_HEADING_ONLY``: the 11 July
-firmware reset the heading to the tracking's at every packet), and the tunnel of the day (the
+at control start, the AHRS's heading mode (``AHRS_USE_GPS_HEADING_ONLY``: the 11 July
+firmware reset the heading to the tracking's at every packet) and its roll and pitch error at
+control start (:data:`CONTROL_START_AHRS_ERROR_DEG`), and the tunnel of the day (the
 campaign's tuning days, :data:`~delfly_gym.plant.tunnel.TUNING_DAYS_2016_07`: steadier days
 gave the paper's table, see :mod:`delfly_gym.plant.tunnel`). :func:`fly_scenario` flies it
 with :class:`~baselines.CascadeController` in ``DelFly-PositionHold-v0`` and samples the
@@ -23,7 +24,7 @@ was), so the two flights overlay directly.
 
 Command line (``python -m baselines.replay --help``)::
 
-    python -m baselines.replay validate [LOG ...] [--seeds N] [--tunnel NAME] [--json] [--out DIR]
+    python -m baselines.replay validate [LOG ...] [--seeds N] [--tunnel NAME] [--settled-ahrs] [--json] [--out DIR]
 """
 
 from __future__ import annotations
@@ -52,6 +53,15 @@ from .firmware import FirmwareGains, heading_reset_of_defines
 
 BATTERY_READING_STEP_V = 0.1
 """The firmware's battery reading: whole decivolts, truncated."""
+CONTROL_START_AHRS_ERROR_DEG: tuple[float, float] = (-15.0, -12.0)
+"""The AHRS's roll and pitch error (Paparazzi body frame, deg) when the campaign's flights
+start control, which the firmware's complementary filter then removes in flapping flight
+(:class:`~delfly_gym.plant.sensors.AhrsParams`, ``startup_*``). Roll: the mean plateau of the
+filter's response fitted to the four flights with a clean start (12.9-17.4 deg); pitch: the
+mean of the fits to the logged pitch command (8-20 deg) where the replays keep their 0.8 m/s
+starts in the tunnel (README "Against real flights")."""
+CONTROL_START_AHRS_SPREAD_DEG = 2.0
+"""Its spread from flight to flight per axis (std, deg: the roll fits' 1.9)."""
 
 
 @dataclass(frozen=True)
@@ -93,6 +103,10 @@ class Scenario:
             tuning days, when every flight that logs a tunnel-speed setting was flown).
         attitude_call_rate_hz: the rate the on-board attitude loop runs at (default 256, the
             campaign firmware's: :class:`~delfly_gym.plant.attitude.AttitudeGains`).
+        ahrs_startup_error_deg: the AHRS's roll and pitch error at control start (deg; default
+            the campaign's, :data:`CONTROL_START_AHRS_ERROR_DEG`; ``(0, 0)`` with a zero spread:
+            a settled start, as the env's default).
+        ahrs_startup_spread_deg: its spread per flight and axis (std, deg).
     """
 
     name: str
@@ -109,6 +123,8 @@ class Scenario:
     ahrs_heading_reset: bool = False
     tunnel: TunnelCondition = TUNING_DAYS_2016_07
     attitude_call_rate_hz: float = FIRMWARE_CALL_RATE_HZ
+    ahrs_startup_error_deg: tuple[float, float] = CONTROL_START_AHRS_ERROR_DEG
+    ahrs_startup_spread_deg: float = CONTROL_START_AHRS_SPREAD_DEG
 
     def __post_init__(self) -> None:
         if not isinstance(self.tunnel, TunnelCondition):
@@ -116,6 +132,20 @@ class Scenario:
         rate = self.attitude_call_rate_hz
         if not (is_real_number(rate) and math.isfinite(rate) and rate > 0.0):
             raise ValueError(f"Scenario.attitude_call_rate_hz must be a finite number > 0 (Hz), got {rate!r}")
+        err = self.ahrs_startup_error_deg
+        if not (
+            isinstance(err, tuple)
+            and len(err) == 2
+            and all(is_real_number(e) and math.isfinite(e) and abs(e) <= 28.0 for e in err)
+        ):
+            raise ValueError(f"Scenario.ahrs_startup_error_deg must be (roll, pitch) within +-28 deg, got {err!r}")
+        spread = self.ahrs_startup_spread_deg
+        if not (is_real_number(spread) and math.isfinite(spread) and 0.0 <= spread <= 11.0):
+            raise ValueError(f"Scenario.ahrs_startup_spread_deg must be in [0, 11] deg, got {spread!r}")
+
+    def settled(self) -> Scenario:
+        """The scenario with a settled AHRS at control start (no start-up error)."""
+        return dataclasses.replace(self, ahrs_startup_error_deg=(0.0, 0.0), ahrs_startup_spread_deg=0.0)
 
     @property
     def duration_s(self) -> float:
@@ -198,9 +228,18 @@ class Scenario:
     def env_kwargs(self, ahrs: AhrsParams | None = None) -> dict[str, Any]:
         """The env arguments of the scenario (tunnel speed, episode length, the vehicle's
         attitude gains at control start, the battery at its logged voltage, the AHRS with the
-        firmware's heading mode: ``ahrs``, default the plant's, with
-        ``heading_reset_on_tracking`` set to :attr:`ahrs_heading_reset`; the day's tunnel)."""
-        ahrs = dataclasses.replace(ahrs or AhrsParams(), heading_reset_on_tracking=self.ahrs_heading_reset)
+        firmware's heading mode and the flight's start-up error: ``ahrs``, default the plant's,
+        with ``heading_reset_on_tracking`` set to :attr:`ahrs_heading_reset` and ``startup_*``
+        to :attr:`ahrs_startup_error_deg` and :attr:`ahrs_startup_spread_deg`; the day's
+        tunnel)."""
+        roll_deg, pitch_deg = self.ahrs_startup_error_deg
+        ahrs = dataclasses.replace(
+            ahrs or AhrsParams(),
+            heading_reset_on_tracking=self.ahrs_heading_reset,
+            startup_roll_error_rad=math.radians(roll_deg),
+            startup_pitch_error_rad=math.radians(pitch_deg),
+            startup_error_std_rad=math.radians(self.ahrs_startup_spread_deg),
+        )
         return {
             **self.tunnel.env_kwargs(),
             "wind_speed_mps": self.wind_speed_mps,
@@ -537,11 +576,13 @@ class FlightValidation:
 
 
 def _replay_job(args: tuple) -> SimulatedFlight:
-    path, seed, env_kwargs, tunnel, call_rate = args  # tunnel: a TunnelCondition (picklable) or None
+    path, seed, env_kwargs, tunnel, call_rate, settled = args  # tunnel: a TunnelCondition (picklable) or None
     from delfly_gym.flightlogs import read_flight
 
     flight = read_flight(path)
     scenario = Scenario.from_flight(flight)
+    if settled:
+        scenario = scenario.settled()
     if tunnel is not None:
         scenario = dataclasses.replace(scenario, tunnel=tunnel)
     if call_rate is not None:
@@ -559,6 +600,7 @@ def validate(
     pool: Any = None,
     tunnel: str | TunnelCondition | None = None,
     attitude_call_rate_hz: float | None = None,
+    ahrs_startup: bool = True,
 ) -> list[FlightValidation]:
     """Replay every flight ``seeds`` times (seeds ``first_seed ..``) and compare its figures
     with the log's (:func:`compare`). ``workers`` > 1 flies the replays in spawned processes;
@@ -567,6 +609,8 @@ def validate(
     None: the scenario's, the campaign's tuning days); ``env_kwargs`` override it.
     ``attitude_call_rate_hz``: the rate the on-board attitude loop runs at
     (:class:`~delfly_gym.plant.attitude.AttitudeGains`; None: the scenario's, 256 Hz).
+    ``ahrs_startup``: start each replay with the campaign's AHRS error at control start
+    (:data:`CONTROL_START_AHRS_ERROR_DEG`); False: a settled AHRS (:meth:`Scenario.settled`).
 
     Raises:
         ValueError: ``seeds`` or ``workers`` below 1, or a log that cannot be replayed.
@@ -586,8 +630,12 @@ def validate(
         scenarios = [dataclasses.replace(sc, tunnel=tunnel) for sc in scenarios]
     if attitude_call_rate_hz is not None:  # checked by the scenario, before any flying
         scenarios = [dataclasses.replace(sc, attitude_call_rate_hz=attitude_call_rate_hz) for sc in scenarios]
+    if not ahrs_startup:
+        scenarios = [sc.settled() for sc in scenarios]
     jobs = [
-        (str(p), first_seed + k, env_kwargs, tunnel, attitude_call_rate_hz) for p in log_paths for k in range(seeds)
+        (str(p), first_seed + k, env_kwargs, tunnel, attitude_call_rate_hz, not ahrs_startup)
+        for p in log_paths
+        for k in range(seeds)
     ]
     results: list[SimulatedFlight] = run_jobs(
         _replay_job, jobs, workers, desc="replaying flights", unit="flight", progress=progress, pool=pool
@@ -790,6 +838,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="the rate the on-board attitude loop runs at: 256 (default, the campaign firmware's: its speed "
         "control calls it at 256 Hz) or 512 (the nominal rate its reference model and integrator assume)",
     )
+    p.add_argument(
+        "--settled-ahrs",
+        action="store_true",
+        help="start every replay with a settled AHRS instead of the campaign's roll and pitch error at control "
+        "start, which the firmware's complementary filter removes in about 44 s (the plant's 0.3 replays)",
+    )
     args = parser.parse_args(argv)
     if not (math.isfinite(args.attitude_call_rate) and args.attitude_call_rate > 0.0):
         parser.error(f"--attitude-call-rate must be a finite number > 0 (Hz), got {args.attitude_call_rate}")
@@ -807,6 +861,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress=True,
             tunnel=args.tunnel,
             attitude_call_rate_hz=args.attitude_call_rate,
+            ahrs_startup=not args.settled_ahrs,
         )
     except ValueError as exc:
         parser.error(str(exc))
@@ -816,6 +871,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
         "tunnel": dataclasses.asdict(tunnel_condition(args.tunnel)),
         "attitude_call_rate_hz": args.attitude_call_rate,
+        "ahrs_startup_error_deg": [0.0, 0.0] if args.settled_ahrs else list(CONTROL_START_AHRS_ERROR_DEG),
         "flights": [v.as_dict() for v in results],
         "campaign": [effect.as_dict()] if effect else [],
     }
@@ -833,7 +889,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     tables.append(
         f"{n_ok}/{n_all} figures within tolerance (tunnel: {args.tunnel}; "
-        f"attitude loop at {args.attitude_call_rate:g} Hz)"
+        f"attitude loop at {args.attitude_call_rate:g} Hz; "
+        + ("settled AHRS)" if args.settled_ahrs else "the campaign's AHRS error at control start)")
     )
     (args.out / "validation.md").write_text("\n\n".join(tables) + "\n")
     summary = summary_table(results, effect)

@@ -10,6 +10,15 @@ from delfly_gym.plant.battery import BatteryParams, battery_step, open_circuit_v
 from delfly_gym.plant.dynamics import S_FLAP_HZ, S_SOC, S_VOLT
 from delfly_gym.plant.simulator import PlantConfig, TunnelSimulator
 
+# AhrsParams arguments that switch off its random errors (the slow ones, gyro bias and noise)
+QUIET_AHRS = {
+    "roll_error_std_rad": 0.0,
+    "pitch_error_std_rad": 0.0,
+    "heading_error_std_rad": 0.0,
+    "gyro_bias_std_rad_s": 0.0,
+    "gyro_noise_std_rad_s": 0.0,
+}
+
 
 @pytest.mark.parametrize("wind_speed_mps", [0.8, 1.2, 2.0, 2.4])
 def test_open_loop_trim_hold_with_disturbances_off(wind_speed_mps):
@@ -281,11 +290,7 @@ def test_board_rocking_reaches_the_ahrs_at_the_flap_frequency():
 
     aero = dataclasses.replace(AeroParams.fitted(), rock_roll_arm_m=0.0)
     ahrs = AhrsParams(
-        roll_error_std_rad=0.0,
-        pitch_error_std_rad=0.0,
-        heading_error_std_rad=0.0,
-        gyro_bias_std_rad_s=0.0,
-        gyro_noise_std_rad_s=0.0,
+        **QUIET_AHRS,
         mount_rocking_roll_rad_per_n=-0.3,
         mount_rocking_yaw_rad_per_n=0.2,
     )
@@ -485,3 +490,93 @@ def test_the_intermittent_tunnel_condition_is_plant_arguments():
         TunnelCondition("gusty", 0.05, 10.0, 0.04, "", intermittency_calm_s=5.0)
     with pytest.raises(TypeError, match="intermittency_calm_scale must be a number"):
         TunnelCondition("gusty", 0.05, 10.0, 0.04, "", 5.0, 7.0, "0.3")
+
+
+@pytest.mark.parametrize("zeta", [0.9, 1.0, 1.3])
+def test_complementary_filter_transition_is_the_matrix_exponential(zeta):
+    """The start-up error's transition over a control period is exp(A dt) of the linearised
+    filter, A = [[-2 zeta w_n, 1], [-w_n^2, 0]], w_n = omega x weight (below, at and above
+    critical damping); composing it n times is the transition over n dt."""
+    from scipy.linalg import expm
+
+    from delfly_gym.plant.sensors import complementary_filter_transition
+
+    omega, weight, dt = 0.063, 0.2, 1.0 / 30.0
+    wn = omega * weight
+    a = np.array([[-2.0 * zeta * wn, 1.0], [-wn * wn, 0.0]])
+    f = np.array(complementary_filter_transition(omega, zeta, weight, dt)).reshape(2, 2)
+    np.testing.assert_allclose(f, expm(a * dt), rtol=1e-12, atol=1e-16)
+    f100 = np.array(complementary_filter_transition(omega, zeta, weight, 100 * dt)).reshape(2, 2)
+    np.testing.assert_allclose(np.linalg.matrix_power(f, 100), f100, rtol=1e-10, atol=1e-14)
+
+
+def test_the_ahrs_start_up_error_decays_with_the_firmwares_filter():
+    """An estimate that starts off by the start-up error (roll and pitch of frame p, no other
+    AHRS error, no rocking): at control start the observation's estimate is the true attitude
+    plus that error; after k control periods the error left is e0 exp(-s t) (cos(w_d t) -
+    (s / w_d) sin(w_d t)), t = k dt, with s = zeta w_n and w_d = w_n sqrt(1 - zeta^2) (the
+    filter's response with its bias estimate undisturbed at the start), w_n = 0.063 x 0.2 rad/s
+    (the firmware's AHRS_ACCEL_OMEGA, the in-flight weight): 46 % left after 30 s, 12 % past zero
+    at 120 s. The default plant starts settled."""
+    from delfly_gym.flightlogs.flight import pprz_from_fuselage
+    from delfly_gym.plant.dynamics import S_EST
+    from delfly_gym.plant.sensors import AhrsParams
+
+    e0 = np.array([-0.25, -0.2])
+    ahrs = AhrsParams(
+        **QUIET_AHRS,
+        startup_roll_error_rad=float(e0[0]),
+        startup_pitch_error_rad=float(e0[1]),
+    )
+    assert AhrsParams().startup_roll_error_rad == AhrsParams().startup_pitch_error_rad == 0.0
+    off = {**DISTURBANCES_OFF, "sensor_noise": 1.0}
+    config = PlantConfig(wind_speed_mps=0.8, ahrs=ahrs, **off)
+    sim = TunnelSimulator(config)
+    sim.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)  # then the trim commands, open loop
+    offset = config.gains().pitch_offset_rad
+
+    def error():
+        est = pprz_from_fuselage(sim.state[0, S_EST : S_EST + 3], offset)
+        true = pprz_from_fuselage(sim.summary()[0, 6:9], offset)
+        return est[:2] - true[:2]
+
+    np.testing.assert_allclose(error(), e0, atol=1e-12)
+    wn, zeta = 0.063 * 0.2, 0.9
+    s, wd = zeta * wn, wn * math.sqrt(1.0 - zeta * zeta)
+    for k in range(1, 3601):
+        sim.step()
+        if k in (900, 3600):
+            t = k * config.control_dt_s
+            left = math.exp(-s * t) * (math.cos(wd * t) - s / wd * math.sin(wd * t))
+            np.testing.assert_allclose(error(), e0 * left, atol=2e-5)
+    assert left == pytest.approx(-0.12, abs=0.01)
+
+
+def test_the_start_up_error_draws_its_spread_only_where_it_is_on():
+    """A reset with a start-up spread draws two normals after the others (roll, then pitch;
+    the error is the mean plus the spread times each); without one it draws none, so a
+    settled plant's streams are as before."""
+    import copy
+
+    from delfly_gym.plant.dynamics import S
+    from delfly_gym.plant.sensors import AhrsParams
+    from delfly_gym.plant.simulator import N_RESET_NORMALS, N_RESET_UNIFORMS
+    from delfly_gym.plant.streams import next_normal, next_uniform
+
+    ahrs = AhrsParams(startup_roll_error_rad=-0.2, startup_pitch_error_rad=-0.1, startup_error_std_rad=0.03)
+    for spread in (True, False):
+        a = ahrs if spread else dataclasses.replace(ahrs, startup_error_std_rad=0.0)
+        sim = TunnelSimulator(PlantConfig(wind_speed_mps=0.8, ahrs=a))
+        rng = np.random.default_rng(5)
+        twin = copy.deepcopy(rng)
+        sim.reset_vehicle(0, rng)
+        stream = twin.bit_generator.random_raw(4).reshape(1, 4)
+        for _ in range(N_RESET_UNIFORMS):
+            next_uniform(stream, 0)
+        for _ in range(N_RESET_NORMALS):
+            next_normal(stream, 0)
+        z = [next_normal(stream, 0) for _ in range(2)] if spread else [0.0, 0.0]
+        np.testing.assert_array_equal(sim.stream[0], stream[0])
+        got = sim.state[0, [S["ahrs_roll_startup_error_rad"], S["ahrs_pitch_startup_error_rad"]]]
+        np.testing.assert_array_equal(got, [-0.2 + 0.03 * z[0], -0.1 + 0.03 * z[1]])
+        np.testing.assert_array_equal(sim.state[0, [S["ahrs_roll_bias_error_rad_s"]]], [0.0])

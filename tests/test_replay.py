@@ -10,6 +10,7 @@ import pytest
 from baselines import CascadeController
 from baselines.firmware import FirmwareGains, heading_reset_of_defines
 from baselines.replay import (
+    CONTROL_START_AHRS_ERROR_DEG,
     GainChange,
     Scenario,
     compare,
@@ -92,7 +93,20 @@ def test_scenario_of_the_hold_flight(hold_flight):
     assert sc.setpoint_schedule == ()
     # 11 July's firmware: AHRS_USE_GPS_HEADING_ONLY 1, the heading reset at every packet
     assert sc.ahrs_heading_reset is True
-    assert sc.env_kwargs()["ahrs"] == AhrsParams(heading_reset_on_tracking=True)
+    # the replay starts at control start: the AHRS off by the campaign's start-up error
+    assert sc.ahrs_startup_error_deg == CONTROL_START_AHRS_ERROR_DEG == (-15.0, -12.0)
+    assert sc.env_kwargs()["ahrs"] == AhrsParams(
+        heading_reset_on_tracking=True,
+        startup_roll_error_rad=math.radians(-15.0),
+        startup_pitch_error_rad=math.radians(-12.0),
+        startup_error_std_rad=math.radians(2.0),
+    )
+    assert sc.settled().env_kwargs()["ahrs"] == AhrsParams(heading_reset_on_tracking=True)
+    for bad in ((-30.0, 0.0), (0.0,), (math.nan, 0.0), [-15.0, -12.0]):
+        with pytest.raises(ValueError, match="ahrs_startup_error_deg"):
+            dataclasses.replace(sc, ahrs_startup_error_deg=bad)
+    with pytest.raises(ValueError, match="ahrs_startup_spread_deg"):
+        dataclasses.replace(sc, ahrs_startup_spread_deg=-1.0)
 
 
 def test_scenario_of_a_step_flight(step_flight):
@@ -104,12 +118,13 @@ def test_scenario_of_a_step_flight(step_flight):
     assert p1 == pytest.approx((0.0, 0.5 - 0.0098876953125, 0.0)) and p2 == pytest.approx((0.0, 0.0, 0.0))
     # 13 July's firmware: AHRS_USE_GPS_HEADING_ONLY 0, the complementary blend (the plant's default)
     assert sc.ahrs_heading_reset is False
-    assert sc.env_kwargs()["ahrs"] == AhrsParams()
+    assert sc.settled().env_kwargs()["ahrs"] == AhrsParams()
 
 
 def test_the_ahrs_heading_mode_comes_from_the_airframe_defines(hold_flight, step_flight, monkeypatch):
     """AHRS_USE_GPS_HEADING_ONLY (section AHRS) sets AhrsParams.heading_reset_on_tracking for
-    the replay: 1 on 11 July, 0 on 13 July, absent means off; a caller's ``ahrs`` keeps it."""
+    the replay: 1 on 11 July, 0 on 13 July, absent means off; a caller's ``ahrs`` keeps it (and
+    the scenario's start-up error, here a settled one)."""
     assert hold_flight.gains["AHRS.USE_GPS_HEADING_ONLY"] == "1"
     assert step_flight.gains["AHRS.USE_GPS_HEADING_ONLY"] == "0"
     assert heading_reset_of_defines(hold_flight.gains) and not heading_reset_of_defines(step_flight.gains)
@@ -129,7 +144,7 @@ def test_the_ahrs_heading_mode_comes_from_the_airframe_defines(hold_flight, step
     rocking = AhrsParams(mount_rocking_yaw_rad_per_n=0.1)
     for flight, reset in ((hold_flight, True), (step_flight, False)):
         with pytest.raises(Made):
-            fly_scenario(Scenario.from_flight(flight), seed=0, env_kwargs={"ahrs": rocking})
+            fly_scenario(Scenario.from_flight(flight).settled(), seed=0, env_kwargs={"ahrs": rocking})
         assert made[-1]["ahrs"] == dataclasses.replace(rocking, heading_reset_on_tracking=reset)
 
 
@@ -209,6 +224,8 @@ def test_reduced_validation_of_two_flights():
             "steady rms x",
             "steady rms y",
             "lateral rms before the yaw D switch",
+            "wing-axis tilt std",
+            "pitch command std",
         ),
         STEPS_08: (
             "steady rms x",
@@ -219,6 +236,8 @@ def test_reduced_validation_of_two_flights():
             "battery sag",
             "heading std (AHRS)",
             "step 1 (y +0.5 m) rise 10-90",
+            "wing-axis tilt std",
+            "pitch command std",
         ),
     }
     for v in results:
@@ -229,16 +248,26 @@ def test_reduced_validation_of_two_flights():
     effect = lateral_d_gain_effect(results)
     assert effect is not None and effect.log == pytest.approx(44.2384 / 35.4192, rel=1e-3)
     # the tunnel of the day reaches the plant: on the PIV days' steadier tunnel (the plant's
-    # defaults) the same replays wander less along and across the tunnel and pitch less
+    # defaults) the same replays wander less along and across the tunnel and pitch less about
+    # their drift
     assert {v.scenario.tunnel for v in results} == {TUNING_DAYS_2016_07}
     (calm,) = validate(paths[:1], seeds=2, first_seed=500, workers=1, progress=False, tunnel="piv-days")
     rough, calm_rows = {c.quantity: c for c in results[0].comparisons}, {c.quantity: c for c in calm.comparisons}
     assert calm.scenario.tunnel == PIV_DAYS
     assert calm_rows["steady rms x"].sim_mean < 0.7 * rough["steady rms x"].sim_mean
     assert calm_rows["steady rms y"].sim_mean < 0.8 * rough["steady rms y"].sim_mean
-    assert calm_rows["pitch command std"].sim_mean < 0.7 * rough["pitch command std"].sim_mean
+    # (the pitch command's spread about its drift: the drift is the AHRS start-up error's)
+    q = "pitch command std about its drift"
+    assert calm_rows[q].sim_mean < 0.7 * rough[q].sim_mean
     with pytest.raises(ValueError, match="tunnel condition must be one of"):
         validate(paths[:1], seeds=1, tunnel="stormy")
+    # the AHRS's start-up error drives the pitch command's climb and the wing axis's apparent
+    # tilt: with a settled AHRS the same replays climb and tilt less
+    (settled,) = validate(paths[1:], seeds=4, first_seed=500, workers=1, progress=False, ahrs_startup=False)
+    start, still = {c.quantity: c for c in results[1].comparisons}, {c.quantity: c for c in settled.comparisons}
+    assert settled.scenario.ahrs_startup_error_deg == (0.0, 0.0)
+    assert still["pitch command drift"].sim_mean < start["pitch command drift"].sim_mean - 1.0
+    assert still["wing-axis tilt std"].sim_mean < 0.85 * start["wing-axis tilt std"].sim_mean
 
 
 def test_tunnel_conditions_are_plant_arguments():

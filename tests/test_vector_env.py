@@ -10,6 +10,7 @@ from gymnasium.vector import AutoresetMode
 
 from delfly_gym import ENV_ID
 from delfly_gym.envs import DelFlyPositionHoldVectorEnv
+from delfly_gym.plant.sensors import AhrsParams
 from delfly_gym.sb3 import SB3VecEnv, make_sb3_vec_env
 
 KW = {"episode_duration_s": 1.0, "wind_speed_mps": 2.0}  # 30-step episodes: several auto-resets
@@ -63,14 +64,18 @@ def test_env_i_with_seed_s_flies_like_the_single_env_with_seed_s(mode):
 
 
 SPELLS = {"intermittency_calm_s": 1.0, "intermittency_gusty_s": 1.5, "intermittency_calm_scale": 0.2}
+STARTUP = {"ahrs": AhrsParams(startup_roll_error_rad=-0.26, startup_pitch_error_rad=-0.2, startup_error_std_rad=0.035)}
 
 
-@pytest.mark.parametrize("extra", [{}, SPELLS], ids=["steady-tunnel", "calm-and-gusty-spells"])
+@pytest.mark.parametrize(
+    "extra", [{}, SPELLS, STARTUP], ids=["steady-tunnel", "calm-and-gusty-spells", "ahrs-start-up-error"]
+)
 def test_staggered_resets_of_randomised_airframes_match_the_single_env(extra):
     """Sub-envs whose episodes end at different steps (a tight box, so they leave it at
     different times) restart from their own trims (domain randomisation: every airframe trims
     differently), as the single env does; also with the tunnel's calm and gusty spells, whose
-    chain restarts with each episode and draws from the vehicle's own stream."""
+    chain restarts with each episode and draws from the vehicle's own stream, and with the AHRS's
+    start-up error, whose spread each reset draws from it."""
     kw = {**KW, "episode_duration_s": 3.0, "domain_randomization": 1.0, "safety_box_m": (0.06, 0.06, 0.06), **extra}
     n, steps = 4, 150
     venv = DelFlyPositionHoldVectorEnv(num_envs=n, **kw)

@@ -202,7 +202,9 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
       ``scripts/digest.py``) and the vector env took per-sub-env settings. In 0.3 the on-board
       attitude loop runs at the campaign firmware's 256 Hz (its reference model and integrator
       at half their nominal 512 Hz speed) and the PIV days' mean-speed drift is 1.7 % (from 2 %,
-      re-calibrated on the paper's table).
+      re-calibrated on the paper's table). 0.4 adds the AHRS's start-up error and the firmware
+      complementary filter that removes it (``AhrsParams.startup_*``, ``filter_*``); the
+      default starts settled, so the default trajectories are those of 0.3 bit for bit.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(_RENDER_MODES), "render_fps": 30}

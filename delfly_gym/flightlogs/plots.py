@@ -40,10 +40,11 @@ def _heading(flight: Flight) -> tuple[Series | None, str]:
 
 
 def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title: str | None = None) -> Path:
-    """Deviation from the set-point (mm) per axis, heading (deg), throttle (%) and battery (V)
-    of the logged flight (black) and of the simulated ones (the first in orange, the others
-    faint) over the log's clock; the steady segments of the log shaded."""
-    fig, axes = plt.subplots(6, 1, figsize=(11, 11), sharex=True)
+    """Deviation from the set-point (mm) per axis, heading (deg), the on-board wing-axis tilt
+    (2 s means, deg) and pitch command (deg, where logged), throttle (%) and battery (V) of the
+    logged flight (black) and of the simulated ones (the first in orange, the others faint) over
+    the log's clock; the steady segments of the log shaded."""
+    fig, axes = plt.subplots(8, 1, figsize=(11, 14), sharex=True)
     log_summary = summarize(log)
     for a, b in log_summary.steady_segments_s:
         for ax in axes:
@@ -64,14 +65,24 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
         heading, _ = _heading(flight)
         if heading is not None and len(heading):
             axes[3].plot(heading.t_s, np.degrees(heading.values), color=color, alpha=alpha, lw=0.6)
-        axes[4].plot(flight.throttle_pct.t_s, flight.throttle_pct.values, color=color, alpha=alpha, lw=0.6)
-        axes[5].step(flight.battery_v.t_s, flight.battery_v.values, where="post", color=color, alpha=alpha, lw=lw)
+        tilt = flight.wing_axis_tilt_rad
+        if len(tilt):
+            axes[4].plot(
+                tilt.t_s, _running_mean(tilt.t_s, np.degrees(tilt.values), 2.0), color=color, alpha=alpha, lw=lw
+            )
+        if flight.cmd_pitch_rad is not None and len(flight.cmd_pitch_rad):
+            cmd = flight.cmd_pitch_rad
+            axes[5].plot(cmd.t_s, np.degrees(cmd.values), color=color, alpha=alpha, lw=0.6)
+        axes[6].plot(flight.throttle_pct.t_s, flight.throttle_pct.values, color=color, alpha=alpha, lw=0.6)
+        axes[7].step(flight.battery_v.t_s, flight.battery_v.values, where="post", color=color, alpha=alpha, lw=lw)
     _, heading_label = _heading(log)
     labels = (
         "x - x_sp [mm]",
         "y - y_sp [mm]",
         "z - z_sp [mm]",
         f"{heading_label} [deg]",
+        "wing-axis tilt, 2 s [deg]",
+        "pitch command [deg]",
         "throttle [%]",
         "battery [V]",
     )
@@ -87,6 +98,14 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
     fig.suptitle(title or f"{log.name}: the real flight and its replays")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _running_mean(t_s: np.ndarray, v: np.ndarray, window_s: float) -> np.ndarray:
+    """The mean of ``v`` over the ``window_s`` ending at each sample (the samples' own times)."""
+    c = np.concatenate([[0.0], np.cumsum(v)])
+    first = np.searchsorted(t_s, t_s - window_s, side="right")
+    n = np.arange(1, len(v) + 1) - first
+    return (c[1:] - c[first]) / np.maximum(n, 1)
 
 
 def _normalised_response(flight: Flight, t_cmd: float, axis: int, sp_from: float, sp_to: float, span_s: float):

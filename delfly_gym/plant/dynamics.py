@@ -44,6 +44,7 @@ from .rotations import (
 from .sensors import (
     K_NEXT_CAPTURE,
     K_RECEIVED,
+    complementary_filter_transition,
     heading_reset_error,
     link_update,
     ou_advance,
@@ -73,6 +74,12 @@ STATE_FIELDS: tuple[str, ...] = (
     "ahrs_roll_error_rad",
     "ahrs_pitch_error_rad",
     "ahrs_yaw_error_rad",
+    # the complementary filter removing the error of control start (AhrsParams.startup_*), roll
+    # and pitch: the error left, and the error its gyro-bias estimate takes on meanwhile
+    "ahrs_roll_startup_error_rad",
+    "ahrs_pitch_startup_error_rad",
+    "ahrs_roll_bias_error_rad_s",
+    "ahrs_pitch_bias_error_rad_s",
     "gyro_bias_p_rad_s",
     "gyro_bias_q_rad_s",
     "gyro_bias_r_rad_s",
@@ -108,6 +115,8 @@ S_GUST_U = S["gust_u_mps"]
 S_DRIFT = S["wind_drift"]
 S_ATT = S["attitude_loop_0"]
 S_AHRS_ERR = S["ahrs_roll_error_rad"]
+S_AHRS_STARTUP = S["ahrs_roll_startup_error_rad"]
+S_AHRS_BIAS_ERR = S["ahrs_roll_bias_error_rad_s"]
 S_GYRO_BIAS = S["gyro_bias_p_rad_s"]
 S_EST = S["est_roll_rad"]
 S_GYRO = S["gyro_p_rad_s"]
@@ -162,6 +171,12 @@ PLANT_FIELDS: tuple[str, ...] = (
     "mount_rocking_pitch_rad_per_n",
     "mount_rocking_yaw_rad_per_n",
     "ahrs_heading_reset",  # 1.0: AhrsParams.heading_reset_on_tracking (the AHRS heading reset at every packet)
+    "ahrs_startup_roll_rad",  # AhrsParams.startup_*, filter_* (the start-up error and its filter)
+    "ahrs_startup_pitch_rad",
+    "ahrs_startup_std_rad",
+    "ahrs_filter_omega_rad_s",
+    "ahrs_filter_zeta",
+    "ahrs_filter_weight",
     # derived from the entries above and the physics step by derive_plant (per-substep constants)
     "servo_gain",
     "servo_max_step_rad",
@@ -178,6 +193,11 @@ PLANT_FIELDS: tuple[str, ...] = (
     "ahrs_heading_gain",
     "gyro_bias_decay",
     "gyro_bias_gain",
+    # per control period: the complementary filter's transition (complementary_filter_transition)
+    "ahrs_filter_f11",
+    "ahrs_filter_f12",
+    "ahrs_filter_f21",
+    "ahrs_filter_f22",
     # the tunnel's intermittent unsteadiness (PlantConfig.intermittency_*): mean dwell times of
     # the calm and the gusty spells (s; 0: off), the calm spells' intensity, the intensity's
     # ramp time (s); derived: the gusty spells' intensity, the ramp's decay per period and the
@@ -235,6 +255,8 @@ P_CAPTURE_PERIOD = P["capture_period_s"]
 P_MARKER_SCALE = P["marker_noise_scale"]
 P_MOUNT_ROCK = P["mount_rocking_roll_rad_per_n"]  # roll, pitch, yaw: three consecutive entries
 P_AHRS_HDG_RESET = P["ahrs_heading_reset"]
+P_AHRS_FILTER_OMEGA, P_AHRS_FILTER_ZETA = P["ahrs_filter_omega_rad_s"], P["ahrs_filter_zeta"]
+P_AHRS_FILTER_WEIGHT, P_AHRS_FILTER_F11 = P["ahrs_filter_weight"], P["ahrs_filter_f11"]
 P_INT_CALM_S, P_INT_GUSTY_S = P["intermittency_calm_s"], P["intermittency_gusty_s"]
 P_INT_CALM_SCALE, P_INT_RAMP_S = P["intermittency_calm_scale"], P["intermittency_ramp_s"]
 P_INT_GUSTY_SCALE, P_INT_RAMP_DECAY = P["intermittency_gusty_scale"], P["intermittency_ramp_decay"]
@@ -326,6 +348,10 @@ def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
     )
     pp[P_AHRS_HDG_DECAY], pp[P_AHRS_HDG_GAIN] = ou_coefficients(pp[P_AHRS_HDG_STD], pp[P_AHRS_HDG_TIME], control_dt)
     pp[P_GYRO_BIAS_DECAY], pp[P_GYRO_BIAS_GAIN] = ou_coefficients(pp[P_GYRO_BIAS_STD], pp[P_GYRO_BIAS_TIME], control_dt)
+    f = P_AHRS_FILTER_F11
+    pp[f], pp[f + 1], pp[f + 2], pp[f + 3] = complementary_filter_transition(
+        pp[P_AHRS_FILTER_OMEGA], pp[P_AHRS_FILTER_ZETA], pp[P_AHRS_FILTER_WEIGHT], control_dt
+    )
     (
         pp[P_INT_GUSTY_SCALE],
         pp[P_INT_RAMP_DECAY],
@@ -396,11 +422,13 @@ def slow_processes(
     held: np.ndarray,
     scratch: np.ndarray,
 ) -> None:
-    """Once per control period: tunnel mean-speed drift, AHRS errors and gyro biases (OU); the
-    cosines and sines of half the AHRS errors and of the Paparazzi frame's pitch offset into
-    ``scratch`` for the substeps. With the heading reset (``P_AHRS_HDG_RESET``) the heading
-    error is not an OU process: the gyro's yaw bias drifts it over the period (the uplink
-    resets it at each packet, :func:`uplink`); its normal is drawn and left unused."""
+    """Once per control period: tunnel mean-speed drift, AHRS errors and gyro biases (OU), the
+    complementary filter removing the start-up error (roll and pitch); the cosines and sines of
+    half the AHRS errors (the slow ones plus what is left of the start-up error) and of the
+    Paparazzi frame's pitch offset into ``scratch`` for the substeps. With the heading reset
+    (``P_AHRS_HDG_RESET``) the heading error is not an OU process: the gyro's yaw bias drifts it
+    over the period (the uplink resets it at each packet, :func:`uplink`); its normal is drawn
+    and left unused."""
     for b in range(state.shape[0]):
         if held[b] != 0.0:
             continue
@@ -417,8 +445,13 @@ def slow_processes(
             s[S_AHRS_ERR + 2] += s[S_GYRO_BIAS + 2] * dt
         else:
             s[S_AHRS_ERR + 2] = ou_advance(s[S_AHRS_ERR + 2], p[P_AHRS_HDG_DECAY], p[P_AHRS_HDG_GAIN], n[3])
+        f = P_AHRS_FILTER_F11
+        for i in range(2):  # the complementary filter removing the start-up error
+            y, beta = s[S_AHRS_STARTUP + i], s[S_AHRS_BIAS_ERR + i]
+            s[S_AHRS_STARTUP + i] = p[f] * y + p[f + 1] * beta
+            s[S_AHRS_BIAS_ERR + i] = p[f + 2] * y + p[f + 3] * beta
         for i in range(3):
-            e = 0.5 * s[S_AHRS_ERR + i]
+            e = 0.5 * (s[S_AHRS_ERR + i] + s[S_AHRS_STARTUP + i]) if i < 2 else 0.5 * s[S_AHRS_ERR + i]
             scratch[b, X_ERR_HALF + 2 * i] = math.cos(e)
             scratch[b, X_ERR_HALF + 2 * i + 1] = math.sin(e)
         scratch[b, X_F3_SUM] = 0.0

@@ -14,6 +14,7 @@ from .dynamics import (
     C_PITCH,
     C_THROTTLE,
     S_AHRS_ERR,
+    S_AHRS_STARTUP,
     S_ATT,
     S_CURRENT,
     S_DRIFT,
@@ -42,6 +43,9 @@ _P_AHRS_PITCH_STD = P["ahrs_pitch_std_rad"]
 _P_AHRS_HDG_STD = P["ahrs_heading_std_rad"]
 _P_AHRS_HDG_RESET = P["ahrs_heading_reset"]
 _P_GYRO_BIAS_STD = P["gyro_bias_std_rad_s"]
+_P_STARTUP_ROLL = P["ahrs_startup_roll_rad"]
+_P_STARTUP_PITCH = P["ahrs_startup_pitch_rad"]
+_P_STARTUP_STD = P["ahrs_startup_std_rad"]
 
 # the scalars of a reset (see write_reset)
 (
@@ -69,6 +73,9 @@ _P_GYRO_BIAS_STD = P["gyro_bias_std_rad_s"]
 N_RESET = 20
 N_RESET_UNIFORMS = 5  # position offsets (3), flap phase, first uplink send
 N_RESET_NORMALS = 5 + N_TURB_STATE + 7  # velocity (3), pitch, yaw; turbulence; drift, AHRS, gyro biases
+N_STARTUP_NORMALS = 2
+"""Normals the reset draws after the others for the AHRS's start-up error (roll, pitch) only where
+its spread is on (``AhrsParams.startup_error_std_rad`` > 0): nothing drawn while it is off."""
 
 
 # columns of the array reset_vehicles returns
@@ -115,7 +122,7 @@ def write_resets(
     ``init[j]`` receives the N_INIT columns. Clears the blow-up flag."""
     v = np.empty(bases.shape[1])
     u = np.empty(N_RESET_UNIFORMS)
-    z = np.empty(N_RESET_NORMALS)
+    z = np.empty(N_RESET_NORMALS + N_STARTUP_NORMALS)
     for j in range(rows.shape[0]):
         b = rows[j]
         v[:] = bases[variant[b]]
@@ -125,6 +132,8 @@ def write_resets(
             u[i] = next_uniform(stream, b)
         for i in range(N_RESET_NORMALS):
             z[i] = next_normal(stream, b)
+        for i in range(N_RESET_NORMALS, N_RESET_NORMALS + N_STARTUP_NORMALS):
+            z[i] = next_normal(stream, b) if plant[b, _P_STARTUP_STD] != 0.0 else 0.0
         v[R_FLAP_HZ], v[R_ELEV], v[R_VOLT], v[R_PITCH], v[R_THROTTLE] = (
             trims[j, 0],
             trims[j, 1],
@@ -161,7 +170,7 @@ def write_reset(
     b, qpos_all, qvel_all, xfrc_all, state, cmd_all, link_all, ring_all, pending_all, plant, chol, u, z, v, init
 ):
     """Write vehicle ``b``'s reset state (rows ``b`` of the batch arrays) from its uniforms
-    ``u`` (N_RESET_UNIFORMS), normals ``z`` (N_RESET_NORMALS) and scalars ``v`` (the R_*
+    ``u`` (N_RESET_UNIFORMS), normals ``z`` (N_RESET_NORMALS, then N_STARTUP_NORMALS) and scalars ``v`` (the R_*
     entries); ``chol`` is the Dryden filter's stationary Cholesky factor. ``init`` receives the
     tunnel-frame position, velocity and attitude (9)."""
     qpos, qvel, xfrc, s, cmd = qpos_all[b], qvel_all[b], xfrc_all[b], state[b], cmd_all[b]
@@ -202,10 +211,16 @@ def write_reset(
     s[S_AHRS_ERR + 2] = 0.0 if pp[_P_AHRS_HDG_RESET] != 0.0 else pp[_P_AHRS_HDG_STD] * n[3]
     for i in range(3):
         s[S_GYRO_BIAS + i] = pp[_P_GYRO_BIAS_STD] * n[4 + i]
+    # the complementary filter at control start: roll and pitch off by the flight's start-up
+    # error (zero: a settled start), its gyro-bias estimate not yet disturbed (as s[:] left it)
+    s[S_AHRS_STARTUP] = pp[_P_STARTUP_ROLL] + pp[_P_STARTUP_STD] * n[7]
+    s[S_AHRS_STARTUP + 1] = pp[_P_STARTUP_PITCH] + pp[_P_STARTUP_STD] * n[8]
     # the first observation: the AHRS's estimate of the Paparazzi body frame (roll 0, the pitch
     # less the offset, the heading) with its errors, as the kernel writes it every period
     offset = v[R_PITCH_OFFSET]
-    p_roll, p_pitch, p_yaw = s[S_AHRS_ERR], init[7] - offset + s[S_AHRS_ERR + 1], init[8] + s[S_AHRS_ERR + 2]
+    p_roll = s[S_AHRS_ERR] + s[S_AHRS_STARTUP]
+    p_pitch = init[7] - offset + s[S_AHRS_ERR + 1] + s[S_AHRS_STARTUP + 1]
+    p_yaw = init[8] + s[S_AHRS_ERR + 2]
     write_estimate(
         s.reshape(1, -1),
         0,

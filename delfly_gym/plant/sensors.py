@@ -7,6 +7,9 @@ drifts and the tracking system's heading corrects it only partly. Gyro rates are
 plus a slowly wandering bias and white noise (flapping vibration through the foam mount). With
 ``AhrsParams.heading_reset_on_tracking`` (the 11 July 2016 firmware) the heading is instead
 reset to the tracked heading at every packet's arrival and propagated by the gyros in between.
+A flight can also start with a roll and pitch error that the firmware's complementary filter
+then removes at the rate its in-flight weight allows (~44 s; the logs' climbs after control
+start, :class:`AhrsParams`).
 
 Link: OptiTrack captures the marker centroid at 120 Hz with marker noise and a fixed camera
 latency, and the rigid body's heading (the yaw of the Paparazzi body frame, exact: OptiTrack's
@@ -74,6 +77,36 @@ class AhrsParams:
     and ``heading_error_time_s`` are not used, and a reset vehicle starts with no heading error
     (its last packet just reset it). Evidence: the 11 July logs' on-board heading spread is
     8.8 / 5.0 deg (0.8 / 1.2 m/s) where replays with the blend give 4.0 / 3.4.
+
+    **The start-up error and the complementary filter** (0.4). The firmware's
+    ``ahrs_int_cmpl_quat`` corrects the gyro-propagated roll and pitch towards the
+    accelerometers' gravity direction with a proportional gain ``2 zeta omega w`` and its gyro
+    bias with an integral gain ``(omega w)^2`` (``AHRS_ACCEL_OMEGA`` 0.063 rad/s and
+    ``AHRS_ACCEL_ZETA`` 0.9, the defaults: the DelFly's airframe sets neither), ``w`` the gravity
+    heuristic's weight, ``1 - 3 | |a| / g - 1 |`` of the low-passed accelerometer norm bounded to
+    [0.15, 1] (``AHRS_GRAVITY_HEURISTIC_FACTOR`` 30): in flapping flight the vibration holds it
+    near its floor, and the filter removes an error in about ``1 / (2 zeta omega w)`` = 44 s at
+    ``w`` = 0.2 (``filter_*``). An estimate that starts a flight off by ``startup_*_error_rad``
+    (roll and pitch of the Paparazzi body frame, plus a normal spread of
+    ``startup_error_std_rad`` per axis drawn at reset) decays with the linearised filter, ``e' =
+    -2 zeta omega w e + beta``, ``beta' = -(omega w)^2 e`` (``beta``: the error its gyro-bias
+    estimate takes on, zero at the start), advanced exactly once per control period
+    (:func:`complementary_filter_transition`); it adds to the slow errors above and, like them,
+    scales with ``PlantConfig.sensor_noise``. The defaults start settled (no start-up error, no
+    random draw: the paper's holds, recorded long after take-off); the July 2016 replays start
+    at control start with the error of those flights (``baselines.replay``). Evidence (five
+    logged flights): from control start the on-board roll (the wing axis's tilt, which no
+    actuator controls: the firmware's roll integrator winds to its clamp) climbs 13-17 deg to a
+    plateau and the pitch estimate, with the speed control's pitch command following it, 8-15
+    deg, while the vehicle holds its position and heading (a true tilt of that size would push
+    it sideways at ~2 m/s^2). This filter's response fits the roll climbs of the four flights
+    with a clean start with one weight, ``w`` = 0.18-0.26, and plateaus that stay as long as
+    the flights last (a gyro-bias step would decay again through the bias integrator). The pitch
+    estimate climbs towards the paper's tracked trim (to 50.8 deg against 50.5 at 1.2 m/s), so
+    it starts below the true attitude (at 0.8 m/s an estimate converging above it would need a
+    pitch command beyond the speed control's 75 deg clamp, where the logged one stays below 66).
+    What put the estimate off before control start is not in the ground logs (10 Hz attitude,
+    no tracked attitude).
     """
 
     roll_error_std_rad: float = math.radians(2.5)
@@ -89,6 +122,12 @@ class AhrsParams:
     mount_rocking_pitch_rad_per_n: float = 0.0
     mount_rocking_yaw_rad_per_n: float = 0.20
     heading_reset_on_tracking: bool = False
+    startup_roll_error_rad: float = 0.0
+    startup_pitch_error_rad: float = 0.0
+    startup_error_std_rad: float = 0.0
+    filter_omega_rad_s: float = 0.063
+    filter_zeta: float = 0.9
+    filter_weight: float = 0.2
 
     def __post_init__(self) -> None:
         check_number_fields(self)
@@ -100,11 +139,25 @@ class AhrsParams:
             elif k.startswith("mount_rocking_"):
                 if not (math.isfinite(v) and abs(v) <= 2.0):
                     raise ValueError(f"AhrsParams.{k} must be finite and within +-2 rad/N, got {v!r}")
+            elif k in ("startup_roll_error_rad", "startup_pitch_error_rad"):
+                if not (math.isfinite(v) and abs(v) <= 0.5):
+                    raise ValueError(f"AhrsParams.{k} must be finite and within +-0.5 rad, got {v!r}")
             elif not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"AhrsParams.{k} must be finite and >= 0, got {v!r}")
-        for k in ("roll_error_time_s", "pitch_error_time_s", "heading_error_time_s", "gyro_bias_time_s"):
+        for k in (
+            "roll_error_time_s",
+            "pitch_error_time_s",
+            "heading_error_time_s",
+            "gyro_bias_time_s",
+            "filter_omega_rad_s",
+            "filter_zeta",
+        ):
             if getattr(self, k) <= 0.0:
                 raise ValueError(f"AhrsParams.{k} must be > 0")
+        if not 0.15 <= self.filter_weight <= 1.0:  # the firmware bounds the gravity heuristic's weight
+            raise ValueError(f"AhrsParams.filter_weight must be in [0.15, 1], got {self.filter_weight!r}")
+        if self.startup_error_std_rad > 0.2:
+            raise ValueError(f"AhrsParams.startup_error_std_rad must be <= 0.2 rad, got {self.startup_error_std_rad!r}")
 
 
 @dataclass(frozen=True)
@@ -406,6 +459,32 @@ def ou_coefficients(std: float, time_s: float, dt: float) -> tuple[float, float]
     """The decay ``a`` and noise gain ``g`` of :func:`ou_step` over ``dt``."""
     a = math.exp(-dt / time_s)
     return a, std * math.sqrt(1.0 - a * a)
+
+
+@njit(cache=True, error_model="numpy")
+def complementary_filter_transition(
+    omega_rad_s: float, zeta: float, weight: float, dt: float
+) -> tuple[float, float, float, float]:
+    """The exact transition over ``dt`` of the complementary filter's linearised error
+    dynamics (:class:`AhrsParams`), ``x = (e, beta)``: ``e' = -2 zeta w_n e + beta``, ``beta' =
+    -w_n^2 e`` with ``w_n = omega_rad_s x weight``. Returns ``(f11, f12, f21, f22)`` of
+    ``x(t + dt) = F x(t)``, ``F = exp(A dt)``, from the eigenvalues ``-zeta w_n +- w_n
+    sqrt(zeta^2 - 1)``: ``F = exp(-zeta w_n dt) (c I + s (A + zeta w_n I))`` with ``(c, s)`` =
+    ``(cos w_d dt, sin(w_d dt) / w_d)`` below critical damping, ``(1, dt)`` at it and ``(cosh,
+    sinh / nu)`` above."""
+    wn = omega_rad_s * weight
+    sigma = zeta * wn
+    if zeta < 1.0:
+        wd = wn * math.sqrt(1.0 - zeta * zeta)
+        c, s = math.cos(wd * dt), math.sin(wd * dt) / wd
+    elif zeta == 1.0:
+        c, s = 1.0, dt
+    else:
+        nu = wn * math.sqrt(zeta * zeta - 1.0)
+        c, s = math.cosh(nu * dt), math.sinh(nu * dt) / nu
+    d = math.exp(-sigma * dt)
+    # A + sigma I = [[-sigma, 1], [-w_n^2, sigma]]
+    return d * (c - s * sigma), d * s, -d * s * wn * wn, d * (c + s * sigma)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
