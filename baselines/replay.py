@@ -56,10 +56,11 @@ BATTERY_READING_STEP_V = 0.1
 CONTROL_START_AHRS_ERROR_DEG: tuple[float, float] = (-15.0, -12.0)
 """The AHRS's roll and pitch error (Paparazzi body frame, deg) when the campaign's flights
 start control, which the firmware's complementary filter then removes in flapping flight
-(:class:`~delfly_gym.plant.sensors.AhrsParams`, ``startup_*``). Roll: the mean plateau of the
-filter's response fitted to the four flights with a clean start (12.9-17.4 deg); pitch: the
-mean of the fits to the logged pitch command (8-20 deg) where the replays keep their 0.8 m/s
-starts in the tunnel (README "Against real flights")."""
+(:class:`~delfly_gym.plant.sensors.AhrsParams`, ``startup_*``). Roll: the mean of the filter's
+response fitted to the on-board roll of the four flights with a clean start (12.9-17.4 deg);
+pitch: the largest error the replays' 0.8 m/s starts survive (at -14 deg one replay in ten of
+each step flight leaves the tunnel in the adaptation phase), below the fits to the logged pitch
+command (8-20 deg; README "Against real flights")."""
 CONTROL_START_AHRS_SPREAD_DEG = 2.0
 """Its spread from flight to flight per axis (std, deg: the roll fits' 1.9)."""
 
@@ -872,6 +873,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "tunnel": dataclasses.asdict(tunnel_condition(args.tunnel)),
         "attitude_call_rate_hz": args.attitude_call_rate,
         "ahrs_startup_error_deg": [0.0, 0.0] if args.settled_ahrs else list(CONTROL_START_AHRS_ERROR_DEG),
+        "ahrs_startup_spread_deg": 0.0 if args.settled_ahrs else CONTROL_START_AHRS_SPREAD_DEG,
         "flights": [v.as_dict() for v in results],
         "campaign": [effect.as_dict()] if effect else [],
     }

@@ -508,6 +508,33 @@ def test_complementary_filter_transition_is_the_matrix_exponential(zeta):
     np.testing.assert_allclose(f, expm(a * dt), rtol=1e-12, atol=1e-16)
     f100 = np.array(complementary_filter_transition(omega, zeta, weight, 100 * dt)).reshape(2, 2)
     np.testing.assert_allclose(np.linalg.matrix_power(f, 100), f100, rtol=1e-10, atol=1e-14)
+    # the largest settings AhrsParams accepts, over a long period: finite, still exp(A dt)
+    wn = 2.0 * 1.0
+    big = np.array(complementary_filter_transition(2.0, 5.0 if zeta > 1.0 else zeta, 1.0, 500.0)).reshape(2, 2)
+    z = 5.0 if zeta > 1.0 else zeta
+    assert np.all(np.isfinite(big))
+    np.testing.assert_allclose(big, expm(np.array([[-2.0 * z * wn, 1.0], [-wn * wn, 0.0]]) * 500.0), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("filter_omega_rad_s", 0.0),
+        ("filter_omega_rad_s", 2.5),
+        ("filter_zeta", 6.0),
+        ("filter_weight", 0.1),
+        ("filter_weight", 1.2),
+        ("startup_roll_error_rad", 0.6),
+        ("startup_pitch_error_rad", math.nan),
+        ("startup_error_std_rad", 0.3),
+    ],
+)
+def test_ahrs_filter_and_start_up_arguments_are_checked(field, value):
+    from delfly_gym.plant.sensors import AhrsParams
+
+    with pytest.raises(ValueError, match=f"AhrsParams.{field}"):
+        AhrsParams(**{field: value})
+    AhrsParams(**{field: np.float32(0.2) if field != "filter_omega_rad_s" else np.float64(0.1)})  # numpy scalars
 
 
 def test_the_ahrs_start_up_error_decays_with_the_firmwares_filter():
@@ -519,6 +546,7 @@ def test_the_ahrs_start_up_error_decays_with_the_firmwares_filter():
     (the firmware's AHRS_ACCEL_OMEGA, the in-flight weight): 46 % left after 30 s, 12 % past zero
     at 120 s. The default plant starts settled."""
     from delfly_gym.flightlogs.flight import pprz_from_fuselage
+    from delfly_gym.plant.dynamics import S_AHRS_STARTUP as S_STARTUP
     from delfly_gym.plant.dynamics import S_EST
     from delfly_gym.plant.sensors import AhrsParams
 
@@ -550,6 +578,12 @@ def test_the_ahrs_start_up_error_decays_with_the_firmwares_filter():
             left = math.exp(-s * t) * (math.cos(wd * t) - s / wd * math.sin(wd * t))
             np.testing.assert_allclose(error(), e0 * left, atol=2e-5)
     assert left == pytest.approx(-0.12, abs=0.01)
+    # an initial condition, not a noise: without sensor noise the error stays, its spread goes
+    quiet = TunnelSimulator(
+        PlantConfig(wind_speed_mps=0.8, ahrs=dataclasses.replace(ahrs, startup_error_std_rad=0.05), **DISTURBANCES_OFF)
+    )
+    quiet.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)
+    np.testing.assert_array_equal(quiet.state[0, [S_STARTUP, S_STARTUP + 1]], e0)
 
 
 def test_the_start_up_error_draws_its_spread_only_where_it_is_on():

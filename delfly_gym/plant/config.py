@@ -89,7 +89,8 @@ class PlantConfig:
         link_latency_scale: multiplies the network delay of every packet, [0, 10] (0: none).
         link_loss_probability: i.i.d. packet loss, [0, 0.9].
         link_outage_rate_hz: rate of multi-second link outages, [0, 1] per s.
-        sensor_noise: scales marker noise, gyro noise and bias, AHRS errors, [0, 10].
+        sensor_noise: scales marker noise, gyro noise and bias, AHRS errors (of the AHRS's
+            start-up error only its spread), [0, 10].
         battery: simulate the LiPo's sag; False holds ``fixed_voltage_v``.
         initial_charge: state of charge at reset, [0.05, 1].
         initial_voltage_v: the loaded battery voltage at reset instead, [3.3, 4.1] V (e.g. a

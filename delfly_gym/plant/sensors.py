@@ -85,14 +85,18 @@ class AhrsParams:
     ``AHRS_ACCEL_ZETA`` 0.9, the defaults: the DelFly's airframe sets neither), ``w`` the gravity
     heuristic's weight, ``1 - 3 | |a| / g - 1 |`` of the low-passed accelerometer norm bounded to
     [0.15, 1] (``AHRS_GRAVITY_HEURISTIC_FACTOR`` 30): in flapping flight the vibration holds it
-    near its floor, and the filter removes an error in about ``1 / (2 zeta omega w)`` = 44 s at
-    ``w`` = 0.2 (``filter_*``). An estimate that starts a flight off by ``startup_*_error_rad``
-    (roll and pitch of the Paparazzi body frame, plus a normal spread of
-    ``startup_error_std_rad`` per axis drawn at reset) decays with the linearised filter, ``e' =
-    -2 zeta omega w e + beta``, ``beta' = -(omega w)^2 e`` (``beta``: the error its gyro-bias
-    estimate takes on, zero at the start), advanced exactly once per control period
-    (:func:`complementary_filter_transition`); it adds to the slow errors above and, like them,
-    scales with ``PlantConfig.sensor_noise``. The defaults start settled (no start-up error, no
+    near its floor: at ``w`` = 0.2 (``filter_*``) an error starts to shrink at the rate of a 44 s
+    time constant (``1 / (2 zeta omega w)``), 29 % of it is left after 44 s, it crosses zero at
+    82 s and overshoots to -15 % at 164 s before the bias estimate brings it slowly back. An
+    estimate that starts a flight off by ``startup_*_error_rad`` (roll and pitch of the
+    Paparazzi body frame, plus a normal spread of ``startup_error_std_rad`` per axis drawn at
+    reset) decays with the linearised filter, ``e' = -2 zeta omega w e + beta``, ``beta' =
+    -(omega w)^2 e`` (``beta``: the error its gyro-bias estimate takes on, zero at the start),
+    advanced exactly once per control period
+    (:func:`complementary_filter_transition`; the filter's bias-estimate error is not added to
+    the gyro rates the loop and the observation see: below 0.1 deg/s here). It adds to the slow
+    errors above; ``PlantConfig.sensor_noise`` scales its spread like them, not the error itself
+    (an initial condition, not a noise). The defaults start settled (no start-up error, no
     random draw: the paper's holds, recorded long after take-off); the July 2016 replays start
     at control start with the error of those flights (``baselines.replay``). Evidence (five
     logged flights): from control start the on-board roll (the wing axis's tilt, which no
@@ -100,8 +104,9 @@ class AhrsParams:
     plateau and the pitch estimate, with the speed control's pitch command following it, 8-15
     deg, while the vehicle holds its position and heading (a true tilt of that size would push
     it sideways at ~2 m/s^2). This filter's response fits the roll climbs of the four flights
-    with a clean start with one weight, ``w`` = 0.18-0.26, and plateaus that stay as long as
-    the flights last (a gyro-bias step would decay again through the bias integrator). The pitch
+    with a clean start with one weight, ``w`` = 0.18-0.26, and start-up errors of 12.9-17.4 deg
+    below the level the climbs settle at and keep for as long as the flights last (a gyro-bias
+    step would decay again through the bias integrator). The pitch
     estimate climbs towards the paper's tracked trim (to 50.8 deg against 50.5 at 1.2 m/s), so
     it starts below the true attitude (at 0.8 m/s an estimate converging above it would need a
     pitch command beyond the speed control's 75 deg clamp, where the logged one stays below 66).
@@ -156,6 +161,11 @@ class AhrsParams:
                 raise ValueError(f"AhrsParams.{k} must be > 0")
         if not 0.15 <= self.filter_weight <= 1.0:  # the firmware bounds the gravity heuristic's weight
             raise ValueError(f"AhrsParams.filter_weight must be in [0.15, 1], got {self.filter_weight!r}")
+        # the firmware's settings allow 0.02-0.2 rad/s and 0.7-1.5: these bounds leave room
+        if self.filter_omega_rad_s > 2.0:
+            raise ValueError(f"AhrsParams.filter_omega_rad_s must be in (0, 2] rad/s, got {self.filter_omega_rad_s!r}")
+        if self.filter_zeta > 5.0:
+            raise ValueError(f"AhrsParams.filter_zeta must be in (0, 5], got {self.filter_zeta!r}")
         if self.startup_error_std_rad > 0.2:
             raise ValueError(f"AhrsParams.startup_error_std_rad must be <= 0.2 rad, got {self.startup_error_std_rad!r}")
 
@@ -476,15 +486,17 @@ def complementary_filter_transition(
     sigma = zeta * wn
     if zeta < 1.0:
         wd = wn * math.sqrt(1.0 - zeta * zeta)
-        c, s = math.cos(wd * dt), math.sin(wd * dt) / wd
+        d = math.exp(-sigma * dt)
+        dc, ds = d * math.cos(wd * dt), d * math.sin(wd * dt) / wd
     elif zeta == 1.0:
-        c, s = 1.0, dt
-    else:
+        d = math.exp(-sigma * dt)
+        dc, ds = d, d * dt
+    else:  # exp(-sigma dt) (cosh, sinh / nu) from the two decaying exponentials (nu < sigma): no overflow
         nu = wn * math.sqrt(zeta * zeta - 1.0)
-        c, s = math.cosh(nu * dt), math.sinh(nu * dt) / nu
-    d = math.exp(-sigma * dt)
+        slow, fast = math.exp((nu - sigma) * dt), math.exp(-(nu + sigma) * dt)
+        dc, ds = 0.5 * (slow + fast), 0.5 * (slow - fast) / nu
     # A + sigma I = [[-sigma, 1], [-w_n^2, sigma]]
-    return d * (c - s * sigma), d * s, -d * s * wn * wn, d * (c + s * sigma)
+    return dc - ds * sigma, ds, -ds * wn * wn, dc + ds * sigma
 
 
 @njit(cache=True, error_model="numpy", inline="always")

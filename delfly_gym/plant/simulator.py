@@ -227,8 +227,8 @@ def plant_vector(config: PlantConfig) -> np.ndarray:
         "mount_rocking_pitch_rad_per_n": c.ahrs.mount_rocking_pitch_rad_per_n,
         "mount_rocking_yaw_rad_per_n": c.ahrs.mount_rocking_yaw_rad_per_n,
         "ahrs_heading_reset": 1.0 if c.ahrs.heading_reset_on_tracking else 0.0,
-        "ahrs_startup_roll_rad": c.ahrs.startup_roll_error_rad * n,
-        "ahrs_startup_pitch_rad": c.ahrs.startup_pitch_error_rad * n,
+        "ahrs_startup_roll_rad": c.ahrs.startup_roll_error_rad,  # an initial condition: not scaled
+        "ahrs_startup_pitch_rad": c.ahrs.startup_pitch_error_rad,
         "ahrs_startup_std_rad": c.ahrs.startup_error_std_rad * n,
         "ahrs_filter_omega_rad_s": c.ahrs.filter_omega_rad_s,
         "ahrs_filter_zeta": c.ahrs.filter_zeta,
