@@ -85,9 +85,11 @@ class AhrsParams:
     ``AHRS_ACCEL_ZETA`` 0.9, the defaults: the DelFly's airframe sets neither), ``w`` the gravity
     heuristic's weight, ``1 - 3 | |a| / g - 1 |`` of the low-passed accelerometer norm bounded to
     [0.15, 1] (``AHRS_GRAVITY_HEURISTIC_FACTOR`` 30): in flapping flight the vibration holds it
-    near its floor: at ``w`` = 0.2 (``filter_*``) an error starts to shrink at the rate of a 44 s
-    time constant (``1 / (2 zeta omega w)``), 29 % of it is left after 44 s, it crosses zero at
-    82 s and overshoots to -15 % at 164 s before the bias estimate brings it slowly back. An
+    near its floor (February 2016 SD-card logs: 1.6-1.9 g rms of vibration, a mean weight of
+    0.33-0.41 emulated, README "Against real flights"): at ``w`` = 0.2 (``filter_*``) an error
+    starts to shrink at the rate of a 44 s time constant (``1 / (2 zeta omega w)``), 29 % of it
+    is left after 44 s, it crosses zero at 82 s and overshoots to -15 % at 164 s before the bias
+    estimate brings it slowly back. An
     estimate that starts a flight off by ``startup_*_error_rad`` (roll and pitch of the
     Paparazzi body frame, plus a normal spread of ``startup_error_std_rad`` per axis drawn at
     reset) decays with the linearised filter, ``e' = -2 zeta omega w e + beta``, ``beta' =
