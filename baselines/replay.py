@@ -63,6 +63,9 @@ each step flight leaves the tunnel in the adaptation phase), below the fits to t
 command (8-20 deg; README "Against real flights")."""
 CONTROL_START_AHRS_SPREAD_DEG = 2.0
 """Its spread from flight to flight per axis (std, deg: the roll fits' 1.9)."""
+FLAPPING_FLAP_HZ = 10.0
+"""A logged flap frequency from which the vehicle counts as in flapping flight (it idles at
+6-7 Hz before a launch, trims at 13-15 Hz)."""
 
 
 @dataclass(frozen=True)
@@ -108,6 +111,11 @@ class Scenario:
             the campaign's, :data:`CONTROL_START_AHRS_ERROR_DEG`; ``(0, 0)`` with a zero spread:
             a settled start, as the env's default).
         ahrs_startup_spread_deg: its spread per flight and axis (std, deg).
+        ahrs_flapping_before_s: how long the log shows the vehicle in flapping flight before
+            control start (flap frequency from :data:`FLAPPING_FLAP_HZ`; an earlier launch in
+            the same log): the AHRS's filter has been removing the start-up error that long
+            (``AhrsParams.startup_filtered_s``; the 13 July 09:36 run starts 26.5 s into it, and
+            its on-board roll climbs by about half as much as the other flights').
     """
 
     name: str
@@ -126,6 +134,7 @@ class Scenario:
     attitude_call_rate_hz: float = FIRMWARE_CALL_RATE_HZ
     ahrs_startup_error_deg: tuple[float, float] = CONTROL_START_AHRS_ERROR_DEG
     ahrs_startup_spread_deg: float = CONTROL_START_AHRS_SPREAD_DEG
+    ahrs_flapping_before_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.tunnel, TunnelCondition):
@@ -143,10 +152,15 @@ class Scenario:
         spread = self.ahrs_startup_spread_deg
         if not (is_real_number(spread) and math.isfinite(spread) and 0.0 <= spread <= 11.0):
             raise ValueError(f"Scenario.ahrs_startup_spread_deg must be in [0, 11] deg, got {spread!r}")
+        before = self.ahrs_flapping_before_s
+        if not (is_real_number(before) and math.isfinite(before) and 0.0 <= before <= 3600.0):
+            raise ValueError(f"Scenario.ahrs_flapping_before_s must be in [0, 3600] s, got {before!r}")
 
     def settled(self) -> Scenario:
         """The scenario with a settled AHRS at control start (no start-up error)."""
-        return dataclasses.replace(self, ahrs_startup_error_deg=(0.0, 0.0), ahrs_startup_spread_deg=0.0)
+        return dataclasses.replace(
+            self, ahrs_startup_error_deg=(0.0, 0.0), ahrs_startup_spread_deg=0.0, ahrs_flapping_before_s=0.0
+        )
 
     @property
     def duration_s(self) -> float:
@@ -209,6 +223,11 @@ class Scenario:
             readings = np.atleast_1d(flight.battery_v.hold(start))
         volt = float(np.median(readings)) + 0.5 * BATTERY_READING_STEP_V
 
+        # flapping flight before control start (an earlier launch): the AHRS's filter at work
+        flap = flight.flap_freq_hz
+        held = np.diff(flap.t_s, append=flap.t_s[-1]) if len(flap) else np.zeros(0)
+        flapping_before = float(held[(flap.t_s < start) & (flap.values >= FLAPPING_FLAP_HZ)].sum())
+
         if gains.pitch_offset_deg is None:  # the frame the flight flew in
             gains = dataclasses.replace(gains, pitch_offset_deg=math.degrees(flight.pitch_offset_rad))
         return cls(
@@ -224,6 +243,7 @@ class Scenario:
             adaptation_s=adaptation,
             initial_voltage_v=float(volt),
             ahrs_heading_reset=heading_reset_of_defines(flight.gains),
+            ahrs_flapping_before_s=flapping_before,
         )
 
     def env_kwargs(self, ahrs: AhrsParams | None = None) -> dict[str, Any]:
@@ -240,6 +260,7 @@ class Scenario:
             startup_roll_error_rad=math.radians(roll_deg),
             startup_pitch_error_rad=math.radians(pitch_deg),
             startup_error_std_rad=math.radians(self.ahrs_startup_spread_deg),
+            startup_filtered_s=self.ahrs_flapping_before_s,
         )
         return {
             **self.tunnel.env_kwargs(),

@@ -614,3 +614,23 @@ def test_the_start_up_error_draws_its_spread_only_where_it_is_on():
         got = sim.state[0, [S["ahrs_roll_startup_error_rad"], S["ahrs_pitch_startup_error_rad"]]]
         np.testing.assert_array_equal(got, [-0.2 + 0.03 * z[0], -0.1 + 0.03 * z[1]])
         np.testing.assert_array_equal(sim.state[0, [S["ahrs_roll_bias_error_rad_s"]]], [0.0])
+
+
+def test_a_start_up_error_already_filtered_is_where_the_filter_would_have_taken_it():
+    """AhrsParams.startup_filtered_s = k control periods: the reset's start-up error and
+    bias-estimate error are those a reset without it reaches after k periods of the kernel."""
+    from delfly_gym.plant.dynamics import S_AHRS_BIAS_ERR, S_AHRS_STARTUP
+    from delfly_gym.plant.sensors import AhrsParams
+
+    ahrs = AhrsParams(**QUIET_AHRS, startup_roll_error_rad=-0.26, startup_pitch_error_rad=-0.21)
+    k = 795  # 26.5 s at 30 Hz
+    cols = [S_AHRS_STARTUP, S_AHRS_STARTUP + 1, S_AHRS_BIAS_ERR, S_AHRS_BIAS_ERR + 1]
+    later = TunnelSimulator(PlantConfig(wind_speed_mps=0.8, ahrs=ahrs))
+    later.reset_vehicle(0, np.random.default_rng(3), exact_trim=True)
+    for _ in range(k):
+        later.step()
+    config = PlantConfig(wind_speed_mps=0.8, ahrs=dataclasses.replace(ahrs, startup_filtered_s=k * (1.0 / 30.0)))
+    filtered = TunnelSimulator(config)
+    filtered.reset_vehicle(0, np.random.default_rng(3), exact_trim=True)
+    np.testing.assert_allclose(filtered.state[0, cols], later.state[0, cols], rtol=1e-9, atol=1e-15)
+    assert filtered.state[0, S_AHRS_STARTUP] == pytest.approx(-0.26 * 0.51, abs=0.01)  # about half left

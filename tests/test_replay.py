@@ -100,7 +100,9 @@ def test_scenario_of_the_hold_flight(hold_flight):
         startup_roll_error_rad=math.radians(-15.0),
         startup_pitch_error_rad=math.radians(-12.0),
         startup_error_std_rad=math.radians(2.0),
+        startup_filtered_s=sc.ahrs_flapping_before_s,  # launched 0.26 s before NAV
     )
+    assert sc.ahrs_flapping_before_s == pytest.approx(0.26, abs=0.3)
     assert sc.settled().env_kwargs()["ahrs"] == AhrsParams(heading_reset_on_tracking=True)
     for bad in ((-30.0, 0.0), (0.0,), (math.nan, 0.0), [-15.0, -12.0]):
         with pytest.raises(ValueError, match="ahrs_startup_error_deg"):
@@ -119,6 +121,13 @@ def test_scenario_of_a_step_flight(step_flight):
     # 13 July's firmware: AHRS_USE_GPS_HEADING_ONLY 0, the complementary blend (the plant's default)
     assert sc.ahrs_heading_reset is False
     assert sc.settled().env_kwargs()["ahrs"] == AhrsParams()
+    assert sc.ahrs_flapping_before_s == pytest.approx(1.5, abs=0.3)  # launched 1.5 s before NAV
+    # the 09:36 run is the log's second launch: its AHRS filter had 26.5 s of flapping already
+    second = Scenario.from_flight(read_flight(shipped_flights()["16_07_13__09_36_28"]))
+    assert second.ahrs_flapping_before_s == pytest.approx(26.5, abs=0.3)
+    assert second.env_kwargs()["ahrs"].startup_filtered_s == second.ahrs_flapping_before_s
+    with pytest.raises(ValueError, match="ahrs_flapping_before_s"):
+        dataclasses.replace(sc, ahrs_flapping_before_s=-1.0)
 
 
 def test_the_ahrs_heading_mode_comes_from_the_airframe_defines(hold_flight, step_flight, monkeypatch):

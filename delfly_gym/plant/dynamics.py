@@ -174,6 +174,7 @@ PLANT_FIELDS: tuple[str, ...] = (
     "ahrs_startup_roll_rad",  # AhrsParams.startup_*, filter_* (the start-up error and its filter)
     "ahrs_startup_pitch_rad",
     "ahrs_startup_std_rad",
+    "ahrs_startup_filtered_s",
     "ahrs_filter_omega_rad_s",
     "ahrs_filter_zeta",
     "ahrs_filter_weight",

@@ -13,6 +13,7 @@ from .battery import battery_current
 from .dynamics import (
     C_PITCH,
     C_THROTTLE,
+    S_AHRS_BIAS_ERR,
     S_AHRS_ERR,
     S_AHRS_STARTUP,
     S_ATT,
@@ -30,7 +31,17 @@ from .dynamics import (
     write_estimate,
 )
 from .rotations import euler_to_quat
-from .sensors import K_ARRIVAL, K_HEADING, K_NEXT_CAPTURE, K_NEXT_SEND, K_OUTAGE_UNTIL, K_RECEIVED, K_T, K_X
+from .sensors import (
+    K_ARRIVAL,
+    K_HEADING,
+    K_NEXT_CAPTURE,
+    K_NEXT_SEND,
+    K_OUTAGE_UNTIL,
+    K_RECEIVED,
+    K_T,
+    K_X,
+    complementary_filter_transition,
+)
 from .streams import next_normal, next_uniform, seed_row
 from .turbulence import N_TURB_STATE, fill_stationary_state
 
@@ -46,6 +57,9 @@ _P_GYRO_BIAS_STD = P["gyro_bias_std_rad_s"]
 _P_STARTUP_ROLL = P["ahrs_startup_roll_rad"]
 _P_STARTUP_PITCH = P["ahrs_startup_pitch_rad"]
 _P_STARTUP_STD = P["ahrs_startup_std_rad"]
+_P_STARTUP_FILTERED = P["ahrs_startup_filtered_s"]
+_P_FILTER_OMEGA, _P_FILTER_ZETA = P["ahrs_filter_omega_rad_s"], P["ahrs_filter_zeta"]
+_P_FILTER_WEIGHT = P["ahrs_filter_weight"]
 
 # the scalars of a reset (see write_reset)
 (
@@ -215,6 +229,13 @@ def write_reset(
     # error (zero: a settled start), its gyro-bias estimate not yet disturbed (as s[:] left it)
     s[S_AHRS_STARTUP] = pp[_P_STARTUP_ROLL] + pp[_P_STARTUP_STD] * n[7]
     s[S_AHRS_STARTUP + 1] = pp[_P_STARTUP_PITCH] + pp[_P_STARTUP_STD] * n[8]
+    if pp[_P_STARTUP_FILTERED] > 0.0:  # the filter already at work for that long
+        f11, _, f21, _ = complementary_filter_transition(
+            pp[_P_FILTER_OMEGA], pp[_P_FILTER_ZETA], pp[_P_FILTER_WEIGHT], pp[_P_STARTUP_FILTERED]
+        )
+        for i in range(2):
+            e = s[S_AHRS_STARTUP + i]
+            s[S_AHRS_STARTUP + i], s[S_AHRS_BIAS_ERR + i] = f11 * e, f21 * e
     # the first observation: the AHRS's estimate of the Paparazzi body frame (roll 0, the pitch
     # less the offset, the heading) with its errors, as the kernel writes it every period
     offset = v[R_PITCH_OFFSET]

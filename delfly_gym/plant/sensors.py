@@ -94,8 +94,10 @@ class AhrsParams:
     Paparazzi body frame, plus a normal spread of ``startup_error_std_rad`` per axis drawn at
     reset) decays with the linearised filter, ``e' = -2 zeta omega w e + beta``, ``beta' =
     -(omega w)^2 e`` (``beta``: the error its gyro-bias estimate takes on, zero at the start),
-    advanced exactly once per control period
-    (:func:`complementary_filter_transition`; the filter's bias-estimate error is not added to
+    advanced exactly once per control period (:func:`complementary_filter_transition`;
+    ``startup_filtered_s``: how long the filter has already been at work at reset, in flapping
+    flight before control start, e.g. an earlier launch in the same log; the filter's
+    bias-estimate error is not added to
     the gyro rates the loop and the observation see: below 0.1 deg/s here). It adds to the slow
     errors above; ``PlantConfig.sensor_noise`` scales its spread like them, not the error itself
     (an initial condition, not a noise). The defaults start settled (no start-up error, no
@@ -132,6 +134,7 @@ class AhrsParams:
     startup_roll_error_rad: float = 0.0
     startup_pitch_error_rad: float = 0.0
     startup_error_std_rad: float = 0.0
+    startup_filtered_s: float = 0.0
     filter_omega_rad_s: float = 0.063
     filter_zeta: float = 0.9
     filter_weight: float = 0.2
@@ -168,6 +171,8 @@ class AhrsParams:
             raise ValueError(f"AhrsParams.filter_omega_rad_s must be in (0, 2] rad/s, got {self.filter_omega_rad_s!r}")
         if self.filter_zeta > 5.0:
             raise ValueError(f"AhrsParams.filter_zeta must be in (0, 5], got {self.filter_zeta!r}")
+        if self.startup_filtered_s > 3600.0:
+            raise ValueError(f"AhrsParams.startup_filtered_s must be in [0, 3600] s, got {self.startup_filtered_s!r}")
         if self.startup_error_std_rad > 0.2:
             raise ValueError(f"AhrsParams.startup_error_std_rad must be <= 0.2 rad, got {self.startup_error_std_rad!r}")
 
