@@ -586,6 +586,9 @@ class FlightValidation:
             "adaptation_s": self.scenario.adaptation_s,
             "initial_voltage_v": self.scenario.initial_voltage_v,
             "ahrs_heading_reset": self.scenario.ahrs_heading_reset,
+            "ahrs_startup_error_deg": list(self.scenario.ahrs_startup_error_deg),
+            "ahrs_startup_spread_deg": self.scenario.ahrs_startup_spread_deg,
+            "ahrs_flapping_before_s": self.scenario.ahrs_flapping_before_s,
             "gain_changes": [
                 {"t_s": self.scenario.start_s + c.t_s, "variable": c.variable, "value": c.value}
                 for c in self.scenario.gain_changes
@@ -718,12 +721,22 @@ def _fmt(v: float | None, digits: int = 2) -> str:
     return "-" if v is None else f"{v:.{digits}f}"
 
 
+def _startup_note(s: Scenario) -> str:
+    roll, pitch = s.ahrs_startup_error_deg
+    if roll == pitch == 0.0 and s.ahrs_startup_spread_deg == 0.0:
+        return ", AHRS settled at control start"
+    note = f", AHRS off by {roll:g} / {pitch:g} deg (roll / pitch) at the flapping's start"
+    return note + (f", {s.ahrs_flapping_before_s:.1f} s of flapping before control" if s.ahrs_flapping_before_s else "")
+
+
 def format_validation(v: FlightValidation) -> str:
     """A flight's table (markdown): quantity | log | simulation mean [10-90 %] | tolerance | ok."""
     s = v.scenario
     lines = [
         f"### {v.name}: {v.log_summary.kind} at {s.wind_speed_mps:.1f} m/s, {len(v.replays)} seeds, "
-        f"{v.crashes} crashed" + (", AHRS heading reset at every tracking packet" if s.ahrs_heading_reset else ""),
+        f"{v.crashes} crashed"
+        + (", AHRS heading reset at every tracking packet" if s.ahrs_heading_reset else "")
+        + _startup_note(s),
         "",
         "| quantity | log | simulation mean [10-90 %] | tolerance | ok |",
         "|---|---|---|---|---|",
@@ -828,7 +841,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import os
     from pathlib import Path
 
-    from delfly_gym.flightlogs import shipped_log_paths
+    from delfly_gym.flightlogs import resolve_log, shipped_log_paths
     from delfly_gym.flightlogs.plots import overlay_figure, step_overlay_figure
 
     parser = argparse.ArgumentParser(
@@ -837,7 +850,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("validate", help="replay flights and print log | simulation | tolerance | ok per flight")
-    p.add_argument("logs", nargs="*", help="Paparazzi .log files (their .data beside them; default: the shipped five)")
+    p.add_argument(
+        "logs",
+        nargs="*",
+        help="Paparazzi .log files (their .data beside them) or names of shipped flights (default: the shipped five)",
+    )
     p.add_argument("--seeds", type=int, default=10, help="simulated flights per log (default 10)")
     p.add_argument("--first-seed", type=int, default=0, help="the first seed (default 0)")
     p.add_argument("--json", action="store_true", help="print machine-readable results instead of tables")
@@ -870,7 +887,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not (math.isfinite(args.attitude_call_rate) and args.attitude_call_rate > 0.0):
         parser.error(f"--attitude-call-rate must be a finite number > 0 (Hz), got {args.attitude_call_rate}")
 
-    paths = [str(x) for x in (args.logs or shipped_log_paths())]
+    paths = [str(resolve_log(x)) for x in args.logs] or [str(x) for x in shipped_log_paths()]
     for path in paths:
         if not Path(path).is_file():
             parser.error(f"no such log: {path}")

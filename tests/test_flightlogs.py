@@ -558,6 +558,14 @@ def test_cli_summary_and_list(capsys):
     assert "cannot open" in capsys.readouterr().err
 
 
+def test_resolve_log_takes_a_shipped_name_or_a_path(tmp_path):
+    from delfly_gym.flightlogs import resolve_log
+
+    assert resolve_log(HOLD_V08) == shipped_flights()[HOLD_V08]
+    assert resolve_log(tmp_path / "other.log") == tmp_path / "other.log"
+    assert resolve_log("16_07_11__99_99_99") == Path("16_07_11__99_99_99")  # not shipped: a path
+
+
 def test_cli_list(capsys):
     assert cli_main(["list"]) == 0
     out = capsys.readouterr().out.splitlines()

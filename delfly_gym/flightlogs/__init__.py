@@ -17,7 +17,7 @@ Uses numpy and the standard library only (plus :mod:`delfly_gym.metrics` for the
 from .flight import BlockChange, Flight, Series, SettingChange, read_flight
 from .paparazzi import LogFormatError, read_data, read_log
 from .sampling import DenseTrace, LogRates, sample_like_log
-from .shipped import data_dir, shipped_flights, shipped_log_paths
+from .shipped import data_dir, resolve_log, shipped_flights, shipped_log_paths
 from .statistics import FlightSummary, SummaryConfig, summarize
 
 __all__ = [
@@ -34,6 +34,7 @@ __all__ = [
     "read_data",
     "read_flight",
     "read_log",
+    "resolve_log",
     "sample_like_log",
     "shipped_flights",
     "shipped_log_paths",

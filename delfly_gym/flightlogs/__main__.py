@@ -6,20 +6,11 @@ import argparse
 import json
 import math
 import sys
-from pathlib import Path
 
 from .flight import read_flight
 from .paparazzi import LogFormatError
-from .shipped import shipped_flights
+from .shipped import resolve_log, shipped_flights
 from .statistics import FlightSummary, MeanStd, PositionStats, summarize
-
-
-def _resolve(log: str) -> Path:
-    """A path, or the name of a shipped flight."""
-    shipped = shipped_flights()
-    if log in shipped:
-        return shipped[log]
-    return Path(log)
 
 
 def _f(v: float | None, nd: int = 1) -> str:
@@ -110,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         return 0
     try:
-        summary = summarize(read_flight(_resolve(args.log)))
+        summary = summarize(read_flight(resolve_log(args.log)))
     except LogFormatError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -32,3 +32,12 @@ def shipped_log_paths() -> list[Path]:
 def shipped_flights() -> dict[str, Path]:
     """Shipped flights: name (``16_07_11__20_19_38``) -> path of its ``.log.gz``."""
     return {p.name[: -len(".log.gz")]: p for p in shipped_log_paths()}
+
+
+def resolve_log(log: str | Path) -> Path:
+    """A ``.log`` path as given, or the path of the shipped flight of that name
+    (``16_07_13__09_58_39``)."""
+    shipped = shipped_flights()
+    if str(log) in shipped:
+        return shipped[str(log)]
+    return Path(log)
