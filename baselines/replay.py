@@ -55,9 +55,12 @@ BATTERY_READING_STEP_V = 0.1
 """The firmware's battery reading: whole decivolts, truncated."""
 CONTROL_START_AHRS_ERROR_DEG: tuple[float, float] = (-15.0, -12.0)
 """The AHRS's roll and pitch error (Paparazzi body frame, deg) when the campaign's flights
-start control, which the firmware's complementary filter then removes in flapping flight
-(:class:`~delfly_gym.plant.sensors.AhrsParams`, ``startup_*``). Roll: the mean of the filter's
-response fitted to the on-board roll of the four flights with a clean start (12.9-17.4 deg);
+start flapping flight (a first launch: within 0-1.5 s of control start), which the firmware's
+complementary filter then removes
+(:class:`~delfly_gym.plant.sensors.AhrsParams`, ``startup_*``). Roll: the filter's response
+fitted to the on-board roll of the four first launches (``python -m baselines.ahrs_startup``:
+13.3-17.7 deg, mean 16.1; -15 kept, within one spread: 85 against 84 of 106 replay figures at
+seeds 0-9, 84 either way at seeds 10-19);
 pitch: the largest error the replays' 0.8 m/s starts survive (at -14 deg one replay in ten of
 each step flight leaves the tunnel in the adaptation phase), below the fits to the logged pitch
 command (8-20 deg; README "Against real flights")."""
@@ -107,15 +110,18 @@ class Scenario:
             tuning days, when every flight that logs a tunnel-speed setting was flown).
         attitude_call_rate_hz: the rate the on-board attitude loop runs at (default 256, the
             campaign firmware's: :class:`~delfly_gym.plant.attitude.AttitudeGains`).
-        ahrs_startup_error_deg: the AHRS's roll and pitch error at control start (deg; default
-            the campaign's, :data:`CONTROL_START_AHRS_ERROR_DEG`; ``(0, 0)`` with a zero spread:
-            a settled start, as the env's default).
+        ahrs_startup_error_deg: the AHRS's roll and pitch error when the flapping flight starts
+            (deg; default the campaign's, :data:`CONTROL_START_AHRS_ERROR_DEG`; ``(0, 0)`` with a
+            zero spread: a settled start, as the env's default).
         ahrs_startup_spread_deg: its spread per flight and axis (std, deg).
         ahrs_flapping_before_s: how long the log shows the vehicle in flapping flight before
-            control start (flap frequency from :data:`FLAPPING_FLAP_HZ`; an earlier launch in
-            the same log): the AHRS's filter has been removing the start-up error that long
-            (``AhrsParams.startup_filtered_s``; the 13 July 09:36 run starts 26.5 s into it, and
-            its on-board roll climbs by about half as much as the other flights').
+            control start (flap frequency from :data:`FLAPPING_FLAP_HZ`: the launch's throttle-up,
+            0-1.5 s in the shipped first launches, and any earlier launch in the same log): the
+            AHRS's filter has been removing the start-up error that long
+            (``AhrsParams.startup_filtered_s``). Idle (6-7 Hz) and rest in between are taken not
+            to move it (an assumption: at rest the filter would run ~5x faster, towards whatever
+            made the error); the 13 July 09:36 run, 25.8 s of a first launch and 15.5 s at idle
+            before its own, climbs in roll by about half as much as the first launches do.
     """
 
     name: str
@@ -155,6 +161,10 @@ class Scenario:
         before = self.ahrs_flapping_before_s
         if not (is_real_number(before) and math.isfinite(before) and 0.0 <= before <= 3600.0):
             raise ValueError(f"Scenario.ahrs_flapping_before_s must be in [0, 3600] s, got {before!r}")
+        # numpy scalars accepted, stored as floats (the validation's JSON)
+        object.__setattr__(self, "ahrs_startup_error_deg", (float(err[0]), float(err[1])))
+        object.__setattr__(self, "ahrs_startup_spread_deg", float(spread))
+        object.__setattr__(self, "ahrs_flapping_before_s", float(before))
 
     def settled(self) -> Scenario:
         """The scenario with a settled AHRS at control start (no start-up error)."""
@@ -225,7 +235,10 @@ class Scenario:
 
         # flapping flight before control start (an earlier launch): the AHRS's filter at work
         flap = flight.flap_freq_hz
-        held = np.diff(flap.t_s, append=flap.t_s[-1]) if len(flap) else np.zeros(0)
+        # (each sample holds until the next one, up to control start and at most 1 s: a gap in
+        # the log does not count; time at idle or at rest does not move the filter here)
+        held = np.minimum(np.diff(flap.t_s, append=flap.t_s[-1]), 1.0) if len(flap) else np.zeros(0)
+        held = np.minimum(held, np.maximum(start - flap.t_s, 0.0))
         flapping_before = float(held[(flap.t_s < start) & (flap.values >= FLAPPING_FLAP_HZ)].sum())
 
         if gains.pitch_offset_deg is None:  # the frame the flight flew in
@@ -890,7 +903,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     paths = [str(resolve_log(x)) for x in args.logs] or [str(x) for x in shipped_log_paths()]
     for path in paths:
         if not Path(path).is_file():
-            parser.error(f"no such log: {path}")
+            parser.error(
+                f"no such log: {path} (a .log path with its .data beside it, or a shipped flight's name: "
+                "python -m delfly_gym.flightlogs list)"
+            )
     try:
         results = validate(
             paths,
@@ -930,7 +946,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     tables.append(
         f"{n_ok}/{n_all} figures within tolerance (tunnel: {args.tunnel}; "
         f"attitude loop at {args.attitude_call_rate:g} Hz; "
-        + ("settled AHRS)" if args.settled_ahrs else "the campaign's AHRS error at control start)")
+        + ("settled AHRS)" if args.settled_ahrs else "the campaign's AHRS start-up error)")
     )
     (args.out / "validation.md").write_text("\n\n".join(tables) + "\n")
     summary = summary_table(results, effect)

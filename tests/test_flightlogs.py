@@ -562,8 +562,13 @@ def test_resolve_log_takes_a_shipped_name_or_a_path(tmp_path):
     from delfly_gym.flightlogs import resolve_log
 
     assert resolve_log(HOLD_V08) == shipped_flights()[HOLD_V08]
+    assert resolve_log(HOLD_V08 + ".log") == resolve_log(HOLD_V08 + ".log.gz") == shipped_flights()[HOLD_V08]
     assert resolve_log(tmp_path / "other.log") == tmp_path / "other.log"
     assert resolve_log("16_07_11__99_99_99") == Path("16_07_11__99_99_99")  # not shipped: a path
+    local = tmp_path / HOLD_V08
+    local.write_text("")
+    assert resolve_log(local) == local  # an existing file wins
+    assert resolve_log(f"{tmp_path}/sub/{HOLD_V08}") == Path(f"{tmp_path}/sub/{HOLD_V08}")  # a path, not a name
 
 
 def test_cli_list(capsys):

@@ -102,7 +102,7 @@ def test_scenario_of_the_hold_flight(hold_flight):
         startup_error_std_rad=math.radians(2.0),
         startup_filtered_s=sc.ahrs_flapping_before_s,  # launched 0.26 s before NAV
     )
-    assert sc.ahrs_flapping_before_s == pytest.approx(0.26, abs=0.3)
+    assert sc.ahrs_flapping_before_s == pytest.approx(0.26, abs=0.05)
     assert sc.settled().env_kwargs()["ahrs"] == AhrsParams(heading_reset_on_tracking=True)
     for bad in ((-30.0, 0.0), (0.0,), (math.nan, 0.0), [-15.0, -12.0]):
         with pytest.raises(ValueError, match="ahrs_startup_error_deg"):
@@ -126,6 +126,9 @@ def test_scenario_of_a_step_flight(step_flight):
     second = Scenario.from_flight(read_flight(shipped_flights()["16_07_13__09_36_28"]))
     assert second.ahrs_flapping_before_s == pytest.approx(26.5, abs=0.3)
     assert second.env_kwargs()["ahrs"].startup_filtered_s == second.ahrs_flapping_before_s
+    assert Scenario.from_flight(read_flight(shipped_flights()["16_07_11__20_27_19"])).ahrs_flapping_before_s == 0.0
+    typed = dataclasses.replace(sc, ahrs_startup_error_deg=(np.float32(-10.0), np.int64(-8)))
+    assert typed.ahrs_startup_error_deg == (-10.0, -8.0) and type(typed.ahrs_startup_error_deg[1]) is float
     with pytest.raises(ValueError, match="ahrs_flapping_before_s"):
         dataclasses.replace(sc, ahrs_flapping_before_s=-1.0)
 
@@ -275,6 +278,11 @@ def test_reduced_validation_of_two_flights():
     (settled,) = validate(paths[1:], seeds=4, first_seed=500, workers=1, progress=False, ahrs_startup=False)
     start, still = {c.quantity: c for c in results[1].comparisons}, {c.quantity: c for c in settled.comparisons}
     assert settled.scenario.ahrs_startup_error_deg == (0.0, 0.0)
+    assert "AHRS settled at control start" in format_validation(settled).splitlines()[0]
+    assert "AHRS off by -15 / -12 deg" in format_validation(results[1]).splitlines()[0]
+    doc = results[1].as_dict()
+    assert doc["ahrs_startup_error_deg"] == [-15.0, -12.0] and doc["ahrs_startup_spread_deg"] == 2.0
+    assert doc["ahrs_flapping_before_s"] == pytest.approx(1.5, abs=0.05)
     assert still["pitch command drift"].sim_mean < start["pitch command drift"].sim_mean - 1.0
     assert still["wing-axis tilt std"].sim_mean < 0.85 * start["wing-axis tilt std"].sim_mean
 
@@ -301,3 +309,26 @@ def test_tunnel_conditions_are_plant_arguments():
         TunnelCondition("stormy", 0.05, 10.0, "0.04", "")
     with pytest.raises(ValueError, match=r"Scenario\.tunnel must be a TunnelCondition"):
         dataclasses.replace(Scenario.from_flight(read_flight(shipped_flights()[HOLD_08])), tunnel="piv-days")
+
+
+def test_the_start_up_fit_recovers_the_logs_roll_climb(hold_flight):
+    """``baselines.ahrs_startup``: the filter's response is 1 at the start and the closed form
+    later; fitted to the 11 July 0.8 m/s hold flight's on-board roll it finds the start-up error
+    the replay constant stands for (a climb of 16-19 deg) and, free, a weight near the plant's."""
+    from baselines.ahrs_startup import filter_response, fit_startup
+    from baselines.ahrs_startup import main as fit_main
+
+    ahrs = AhrsParams()
+    wn, zeta = 0.063 * 0.2, 0.9
+    s, wd = zeta * wn, wn * math.sqrt(1.0 - zeta * zeta)
+    t = np.array([0.0, 44.0, 164.0])
+    expected = np.exp(-s * t) * (np.cos(wd * t) - s / wd * np.sin(wd * t))
+    np.testing.assert_allclose(filter_response(t, ahrs), expected, rtol=1e-9, atol=1e-12)
+    fixed = fit_startup(hold_flight)
+    assert fixed.weight == 0.2 and -19.0 < fixed.startup_error_deg < -16.0 and fixed.rms_deg < 3.0
+    assert fixed.flapping_start_s == pytest.approx(32.8, abs=0.1) and fixed.n_means > 100
+    free = fit_startup(hold_flight, weight=None)
+    assert 0.15 <= free.weight < 0.3 and free.rms_deg <= fixed.rms_deg + 1e-9
+    assert fit_main([HOLD_08, "--json"]) == 0
+    with pytest.raises(SystemExit):
+        fit_main(["--weight", "2"])

@@ -35,9 +35,17 @@ def shipped_flights() -> dict[str, Path]:
 
 
 def resolve_log(log: str | Path) -> Path:
-    """A ``.log`` path as given, or the path of the shipped flight of that name
-    (``16_07_13__09_58_39``)."""
+    """An existing ``.log`` path as given; else the path of the shipped flight of that name
+    (``16_07_13__09_58_39``, also with ``.log`` or ``.log.gz``); else the path as given (for the
+    reader to report)."""
+    path = Path(log)
+    if path.exists():
+        return path
+    name = path.name
+    for suffix in (".log.gz", ".log"):
+        if name.endswith(suffix):
+            name = name[: -len(suffix)]
     shipped = shipped_flights()
-    if str(log) in shipped:
-        return shipped[str(log)]
-    return Path(log)
+    if str(log) in (name, name + ".log", name + ".log.gz") and name in shipped:
+        return shipped[name]
+    return path

@@ -107,11 +107,11 @@ class AhrsParams:
     actuator controls: the firmware's roll integrator winds to its clamp) climbs 13-17 deg to a
     plateau and the pitch estimate, with the speed control's pitch command following it, 8-15
     deg, while the vehicle holds its position and heading (a true tilt of that size would push
-    it sideways at ~2 m/s^2). This filter's response fits the roll climbs of the four flights
-    with a clean start with one weight, ``w`` = 0.18-0.26, and start-up errors of 12.9-17.4 deg
-    below the level the climbs settle at and keep for as long as the flights last (a gyro-bias
-    step would decay again through the bias integrator). The pitch
-    estimate climbs towards the paper's tracked trim (to 50.8 deg against 50.5 at 1.2 m/s), so
+    it sideways at ~2 m/s^2). This filter's response fits the roll climbs of the four first
+    launches with one weight, ``w`` = 0.19-0.25, and start-up errors of 13.3-17.7 deg
+    (``python -m baselines.ahrs_startup``) below the level the climbs settle at and keep for as
+    long as the flights last (a gyro-bias step would decay again through the bias integrator).
+    The pitch estimate climbs towards the paper's tracked trim (to 50.8 deg against 50.5 at 1.2 m/s), so
     it starts below the true attitude (at 0.8 m/s an estimate converging above it would need a
     pitch command beyond the speed control's 75 deg clamp, where the logged one stays below 66).
     What put the estimate off before control start is not in the ground logs (10 Hz attitude,

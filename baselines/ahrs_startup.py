@@ -1,0 +1,157 @@
+"""The AHRS's start-up error in a logged flight: the firmware's complementary filter
+(:class:`~delfly_gym.plant.sensors.AhrsParams`) fitted to the on-board roll of the Paparazzi
+body frame from the start of flapping flight on.
+
+No actuator controls that roll (the wing axis's tilt), so what it does after the vehicle starts
+flapping is the AHRS realigning: it climbs from the start-up error to the level it keeps. The fit
+takes the on-board roll in 1 s means from ``skip_s`` after the flapping flight's start (the first
+flap-frequency sample from :data:`~baselines.replay.FLAPPING_FLAP_HZ` of the scenario's run,
+after any earlier flapping in the log) to 3 s before the run ends and fits ``level + e0 u(t)``,
+``u`` the filter's response to an initial error (its bias estimate undisturbed), by least squares
+(``scipy.optimize.least_squares``), with the filter's weight fixed or free.
+
+    python -m baselines.ahrs_startup [LOG ...] [--weight W | --free-weight] [--json]
+
+This is how :data:`~baselines.replay.CONTROL_START_AHRS_ERROR_DEG`'s roll was chosen (the mean
+over the first launches) and the filter's weight (``--free-weight``, README "Against real
+flights").
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from delfly_gym.flightlogs import Flight, read_flight, resolve_log, shipped_log_paths
+from delfly_gym.plant.sensors import AhrsParams, complementary_filter_transition
+
+from .replay import FLAPPING_FLAP_HZ, Scenario
+
+
+@dataclass(frozen=True)
+class StartupFit:
+    """The fit of one flight: the start of flapping flight in the log's clock (s), the start-up
+    roll error and the level the roll climbs to (deg), the filter's weight (fixed or fitted),
+    the rms residual of the 1 s means (deg) and how many there were, and the flapping flight
+    before that start in the same log (s)."""
+
+    flight: str
+    flapping_start_s: float
+    startup_error_deg: float
+    level_deg: float
+    weight: float
+    rms_deg: float
+    n_means: int
+    flapping_before_s: float
+
+
+def filter_response(t_s: np.ndarray, ahrs: AhrsParams, weight: float | None = None) -> np.ndarray:
+    """The fraction of a start-up error left after ``t_s`` (s) under the filter of ``ahrs``
+    (its weight replaced by ``weight`` where given): the first entry of ``F(t) (1, 0)``."""
+    w = ahrs.filter_weight if weight is None else float(weight)
+    return np.array(
+        [complementary_filter_transition(ahrs.filter_omega_rad_s, ahrs.filter_zeta, w, float(t))[0] for t in t_s]
+    )
+
+
+def fit_startup(
+    flight: Flight,
+    weight: float | None = AhrsParams().filter_weight,
+    skip_s: float = 1.0,
+    ahrs: AhrsParams | None = None,
+) -> StartupFit:
+    """Fit the filter's response to ``flight``'s on-board roll (module docstring); ``weight``
+    None fits it too (in [0.15, 1]); ``ahrs``: the filter's other settings (default the plant's).
+
+    Raises:
+        ValueError: no flapping flight in the scenario's run, or under 20 s of it.
+    """
+    ahrs = AhrsParams() if ahrs is None else ahrs
+    scenario = Scenario.from_flight(flight)
+    flap = flight.flap_freq_hz
+    flapping = flap.values >= FLAPPING_FLAP_HZ
+    # the run's own launch: the first flapping sample after the last one without, before control
+    quiet = np.flatnonzero(~flapping & (flap.t_s <= scenario.start_s))
+    later = np.arange(len(flap)) > (quiet[-1] if len(quiet) else -1)
+    on = np.flatnonzero(later & flapping & (flap.t_s < scenario.end_s))
+    if len(on) == 0:
+        raise ValueError(f"flight {flight.name}: no flapping flight in its run")
+    t0 = float(flap.t_s[on[0]])
+    roll = flight.attitude_pprz_rad
+    t = roll.t_s - t0
+    m = (t >= skip_s) & (roll.t_s < scenario.end_s - 3.0)
+    t, y = t[m], np.degrees(roll.values[m, 0])
+    if len(t) == 0 or t[-1] < 20.0:
+        raise ValueError(f"flight {flight.name}: under 20 s of flapping flight to fit")
+    edges = np.arange(skip_s, t[-1], 1.0)
+    idx = np.searchsorted(t, edges)
+    keep = np.diff(np.append(idx, len(t))) >= 4
+    tb = np.array([t[a:b].mean() for a, b, k in zip(idx, np.append(idx[1:], len(t)), keep, strict=True) if k])
+    yb = np.array([y[a:b].mean() for a, b, k in zip(idx, np.append(idx[1:], len(t)), keep, strict=True) if k])
+
+    def residual(p: np.ndarray) -> np.ndarray:
+        w = p[2] if weight is None else weight
+        return yb - (p[0] + p[1] * filter_response(tb, ahrs, w))
+
+    n = 3 if weight is None else 2  # level, start-up error (, weight)
+    p0 = np.array([float(yb[-10:].mean()), float(yb[0] - yb[-10:].mean()), 0.3])[:n]
+    sol = least_squares(residual, p0, bounds=([-90.0, -90.0, 0.15][:n], [90.0, 90.0, 1.0][:n]))
+    w = float(sol.x[2]) if weight is None else float(weight)
+    return StartupFit(
+        flight=flight.name,
+        flapping_start_s=t0,
+        startup_error_deg=float(sol.x[1]),
+        level_deg=float(sol.x[0]),
+        weight=w,
+        rms_deg=float(math.sqrt(np.mean(sol.fun**2))),
+        n_means=len(tb),
+        flapping_before_s=scenario.ahrs_flapping_before_s,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m baselines.ahrs_startup [LOG ...] [--weight W | --free-weight] [--json]``."""
+    parser = argparse.ArgumentParser(prog="python -m baselines.ahrs_startup", description=__doc__.split("\n\n")[0])
+    parser.add_argument("logs", nargs="*", help=".log paths or shipped flights' names (default: the shipped five)")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument(
+        "--weight", type=float, default=AhrsParams().filter_weight, help="the filter's weight (default 0.2)"
+    )
+    group.add_argument("--free-weight", action="store_true", help="fit the weight too")
+    parser.add_argument("--json", action="store_true", help="machine-readable output")
+    args = parser.parse_args(argv)
+    if not args.free_weight and not (math.isfinite(args.weight) and 0.15 <= args.weight <= 1.0):
+        parser.error(f"--weight must be in [0.15, 1], got {args.weight}")
+    paths = [resolve_log(x) for x in args.logs] or shipped_log_paths()
+    fits = []
+    for path in paths:
+        if not path.is_file():
+            parser.error(f"no such log: {path}")
+        try:
+            fits.append(fit_startup(read_flight(path), None if args.free_weight else args.weight))
+        except ValueError as exc:
+            parser.error(str(exc))
+    if args.json:
+        print(json.dumps([asdict(f) for f in fits], indent=2))
+        return 0
+    print(
+        "| flight | flapping from [s] | flapping before control [s] | start-up roll error [deg] | level [deg] "
+        "| weight | rms [deg] |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for f in fits:
+        print(
+            f"| {f.flight} | {f.flapping_start_s:.1f} | {f.flapping_before_s:.1f} | {f.startup_error_deg:.1f} | "
+            f"{f.level_deg:.1f} | {f.weight:.2f}{'' if args.free_weight else ' (fixed)'} | {f.rms_deg:.2f} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
