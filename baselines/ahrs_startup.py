@@ -10,7 +10,7 @@ after any earlier flapping in the log) to 3 s before the run ends and fits ``lev
 ``u`` the filter's response to an initial error (its bias estimate undisturbed), by least squares
 (``scipy.optimize.least_squares``), with the filter's weight fixed or free.
 
-    python -m baselines.ahrs_startup [LOG ...] [--weight W | --free-weight] [--json]
+    python -m baselines.ahrs_startup [LOG ...] [--weight W | --free-weight] [--json] [--figure PNG]
 
 This is how :data:`~baselines.replay.CONTROL_START_AHRS_ERROR_DEG`'s roll was chosen (the mean
 over the first launches) and the filter's weight (``--free-weight``, README "Against real
@@ -24,6 +24,7 @@ import json
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -60,19 +61,14 @@ def filter_response(t_s: np.ndarray, ahrs: AhrsParams, weight: float | None = No
     )
 
 
-def fit_startup(
-    flight: Flight,
-    weight: float | None = AhrsParams().filter_weight,
-    skip_s: float = 1.0,
-    ahrs: AhrsParams | None = None,
-) -> StartupFit:
-    """Fit the filter's response to ``flight``'s on-board roll (module docstring); ``weight``
-    None fits it too (in [0.15, 1]); ``ahrs``: the filter's other settings (default the plant's).
+def roll_means(flight: Flight, skip_s: float = 1.0) -> tuple[float, np.ndarray, np.ndarray, Scenario]:
+    """The start of the run's own flapping flight in the log's clock (s), and the on-board roll of
+    the Paparazzi frame in 1 s means (times since that start, s; deg) from ``skip_s`` after it to
+    3 s before the run ends (means of at least four samples), with the flight's scenario.
 
     Raises:
         ValueError: no flapping flight in the scenario's run, or under 20 s of it.
     """
-    ahrs = AhrsParams() if ahrs is None else ahrs
     scenario = Scenario.from_flight(flight)
     flap = flight.flap_freq_hz
     flapping = flap.values >= FLAPPING_FLAP_HZ
@@ -89,11 +85,27 @@ def fit_startup(
     t, y = t[m], np.degrees(roll.values[m, 0])
     if len(t) == 0 or t[-1] < 20.0:
         raise ValueError(f"flight {flight.name}: under 20 s of flapping flight to fit")
-    edges = np.arange(skip_s, t[-1], 1.0)
-    idx = np.searchsorted(t, edges)
-    keep = np.diff(np.append(idx, len(t))) >= 4
-    tb = np.array([t[a:b].mean() for a, b, k in zip(idx, np.append(idx[1:], len(t)), keep, strict=True) if k])
-    yb = np.array([y[a:b].mean() for a, b, k in zip(idx, np.append(idx[1:], len(t)), keep, strict=True) if k])
+    starts = np.searchsorted(t, np.arange(skip_s, t[-1], 1.0))
+    ends = np.append(starts[1:], len(t))
+    full = [(i, j) for i, j in zip(starts, ends, strict=True) if j - i >= 4]
+    return t0, np.array([t[i:j].mean() for i, j in full]), np.array([y[i:j].mean() for i, j in full]), scenario
+
+
+def fit_startup(
+    flight: Flight,
+    weight: float | None = AhrsParams().filter_weight,
+    skip_s: float = 1.0,
+    ahrs: AhrsParams | None = None,
+) -> StartupFit:
+    """Fit the filter's response to ``flight``'s on-board roll (module docstring,
+    :func:`roll_means`); ``weight`` None fits it too (in [0.15, 1]); ``ahrs``: the filter's other
+    settings (default the plant's).
+
+    Raises:
+        ValueError: no flapping flight in the scenario's run, or under 20 s of it.
+    """
+    ahrs = AhrsParams() if ahrs is None else ahrs
+    t0, tb, yb, scenario = roll_means(flight, skip_s)
 
     def residual(p: np.ndarray) -> np.ndarray:
         w = p[2] if weight is None else weight
@@ -115,6 +127,35 @@ def fit_startup(
     )
 
 
+def startup_figure(flights: Sequence[Flight], fits: Sequence[StartupFit], path: str | Path) -> Path:
+    """The on-board roll's 1 s means of each flight (dots) and its fitted filter response (line)
+    against the time since its launch (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    for flight, fit in zip(flights, fits, strict=True):
+        _, tb, yb, _ = roll_means(flight)
+        (dots,) = ax.plot(tb, yb, ".", ms=3, alpha=0.6)
+        t = np.linspace(0.0, tb[-1], 300)
+        line = fit.level_deg + fit.startup_error_deg * filter_response(t, AhrsParams(), fit.weight)
+        label = f"{fit.flight}: {fit.startup_error_deg:.1f} deg, w {fit.weight:.2f}"
+        ax.plot(t, line, color=dots.get_color(), lw=1.5, label=label)
+    ax.set_xlabel("time since the launch [s]")
+    ax.set_ylabel("on-board roll, Paparazzi frame [deg]")
+    ax.set_title("The AHRS removing its start-up error: logged roll (1 s means) and the firmware filter's fit")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m baselines.ahrs_startup [LOG ...] [--weight W | --free-weight] [--json]``."""
     parser = argparse.ArgumentParser(prog="python -m baselines.ahrs_startup", description=__doc__.split("\n\n")[0])
@@ -125,18 +166,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     group.add_argument("--free-weight", action="store_true", help="fit the weight too")
     parser.add_argument("--json", action="store_true", help="machine-readable output")
+    parser.add_argument("--figure", type=Path, default=None, help="also write the logs' roll and the fits as a PNG")
     args = parser.parse_args(argv)
     if not args.free_weight and not (math.isfinite(args.weight) and 0.15 <= args.weight <= 1.0):
         parser.error(f"--weight must be in [0.15, 1], got {args.weight}")
     paths = [resolve_log(x) for x in args.logs] or shipped_log_paths()
-    fits = []
+    fits, flights = [], []
     for path in paths:
         if not path.is_file():
             parser.error(f"no such log: {path}")
         try:
-            fits.append(fit_startup(read_flight(path), None if args.free_weight else args.weight))
+            flights.append(read_flight(path))
+            fits.append(fit_startup(flights[-1], None if args.free_weight else args.weight))
         except ValueError as exc:
             parser.error(str(exc))
+    if args.figure is not None:
+        startup_figure(flights, fits, args.figure)
     if args.json:
         print(json.dumps([asdict(f) for f in fits], indent=2))
         return 0

@@ -311,7 +311,7 @@ def test_tunnel_conditions_are_plant_arguments():
         dataclasses.replace(Scenario.from_flight(read_flight(shipped_flights()[HOLD_08])), tunnel="piv-days")
 
 
-def test_the_start_up_fit_recovers_the_logs_roll_climb(hold_flight):
+def test_the_start_up_fit_recovers_the_logs_roll_climb(hold_flight, tmp_path):
     """``baselines.ahrs_startup``: the filter's response is 1 at the start and the closed form
     later; fitted to the 11 July 0.8 m/s hold flight's on-board roll it finds the start-up error
     the replay constant stands for (a climb of 16-19 deg) and, free, a weight near the plant's."""
@@ -329,6 +329,7 @@ def test_the_start_up_fit_recovers_the_logs_roll_climb(hold_flight):
     assert fixed.flapping_start_s == pytest.approx(32.8, abs=0.1) and fixed.n_means > 100
     free = fit_startup(hold_flight, weight=None)
     assert 0.15 <= free.weight < 0.3 and free.rms_deg <= fixed.rms_deg + 1e-9
-    assert fit_main([HOLD_08, "--json"]) == 0
+    assert fit_main([HOLD_08, "--json", "--figure", str(tmp_path / "fit.png")]) == 0
+    assert (tmp_path / "fit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(SystemExit):
         fit_main(["--weight", "2"])
