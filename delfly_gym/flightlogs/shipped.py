@@ -46,6 +46,6 @@ def resolve_log(log: str | Path) -> Path:
         if name.endswith(suffix):
             name = name[: -len(suffix)]
     shipped = shipped_flights()
-    if str(log) in (name, name + ".log", name + ".log.gz") and name in shipped:
+    if str(log) == path.name and name in shipped:  # a bare name, no folder
         return shipped[name]
     return path
