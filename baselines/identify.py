@@ -10,9 +10,10 @@ Searched (each physically bounded; :data:`PARAMETERS`):
   :class:`~delfly_gym.plant.aero.AeroParams` values): with the firmware's attitude loop in the
   Paparazzi body frame they set how lightly damped the heading loop is;
 * the open jet's lateral unsteadiness that does not scale with the tunnel speed
-  (``lateral_gust_floor_mps``): the heading's real 0.1-2 Hz motion and the lateral drift (the
-  replays fly the campaign's tuning-day tunnel, :data:`~delfly_gym.plant.tunnel.TUNING_DAYS_2016_07`,
-  with this floor in place of its own);
+  (``lateral_gust_floor_mps``): the lateral drift and, where it is fast, the heading's real
+  0.1-2 Hz motion (the replays fly the campaign's tuning-day tunnel,
+  :data:`~delfly_gym.plant.tunnel.TUNING_DAYS_2016_07`, with this floor in place of its own: since
+  0.5 the std of the jet's 2 s meander, ``lateral_gust_floor_time_s``);
 * the flapping harmonic's roll moment arm (``rock_roll_arm_m``) and the autopilot board's rocking
   on its mount (``AhrsParams.mount_rocking_*``): the flap-frequency lines that the telemetry's
   snapshots alias into the heading and tilt spreads.

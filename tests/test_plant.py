@@ -586,29 +586,39 @@ def test_the_ahrs_start_up_error_decays_with_the_firmwares_filter():
     np.testing.assert_array_equal(quiet.state[0, [S_STARTUP, S_STARTUP + 1]], e0)
 
 
+def _reset_and_stream_after_its_base_draws(sim: TunnelSimulator, seed: int) -> np.ndarray:
+    """Reset vehicle 0 from ``default_rng(seed)``; return a copy of the stream it seeds, advanced
+    past the reset's uniforms and normals that every plant draws (for the optional draws after)."""
+    import copy
+
+    from delfly_gym.plant.simulator import N_RESET_NORMALS, N_RESET_UNIFORMS
+    from delfly_gym.plant.streams import next_normal, next_uniform
+
+    rng = np.random.default_rng(seed)
+    twin = copy.deepcopy(rng)
+    sim.reset_vehicle(0, rng)
+    stream = twin.bit_generator.random_raw(4).reshape(1, 4)
+    for _ in range(N_RESET_UNIFORMS):
+        next_uniform(stream, 0)
+    for _ in range(N_RESET_NORMALS):
+        next_normal(stream, 0)
+    return stream
+
+
 def test_the_start_up_error_draws_its_spread_only_where_it_is_on():
     """A reset with a start-up spread draws two normals after the others (roll, then pitch;
     the error is the mean plus the spread times each); without one it draws none, so a
     settled plant's streams are as before."""
-    import copy
 
     from delfly_gym.plant.dynamics import S
     from delfly_gym.plant.sensors import AhrsParams
-    from delfly_gym.plant.simulator import N_RESET_NORMALS, N_RESET_UNIFORMS
-    from delfly_gym.plant.streams import next_normal, next_uniform
+    from delfly_gym.plant.streams import next_normal
 
     ahrs = AhrsParams(startup_roll_error_rad=-0.2, startup_pitch_error_rad=-0.1, startup_error_std_rad=0.03)
     for spread in (True, False):
         a = ahrs if spread else dataclasses.replace(ahrs, startup_error_std_rad=0.0)
         sim = TunnelSimulator(PlantConfig(wind_speed_mps=0.8, ahrs=a))
-        rng = np.random.default_rng(5)
-        twin = copy.deepcopy(rng)
-        sim.reset_vehicle(0, rng)
-        stream = twin.bit_generator.random_raw(4).reshape(1, 4)
-        for _ in range(N_RESET_UNIFORMS):
-            next_uniform(stream, 0)
-        for _ in range(N_RESET_NORMALS):
-            next_normal(stream, 0)
+        stream = _reset_and_stream_after_its_base_draws(sim, seed=5)
         z = [next_normal(stream, 0) for _ in range(2)] if spread else [0.0, 0.0]
         np.testing.assert_array_equal(sim.stream[0], stream[0])
         got = sim.state[0, [S["ahrs_roll_startup_error_rad"], S["ahrs_pitch_startup_error_rad"]]]
@@ -634,3 +644,81 @@ def test_a_start_up_error_already_filtered_is_where_the_filter_would_have_taken_
     filtered.reset_vehicle(0, np.random.default_rng(3), exact_trim=True)
     np.testing.assert_allclose(filtered.state[0, cols], later.state[0, cols], rtol=1e-9, atol=1e-15)
     assert filtered.state[0, S_AHRS_STARTUP] == pytest.approx(-0.26 * 0.51, abs=0.01)  # about half left
+
+
+def test_the_jets_meander_is_an_ou_process_that_carries_the_vehicle_sideways():
+    """PlantConfig.lateral_gust_floor_time_s > 0: the lateral floor leaves the Dryden filter
+    (its std then the turbulence's alone) and becomes an Ornstein-Uhlenbeck meander of that
+    time, stepped once a control period: each step is exactly ``a x + g n`` with the period's
+    decay and gain (the normal drawn from the stream, checked through the residuals' spread), its
+    spread the floor's. A steady meander blows the held vehicle along +y_w."""
+    from delfly_gym.plant.dynamics import S_MEANDER, P
+
+    with pytest.raises(ValueError, match=r"lateral_gust_floor_time_s must be a number in \[0.0, 600.0\]"):
+        PlantConfig(lateral_gust_floor_time_s=-1.0)
+    off = PlantConfig(wind_speed_mps=0.8, lateral_gust_floor_mps=0.03)
+    on = dataclasses.replace(off, lateral_gust_floor_time_s=2.0)
+    assert off.lateral_meander_std_mps == 0.0 and on.lateral_meander_std_mps == 0.03
+    assert on.lateral_gust_std_mps == pytest.approx(on.turbulence_intensity * 0.8, rel=1e-15)
+    assert off.lateral_gust_std_mps == pytest.approx(math.hypot(off.turbulence_intensity * 0.8, 0.03), rel=1e-15)
+
+    sim = TunnelSimulator(on)
+    sim.reset_vehicle(0, np.random.default_rng(2))
+    decay, gain = sim.plant[0, P["meander_decay"]], sim.plant[0, P["meander_gain"]]
+    dt = on.control_dt_s
+    assert decay == pytest.approx(math.exp(-dt / 2.0), rel=1e-15)
+    assert gain == pytest.approx(0.03 * math.sqrt(1.0 - decay**2), rel=1e-15)
+    x = [sim.state[0, S_MEANDER]]
+    for _ in range(30 * 120):  # 2 min, the vehicle on its trim commands
+        sim.step()
+        x.append(sim.state[0, S_MEANDER])
+    x = np.array(x)
+    residual = (x[1:] - decay * x[:-1]) / gain  # the standard normals it drew
+    assert abs(residual.mean()) < 0.1 and 0.93 < residual.std() < 1.07
+    assert 0.02 < x.std() < 0.04  # 0.03 over 60 correlation times
+    lag = int(round(2.0 / dt))
+    assert 0.2 < np.corrcoef(x[:-lag], x[lag:])[0, 1] < 0.55  # exp(-1) after its time
+
+    def drift(meander_mps: float) -> float:
+        quiet = PlantConfig(wind_speed_mps=0.8, **DISTURBANCES_OFF)
+        cfg = dataclasses.replace(quiet, lateral_gust_floor_mps=0.01, lateral_gust_floor_time_s=600.0)
+        s = TunnelSimulator(cfg)
+        s.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)
+        s.plant[0, P["meander_gain"]] = 0.0  # a steady meander: no draws move it
+        s.plant[0, P["meander_decay"]] = 1.0
+        s.state[0, S_MEANDER] = meander_mps
+        for _ in range(15):  # 0.5 s
+            s.step()
+        return float(s.velocity_mps()[0, 1])
+
+    assert abs(drift(0.0)) < 1e-3
+    assert drift(0.1) > 0.01 and drift(-0.1) < -0.01
+
+
+def test_the_meander_draws_only_where_it_is_on():
+    """The reset draws the meander's stationary start as its last normal, only where the meander
+    is on; off, the streams are as before the option existed (the trajectory digests, 8/8, check
+    the default plant's; the period's draws: the OU residuals of the test above)."""
+
+    from delfly_gym.plant.dynamics import S_MEANDER
+    from delfly_gym.plant.streams import next_normal
+
+    for time_s in (2.0, 0.0):
+        config = PlantConfig(wind_speed_mps=0.8, lateral_gust_floor_mps=0.03, lateral_gust_floor_time_s=time_s)
+        sim = TunnelSimulator(config)
+        stream = _reset_and_stream_after_its_base_draws(sim, seed=5)
+        z = next_normal(stream, 0) if time_s > 0.0 else 0.0
+        np.testing.assert_array_equal(sim.stream[0], stream[0])
+        assert sim.state[0, S_MEANDER] == 0.03 * z if time_s > 0.0 else sim.state[0, S_MEANDER] == 0.0
+
+
+def test_the_tuning_days_floor_is_the_jets_meander():
+    from delfly_gym.plant.tunnel import PIV_DAYS, TUNING_DAYS_2016_07, TUNING_DAYS_2016_07_INTERMITTENT, TunnelCondition
+
+    kwargs = TUNING_DAYS_2016_07.env_kwargs()
+    assert kwargs["lateral_gust_floor_time_s"] == 2.0 and kwargs["lateral_gust_floor_mps"] == 0.025
+    assert TUNING_DAYS_2016_07_INTERMITTENT.env_kwargs()["lateral_gust_floor_time_s"] == 2.0
+    assert "lateral_gust_floor_time_s" not in PIV_DAYS.env_kwargs()  # the plant's defaults fly
+    assert PlantConfig(wind_speed_mps=0.8, **kwargs).lateral_meander_std_mps == 0.025
+    with pytest.raises(ValueError, match=r"TunnelCondition\.lateral_gust_floor_time_s must be in"):
+        TunnelCondition("slow", 0.05, 10.0, 0.04, "", lateral_gust_floor_time_s=601.0)

@@ -297,7 +297,8 @@ def test_tunnel_conditions_are_plant_arguments():
         "lateral_gust_floor_mps": defaults.lateral_gust_floor_mps,
     }  # the PIV days are the calibrated defaults
     config = PlantConfig(wind_speed_mps=0.8, **TUNING_DAYS_2016_07.env_kwargs())
-    assert (config.wind_drift, config.lateral_gust_floor_mps) == (0.05, 0.04)
+    assert (config.wind_drift, config.lateral_gust_floor_mps, config.lateral_gust_floor_time_s) == (0.05, 0.025, 2.0)
+    assert config.lateral_meander_std_mps == 0.025  # the floor as the jet's meander
     assert tunnel_condition("tuning-days-2016-07") is TUNING_DAYS_2016_07
     for bad in ("calm", None, 3):
         with pytest.raises(ValueError, match="piv-days"):

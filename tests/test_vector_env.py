@@ -65,17 +65,21 @@ def test_env_i_with_seed_s_flies_like_the_single_env_with_seed_s(mode):
 
 SPELLS = {"intermittency_calm_s": 1.0, "intermittency_gusty_s": 1.5, "intermittency_calm_scale": 0.2}
 STARTUP = {"ahrs": AhrsParams(startup_roll_error_rad=-0.26, startup_pitch_error_rad=-0.2, startup_error_std_rad=0.035)}
+MEANDER = {"lateral_gust_floor_mps": 0.05, "lateral_gust_floor_time_s": 0.5, **SPELLS}
 
 
 @pytest.mark.parametrize(
-    "extra", [{}, SPELLS, STARTUP], ids=["steady-tunnel", "calm-and-gusty-spells", "ahrs-start-up-error"]
+    "extra",
+    [{}, SPELLS, STARTUP, MEANDER],
+    ids=["steady-tunnel", "calm-and-gusty-spells", "ahrs-start-up-error", "jet-meander-in-spells"],
 )
 def test_staggered_resets_of_randomised_airframes_match_the_single_env(extra):
     """Sub-envs whose episodes end at different steps (a tight box, so they leave it at
     different times) restart from their own trims (domain randomisation: every airframe trims
     differently), as the single env does; also with the tunnel's calm and gusty spells, whose
-    chain restarts with each episode and draws from the vehicle's own stream, and with the AHRS's
-    start-up error, whose spread each reset draws from it."""
+    chain restarts with each episode and draws from the vehicle's own stream, with the AHRS's
+    start-up error, whose spread each reset draws from it, and with the jet's meander (in
+    spells), whose start each reset and whose steps each period draw from it."""
     kw = {**KW, "episode_duration_s": 3.0, "domain_randomization": 1.0, "safety_box_m": (0.06, 0.06, 0.06), **extra}
     n, steps = 4, 150
     venv = DelFlyPositionHoldVectorEnv(num_envs=n, **kw)

@@ -204,7 +204,10 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
       at half their nominal 512 Hz speed) and the PIV days' mean-speed drift is 1.7 % (from 2 %,
       re-calibrated on the paper's table). 0.4 adds the AHRS's start-up error and the firmware
       complementary filter that removes it (``AhrsParams.startup_*``, ``filter_*``); the
-      default starts settled, so the default trajectories are those of 0.3 bit for bit.
+      default starts settled, so the default trajectories are those of 0.3 bit for bit. 0.5
+      adds the jet's lateral meander (``lateral_gust_floor_time_s``: the lateral floor as a slow
+      process of its own, which the tuning days' tunnel uses); off by default, the default
+      trajectories unchanged.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(_RENDER_MODES), "render_fps": 30}

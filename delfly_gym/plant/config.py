@@ -72,6 +72,13 @@ class PlantConfig:
             the tunnel speed, [0, 0.5] m/s: the lateral gusts' std is
             ``sqrt((turbulence_intensity V_W)^2 + floor^2)`` (at 0.8 m/s the jet meanders
             sideways more than its turbulence intensity says; identified on the flight logs).
+        lateral_gust_floor_time_s: the floor's correlation time, [0, 600] s. 0 (default): the
+            floor is part of the Dryden lateral gust (its filter, its time scale ``L / V_W``);
+            > 0: it is the jet's own meander, an Ornstein-Uhlenbeck process of that time
+            (the whole jet sways: a time set by the nozzle, not by the turbulence's 0.5 m),
+            added to the Dryden lateral gust (then the turbulence's alone); its normal is
+            drawn from the vehicle's stream once a control period and once at reset, only
+            where it is on.
         wind_drift: std of the slow mean-speed drift as a fraction of V_W, [0, 0.2]
             (calibrated on the paper's table: 0.017).
         wind_drift_time_s: its correlation time, [0.1, 600] s.
@@ -111,6 +118,7 @@ class PlantConfig:
     turbulence_intensity: float | None = None
     turbulence_length_scale_m: float = 0.5
     lateral_gust_floor_mps: float = 0.015
+    lateral_gust_floor_time_s: float = 0.0
     wind_drift: float = 0.017
     wind_drift_time_s: float = 10.0
     intermittency_calm_s: float = 0.0
@@ -172,6 +180,7 @@ class PlantConfig:
         _check_range("turbulence_intensity", self.turbulence_intensity, 0.0, 0.2)
         _check_range("turbulence_length_scale_m", self.turbulence_length_scale_m, 0.01, 10.0)
         _check_range("lateral_gust_floor_mps", self.lateral_gust_floor_mps, 0.0, 0.5)
+        _check_range("lateral_gust_floor_time_s", self.lateral_gust_floor_time_s, 0.0, 600.0)
         _check_range("wind_drift", self.wind_drift, 0.0, 0.2)
         _check_range("wind_drift_time_s", self.wind_drift_time_s, 0.1, 600.0)
         check_intermittency(self.intermittency_calm_s, self.intermittency_gusty_s, "")
@@ -218,8 +227,17 @@ class PlantConfig:
 
     @property
     def lateral_gust_std_mps(self) -> float:
-        """The lateral gusts' std (m/s): the turbulence's and the lateral floor's."""
+        """The Dryden lateral gust's std (m/s): the turbulence's and the lateral floor's, or the
+        turbulence's alone where the floor is the jet's meander (``lateral_gust_floor_time_s``
+        > 0: :attr:`lateral_meander_std_mps`)."""
+        if self.lateral_gust_floor_time_s > 0.0:
+            return self.turbulence_intensity * self.wind_speed_mps
         return math.hypot(self.turbulence_intensity * self.wind_speed_mps, self.lateral_gust_floor_mps)
+
+    @property
+    def lateral_meander_std_mps(self) -> float:
+        """The jet meander's std (m/s): the lateral floor where it has its own time, else 0."""
+        return self.lateral_gust_floor_mps if self.lateral_gust_floor_time_s > 0.0 else 0.0
 
     @property
     def control_dt_s(self) -> float:

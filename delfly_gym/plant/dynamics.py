@@ -51,7 +51,7 @@ from .sensors import (
     ou_coefficients,
     record_capture_row,
 )
-from .streams import fill_row, next_uniform
+from .streams import fill_row, next_normal, next_uniform
 from .turbulence import N_TURB_STATE, T_SIGMA_V, T_SIGMA_W, turbulence_step_row
 
 # ---- per-vehicle state -------------------------------------------------------------------------
@@ -98,6 +98,9 @@ STATE_FIELDS: tuple[str, ...] = (
     "tunnel_regime",
     "tunnel_intensity",
     "tunnel_lateral_factor",
+    # the jet's lateral meander (PlantConfig.lateral_gust_floor_time_s > 0; zero while it is off):
+    # tunnel-frame lateral air velocity (y_w) added to the Dryden lateral gust
+    "lateral_meander_mps",
 )
 N_STATE = len(STATE_FIELDS)
 S = {name: i for i, name in enumerate(STATE_FIELDS)}
@@ -125,6 +128,7 @@ S_RUDDER_CMD = S["rudder_cmd"]
 S_REGIME = S["tunnel_regime"]
 S_INTENSITY = S["tunnel_intensity"]
 S_LAT_FACTOR = S["tunnel_lateral_factor"]
+S_MEANDER = S["lateral_meander_mps"]
 
 # ---- commands ----------------------------------------------------------------------------------
 # mode 0: attitude (pitch and heading set-points to the attitude loop); 1: actuator (direct
@@ -211,6 +215,12 @@ PLANT_FIELDS: tuple[str, ...] = (
     "intermittency_ramp_decay",
     "intermittency_leave_calm",
     "intermittency_leave_gusty",
+    # the jet's lateral meander (PlantConfig.lateral_gust_floor_time_s): its std (m/s; 0: off)
+    # and correlation time (s); derived: its decay and noise gain per control period
+    "meander_std_mps",
+    "meander_time_s",
+    "meander_decay",
+    "meander_gain",
 )
 N_PLANT = len(PLANT_FIELDS)
 P = {name: i for i, name in enumerate(PLANT_FIELDS)}
@@ -262,6 +272,8 @@ P_INT_CALM_S, P_INT_GUSTY_S = P["intermittency_calm_s"], P["intermittency_gusty_
 P_INT_CALM_SCALE, P_INT_RAMP_S = P["intermittency_calm_scale"], P["intermittency_ramp_s"]
 P_INT_GUSTY_SCALE, P_INT_RAMP_DECAY = P["intermittency_gusty_scale"], P["intermittency_ramp_decay"]
 P_INT_LEAVE_CALM, P_INT_LEAVE_GUSTY = P["intermittency_leave_calm"], P["intermittency_leave_gusty"]
+P_MEANDER_STD, P_MEANDER_TIME = P["meander_std_mps"], P["meander_time_s"]
+P_MEANDER_DECAY, P_MEANDER_GAIN = P["meander_decay"], P["meander_gain"]
 
 N_GYRO_NOISE = 2  # per substep: gyro q and r (the attitude loop's rates)
 N_SLOW_NOISE = 7  # per period: wind drift, AHRS errors (3), gyro biases (3)
@@ -349,6 +361,10 @@ def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
     )
     pp[P_AHRS_HDG_DECAY], pp[P_AHRS_HDG_GAIN] = ou_coefficients(pp[P_AHRS_HDG_STD], pp[P_AHRS_HDG_TIME], control_dt)
     pp[P_GYRO_BIAS_DECAY], pp[P_GYRO_BIAS_GAIN] = ou_coefficients(pp[P_GYRO_BIAS_STD], pp[P_GYRO_BIAS_TIME], control_dt)
+    if pp[P_MEANDER_TIME] > 0.0:
+        pp[P_MEANDER_DECAY], pp[P_MEANDER_GAIN] = ou_coefficients(pp[P_MEANDER_STD], pp[P_MEANDER_TIME], control_dt)
+    else:
+        pp[P_MEANDER_DECAY], pp[P_MEANDER_GAIN] = 0.0, 0.0
     f = P_AHRS_FILTER_F11
     pp[f], pp[f + 1], pp[f + 2], pp[f + 3] = complementary_filter_transition(
         pp[P_AHRS_FILTER_OMEGA], pp[P_AHRS_FILTER_ZETA], pp[P_AHRS_FILTER_WEIGHT], control_dt
@@ -411,6 +427,18 @@ def tunnel_intermittency(
         sv, sw = turb[b, T_SIGMA_V], turb[b, T_SIGMA_W]
         floor2 = max(sv * sv - sw * sw, 0.0)
         state[b, S_LAT_FACTOR] = math.sqrt(sw * sw + k * k * floor2) / sv if sv > 0.0 else 1.0
+
+
+@njit(cache=True, error_model="numpy")
+def tunnel_meander(state: np.ndarray, pp: np.ndarray, stream: np.ndarray, held: np.ndarray) -> None:
+    """Once per control period, for the vehicles whose plant has the jet's lateral meander on
+    (``P_MEANDER_TIME`` > 0; the others draw nothing): its Ornstein-Uhlenbeck step, the normal
+    drawn from the vehicle's stream (after the intermittency's uniform)."""
+    for b in range(state.shape[0]):
+        if held[b] != 0.0 or not pp[b, P_MEANDER_TIME] > 0.0:
+            continue
+        n = next_normal(stream, b)
+        state[b, S_MEANDER] = ou_advance(state[b, S_MEANDER], pp[b, P_MEANDER_DECAY], pp[b, P_MEANDER_GAIN], n)
 
 
 @njit(cache=True, error_model="numpy")
@@ -554,8 +582,11 @@ def substep_forces(
         if pp[b, P_INT_CALM_S] > 0.0:  # the intermittent drift
             drift *= state[b, S_INTENSITY]
         wx = -(pp[b, P_WIND] * (1.0 + drift) + gu)
+        meander = state[b, S_MEANDER]  # the jet's lateral meander (0 while off)
+        if pp[b, P_INT_CALM_S] > 0.0:  # in spells, as the floor it is
+            meander *= state[b, S_INTENSITY]
         rel_m0 = qvel[b, 0] - wx
-        rel_m1 = qvel[b, 1] + gv  # MuJoCo y = -y_w
+        rel_m1 = qvel[b, 1] + (gv + meander)  # MuJoCo y = -y_w
         rel_m2 = qvel[b, 2] + gw  # MuJoCo z = -z_w
         u = r00 * rel_m0 + r10 * rel_m1 + r20 * rel_m2
         v = r01 * rel_m0 + r11 * rel_m1 + r21 * rel_m2
@@ -949,6 +980,7 @@ def _control_period_body(
     n_fast = fast_normals(n_sub)
     slow_processes(state, pp, gains, normals[:, n_fast : n_fast + N_SLOW_NOISE], control_dt, held, scratch)
     tunnel_intermittency(state, pp, turb, stream, held)
+    tunnel_meander(state, pp, stream, held)
     hold_joints(qpos, qvel, held, scratch, False)
     bad_before = warnings[W_BADQPOS] + warnings[W_BADQVEL] + warnings[W_BADQACC]
     # MuJoCo's profiler (the mjcb_time callback that importing mujoco installs) reads the clock

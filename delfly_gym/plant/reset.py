@@ -23,6 +23,7 @@ from .dynamics import (
     S_FLAP_HZ,
     S_FLAP_PHASE,
     S_GYRO_BIAS,
+    S_MEANDER,
     S_SOC,
     S_TURB,
     S_V1,
@@ -60,6 +61,7 @@ _P_STARTUP_STD = P["ahrs_startup_std_rad"]
 _P_STARTUP_FILTERED = P["ahrs_startup_filtered_s"]
 _P_FILTER_OMEGA, _P_FILTER_ZETA = P["ahrs_filter_omega_rad_s"], P["ahrs_filter_zeta"]
 _P_FILTER_WEIGHT = P["ahrs_filter_weight"]
+_P_MEANDER_STD, _P_MEANDER_TIME = P["meander_std_mps"], P["meander_time_s"]
 
 # the scalars of a reset (see write_reset)
 (
@@ -90,6 +92,9 @@ N_RESET_NORMALS = 5 + N_TURB_STATE + 7  # velocity (3), pitch, yaw; turbulence; 
 N_STARTUP_NORMALS = 2
 """Normals the reset draws after the others for the AHRS's start-up error (roll, pitch) only where
 its spread is on (``AhrsParams.startup_error_std_rad`` > 0): nothing drawn while it is off."""
+N_MEANDER_NORMALS = 1
+"""The normal the reset draws last for the stationary start of the jet's lateral meander, only
+where it is on (``PlantConfig.lateral_gust_floor_time_s`` > 0)."""
 
 
 # columns of the array reset_vehicles returns
@@ -136,7 +141,7 @@ def write_resets(
     ``init[j]`` receives the N_INIT columns. Clears the blow-up flag."""
     v = np.empty(bases.shape[1])
     u = np.empty(N_RESET_UNIFORMS)
-    z = np.empty(N_RESET_NORMALS + N_STARTUP_NORMALS)
+    z = np.empty(N_RESET_NORMALS + N_STARTUP_NORMALS + N_MEANDER_NORMALS)
     for j in range(rows.shape[0]):
         b = rows[j]
         v[:] = bases[variant[b]]
@@ -148,6 +153,8 @@ def write_resets(
             z[i] = next_normal(stream, b)
         for i in range(N_RESET_NORMALS, N_RESET_NORMALS + N_STARTUP_NORMALS):
             z[i] = next_normal(stream, b) if plant[b, _P_STARTUP_STD] != 0.0 else 0.0
+        i_meander = N_RESET_NORMALS + N_STARTUP_NORMALS
+        z[i_meander] = next_normal(stream, b) if plant[b, _P_MEANDER_TIME] > 0.0 else 0.0
         v[R_FLAP_HZ], v[R_ELEV], v[R_VOLT], v[R_PITCH], v[R_THROTTLE] = (
             trims[j, 0],
             trims[j, 1],
@@ -184,9 +191,9 @@ def write_reset(
     b, qpos_all, qvel_all, xfrc_all, state, cmd_all, link_all, ring_all, pending_all, plant, chol, u, z, v, init
 ):
     """Write vehicle ``b``'s reset state (rows ``b`` of the batch arrays) from its uniforms
-    ``u`` (N_RESET_UNIFORMS), normals ``z`` (N_RESET_NORMALS, then N_STARTUP_NORMALS) and scalars ``v`` (the R_*
-    entries); ``chol`` is the Dryden filter's stationary Cholesky factor. ``init`` receives the
-    tunnel-frame position, velocity and attitude (9)."""
+    ``u`` (N_RESET_UNIFORMS), normals ``z`` (N_RESET_NORMALS, N_STARTUP_NORMALS, N_MEANDER_NORMALS)
+    and scalars ``v`` (the R_* entries); ``chol`` is the Dryden filter's stationary Cholesky
+    factor. ``init`` receives the tunnel-frame position, velocity and attitude (9)."""
     qpos, qvel, xfrc, s, cmd = qpos_all[b], qvel_all[b], xfrc_all[b], state[b], cmd_all[b]
     link, ring, pending, pp = link_all[b], ring_all[b], pending_all[b], plant[b]
     exact = v[R_EXACT] != 0.0
@@ -229,6 +236,8 @@ def write_reset(
     # error (zero: a settled start), its gyro-bias estimate not yet disturbed (as s[:] left it)
     s[S_AHRS_STARTUP] = pp[_P_STARTUP_ROLL] + pp[_P_STARTUP_STD] * n[7]
     s[S_AHRS_STARTUP + 1] = pp[_P_STARTUP_PITCH] + pp[_P_STARTUP_STD] * n[8]
+    # the jet's lateral meander from its stationary distribution (0 while it is off)
+    s[S_MEANDER] = pp[_P_MEANDER_STD] * n[9]
     if pp[_P_STARTUP_FILTERED] > 0.0:  # the filter already at work for that long
         f11, _, f21, _ = complementary_filter_transition(
             pp[_P_FILTER_OMEGA], pp[_P_FILTER_ZETA], pp[_P_FILTER_WEIGHT], pp[_P_STARTUP_FILTERED]

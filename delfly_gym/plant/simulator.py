@@ -238,6 +238,8 @@ def plant_vector(config: PlantConfig) -> np.ndarray:
         "intermittency_gusty_s": c.intermittency_gusty_s,
         "intermittency_calm_scale": c.intermittency_calm_scale,
         "intermittency_ramp_s": c.intermittency_ramp_s,
+        "meander_std_mps": c.lateral_meander_std_mps,
+        "meander_time_s": c.lateral_gust_floor_time_s,
     }
     for k, v in values.items():
         pp[P[k]] = v

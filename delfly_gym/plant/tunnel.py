@@ -57,6 +57,9 @@ class TunnelCondition:
             (``PlantConfig.intermittency_calm_scale``).
         intermittency_ramp_s: the intensity's time constant between spells
             (``PlantConfig.intermittency_ramp_s``).
+        lateral_gust_floor_time_s: the lateral floor's correlation time (s;
+            ``PlantConfig.lateral_gust_floor_time_s``; 0: the Dryden lateral gust's, > 0: the
+            jet's meander).
     """
 
     name: str
@@ -68,6 +71,7 @@ class TunnelCondition:
     intermittency_gusty_s: float = 0.0
     intermittency_calm_scale: float = 0.3
     intermittency_ramp_s: float = 1.0
+    lateral_gust_floor_time_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_number_fields(self)
@@ -75,6 +79,7 @@ class TunnelCondition:
             ("wind_drift", 0.0, 0.2),
             ("wind_drift_time_s", 0.1, 600.0),
             ("lateral_gust_floor_mps", 0.0, 1.0),
+            ("lateral_gust_floor_time_s", 0.0, 600.0),
             ("intermittency_calm_scale", 0.0, 1.0),
             ("intermittency_ramp_s", 0.0, 60.0),
         ):
@@ -98,6 +103,8 @@ class TunnelCondition:
             "wind_drift_time_s": self.wind_drift_time_s,
             "lateral_gust_floor_mps": self.lateral_gust_floor_mps,
         }
+        if self.lateral_gust_floor_time_s > 0.0:
+            kwargs["lateral_gust_floor_time_s"] = self.lateral_gust_floor_time_s
         if self.intermittent:
             kwargs.update(
                 intermittency_calm_s=self.intermittency_calm_s,
@@ -123,13 +130,18 @@ TUNING_DAYS_2016_07 = TunnelCondition(
     "tuning-days-2016-07",
     wind_drift=0.05,
     wind_drift_time_s=10.0,
-    lateral_gust_floor_mps=0.04,
+    lateral_gust_floor_mps=0.025,
+    lateral_gust_floor_time_s=2.0,
     evidence=(
         "the five logged flights of 11 and 13 July 2016: their pitch command (std 4.1-5.8 deg against "
         "0.9 simulated on the PIV days' tunnel), x wander and tracked heading; a grid over the "
         "drift (2-8 %) and the lateral floor (0.015-0.045 m/s) of the replays (python -m baselines.replay "
-        "validate), best at 5 % and 0.04 m/s, and again at 4-5 % with the 256 Hz attitude loop; the lateral "
-        "floor agrees with the CMA-ES fit of baselines.identify (0.04-0.045 m/s)"
+        "validate), best at 5 % and 0.04 m/s, and again at 4-5 % with the 256 Hz attitude loop. The floor "
+        "as the jet's slow meander (0.4): the 13 July step flights' lateral deviation has 6-8 mm rms in "
+        "each of the 0.25-0.5 and 0.5-1 Hz bands, the floor in the Dryden filter (0.6 s at 0.8 m/s) gave "
+        "16-22 mm there and a PIV-ready share of 5-6 % against the logs' 22-23 %; the OU meander, a grid "
+        "over 0.02-0.04 m/s and 1-4 s at 20 seeds, best at 0.025 m/s and 2 s (88 of 106 replay figures "
+        "at seeds 0-19 and 20-39, against 86 and 86 with the Dryden floor of 0.04 m/s)"
     ),
 )
 
