@@ -62,6 +62,10 @@ _BY_DEFINE = {define: name for name, (define, _) in _NAMES.items()}
 HEADING_ONLY_DEFINE = "AHRS.USE_GPS_HEADING_ONLY"
 """The airframe define ``AHRS_USE_GPS_HEADING_ONLY`` (section AHRS, prefix ``AHRS_``) as a log's
 defines name it."""
+RATE_LOW_PASS_DEFINE = "AHRS.PROPAGATE_LOW_PASS_RATES"
+"""The airframe define ``AHRS_PROPAGATE_LOW_PASS_RATES`` (section AHRS, prefix ``AHRS_``) as a
+log's defines name it (the 11 July airframe's ``AHRS.AHRS_PROPAGATE_LOW_PASS_RATES`` = 0 would be
+``AHRS_AHRS_...`` in C, which the firmware does not read: off either way)."""
 _BY_SETTING = {setting: name for name, (_, setting) in _NAMES.items()}
 ATTITUDE_FIELDS = frozenset({"theta_p", "theta_d", "theta_i", "psi_p", "psi_d", "psi_i", "pitch_offset_deg"})
 
@@ -200,6 +204,25 @@ class FirmwareGains:
             pitch_offset_rad=offset,
             call_rate_hz=call_rate_hz,
         )
+
+
+def rate_low_pass_of_defines(defines: Mapping[str, object]) -> float:
+    """The AHRS's rate low-pass of the firmware a flight flew: the airframe define
+    ``AHRS_PROPAGATE_LOW_PASS_RATES`` (:data:`RATE_LOW_PASS_DEFINE`), ``n`` in the firmware's
+    ``rate += (gyro - rate) / n`` per propagation (``ahrs_int_cmpl_quat.c`` at
+    ``DelFly_OJF_jul2016``); absent, 0 or 1: off (returned as 1). 13 July: 10; 11 July: off.
+    See ``delfly_gym.plant.sensors.AhrsParams.rate_low_pass``.
+
+    Raises:
+        ValueError: the define is not a number in [0, 1000] (named).
+    """
+    value = defines.get(RATE_LOW_PASS_DEFINE)
+    if value is None:
+        return 1.0
+    n = _number(RATE_LOW_PASS_DEFINE, value)
+    if not 0.0 <= n <= 1000.0:
+        raise ValueError(f"{RATE_LOW_PASS_DEFINE} must be in [0, 1000], got {value!r}")
+    return max(n, 1.0)
 
 
 def heading_reset_of_defines(defines: Mapping[str, object]) -> bool:

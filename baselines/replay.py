@@ -49,7 +49,7 @@ from delfly_gym.plant.sensors import AhrsParams
 from delfly_gym.plant.tunnel import TUNING_DAYS_2016_07, TUNNEL_CONDITIONS, TunnelCondition, tunnel_condition
 
 from .cascade import CascadeController, SwitchRule
-from .firmware import FirmwareGains, heading_reset_of_defines
+from .firmware import FirmwareGains, heading_reset_of_defines, rate_low_pass_of_defines
 
 BATTERY_READING_STEP_V = 0.1
 """The firmware's battery reading: whole decivolts, truncated."""
@@ -106,6 +106,10 @@ class Scenario:
         ahrs_heading_reset: the airframe define ``AHRS_USE_GPS_HEADING_ONLY``
             (:func:`~baselines.firmware.heading_reset_of_defines`): the AHRS reset its heading to
             the tracked heading at every packet (``AhrsParams.heading_reset_on_tracking``).
+        ahrs_rate_low_pass: the airframe define ``AHRS_PROPAGATE_LOW_PASS_RATES``
+            (:func:`~baselines.firmware.rate_low_pass_of_defines`): the AHRS's low-pass of the
+            body rates that the attitude loop's D terms read (``AhrsParams.rate_low_pass``; 1:
+            off, the 11 July firmware; 10 on 13 July).
         tunnel: the tunnel's condition on the flight's day (default the July 2016 campaign's
             tuning days, when every flight that logs a tunnel-speed setting was flown).
         attitude_call_rate_hz: the rate the on-board attitude loop runs at (default 256, the
@@ -114,6 +118,10 @@ class Scenario:
             (deg; default the campaign's, :data:`CONTROL_START_AHRS_ERROR_DEG`; ``(0, 0)`` with a
             zero spread: a settled start, as the env's default).
         ahrs_startup_spread_deg: its spread per flight and axis (std, deg).
+        wind_speed_changes: uplinks of the tunnel-speed setting during the run that change it
+            (``(t_s after control start, m/s)``): not replayed (a replay flies one tunnel speed,
+            the setting in force at control start, :attr:`wind_speed_mps`); the validation names
+            them. None of the shipped flights has one (each sets the speed once, before NAV).
         ahrs_flapping_before_s: how long the log shows the vehicle in flapping flight before
             control start (flap frequency from :data:`FLAPPING_FLAP_HZ`: the launch's throttle-up,
             0-1.5 s in the shipped first launches, and any earlier launch in the same log): the
@@ -136,11 +144,13 @@ class Scenario:
     adaptation_s: float | None
     initial_voltage_v: float
     ahrs_heading_reset: bool = False
+    ahrs_rate_low_pass: float = 1.0
     tunnel: TunnelCondition = TUNING_DAYS_2016_07
     attitude_call_rate_hz: float = FIRMWARE_CALL_RATE_HZ
     ahrs_startup_error_deg: tuple[float, float] = CONTROL_START_AHRS_ERROR_DEG
     ahrs_startup_spread_deg: float = CONTROL_START_AHRS_SPREAD_DEG
     ahrs_flapping_before_s: float = 0.0
+    wind_speed_changes: tuple[tuple[float, float], ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.tunnel, TunnelCondition):
@@ -183,7 +193,8 @@ class Scenario:
         Raises:
             ValueError: the flight has no tunnel-speed setting or no NAV run of at least 10 s.
         """
-        if flight.wind_speed_mps is None:
+        uplinks = flight.wind_speed_uplinks
+        if not uplinks:
             raise ValueError(f"flight {flight.name} has no tunnel-speed setting; it cannot be replayed")
         tl = timeline(flight)
         nav_runs = runs(tl.nav)
@@ -241,11 +252,20 @@ class Scenario:
         held = np.minimum(held, np.maximum(start - flap.t_s, 0.0))
         flapping_before = float(held[(flap.t_s < start) & (flap.values >= FLAPPING_FLAP_HZ)].sum())
 
+        # the tunnel-speed setting in force at control start (else the run's first), and its
+        # changes during the run (the last uplink of a log may come after the run)
+        before = [v for t, v in uplinks if t <= start]
+        wind = before[-1] if before else uplinks[0][1]
+        wind_changes = []
+        for t, v in uplinks:
+            if start < t < end and v != (wind_changes[-1][1] if wind_changes else wind):
+                wind_changes.append((t - start, float(v)))
+
         if gains.pitch_offset_deg is None:  # the frame the flight flew in
             gains = dataclasses.replace(gains, pitch_offset_deg=math.degrees(flight.pitch_offset_rad))
         return cls(
             name=flight.name,
-            wind_speed_mps=float(flight.wind_speed_mps),
+            wind_speed_mps=float(wind),
             pitch_offset_rad=float(flight.pitch_offset_rad),
             start_s=start,
             end_s=end,
@@ -256,20 +276,24 @@ class Scenario:
             adaptation_s=adaptation,
             initial_voltage_v=float(volt),
             ahrs_heading_reset=heading_reset_of_defines(flight.gains),
+            ahrs_rate_low_pass=rate_low_pass_of_defines(flight.gains),
             ahrs_flapping_before_s=flapping_before,
+            wind_speed_changes=tuple(wind_changes),
         )
 
     def env_kwargs(self, ahrs: AhrsParams | None = None) -> dict[str, Any]:
         """The env arguments of the scenario (tunnel speed, episode length, the vehicle's
         attitude gains at control start, the battery at its logged voltage, the AHRS with the
-        firmware's heading mode and the flight's start-up error: ``ahrs``, default the plant's,
-        with ``heading_reset_on_tracking`` set to :attr:`ahrs_heading_reset` and ``startup_*``
+        firmware's heading mode, rate low-pass and the flight's start-up error: ``ahrs``, default
+        the plant's, with ``heading_reset_on_tracking`` set to :attr:`ahrs_heading_reset`,
+        ``rate_low_pass`` to :attr:`ahrs_rate_low_pass` and ``startup_*``
         to :attr:`ahrs_startup_error_deg` and :attr:`ahrs_startup_spread_deg`; the day's
         tunnel)."""
         roll_deg, pitch_deg = self.ahrs_startup_error_deg
         ahrs = dataclasses.replace(
             ahrs or AhrsParams(),
             heading_reset_on_tracking=self.ahrs_heading_reset,
+            rate_low_pass=self.ahrs_rate_low_pass,
             startup_roll_error_rad=math.radians(roll_deg),
             startup_pitch_error_rad=math.radians(pitch_deg),
             startup_error_std_rad=math.radians(self.ahrs_startup_spread_deg),
@@ -313,9 +337,10 @@ def fly_scenario(
     """Fly ``scenario`` once (seed ``seed``) with the paper's cascade on the scenario's gains.
 
     ``env_kwargs``: further env arguments (plant parameters, disturbances), overriding the
-    scenario's; an ``ahrs`` among them keeps the flight's firmware heading mode
-    (:attr:`Scenario.ahrs_heading_reset`: a property of the firmware the flight flew, not of
-    the plant; replace it in the scenario to fly the other). ``log_flight``: the logged
+    scenario's; an ``ahrs`` among them keeps the flight's firmware heading mode and rate
+    low-pass (:attr:`Scenario.ahrs_heading_reset`, :attr:`Scenario.ahrs_rate_low_pass`:
+    properties of the firmware the flight flew, not of the plant; replace them in the scenario
+    to fly the other). ``log_flight``: the logged
     flight, whose flight-plan block numbers and names the simulated flight carries (the
     statistics' target block) and whose airframe defines it keeps.
     """
@@ -340,7 +365,7 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
     n_max = int(math.ceil(scenario.duration_s / dt)) + 1
     t = np.empty(n_max)
     pos, sp, vel, att, true_att = (np.empty((n_max, 3)) for _ in range(5))
-    throttle, flap, volt, cmd_pitch = (np.empty(n_max) for _ in range(4))
+    throttle, flap, volt, cmd_pitch, elevator, rudder = (np.empty(n_max) for _ in range(6))
     mode = np.empty(n_max, dtype=np.int64)
     k = 0
     terminated = truncated = False
@@ -365,6 +390,7 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
         flap[k] = info["flap_frequency_hz"]
         volt[k] = info["battery_voltage_v"]
         cmd_pitch[k] = math.radians(controller.last_command[0, 0])
+        elevator[k], rudder[k] = base.sim.surface_commands(0)  # a snapshot, as the telemetry's
         mode[k] = SPEEDCTRL_CONTROL if controller.correcting[0] else SPEEDCTRL_ADAPT
         k += 1
     reason = ""
@@ -405,6 +431,8 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
         cmd_pitch_rad=cmd_pitch[:n],
         heading_optitrack_rad=heading_tracked,
         heading_ahrs_rad=heading_ahrs,
+        elevator_command=elevator[:n],
+        rudder_command=rudder[:n],
     )
     flight = sample_like_log(
         trace,
@@ -428,18 +456,22 @@ def _changes_in(flight: Flight, scenario: Scenario) -> tuple:
 @dataclass(frozen=True)
 class Quantity:
     """One figure compared: its name, unit, how to read it off a summary and its tolerance
-    (absolute ``abs_tol`` or relative ``rel_tol``; the larger applies)."""
+    (absolute ``abs_tol`` or relative ``rel_tol``; the larger applies). ``scored`` False: a
+    figure reported beside the log's without a tolerance (no verdict, not counted)."""
 
     name: str
     unit: str
     getter: Any
     abs_tol: float = 0.0
     rel_tol: float = 0.0
+    scored: bool = True
 
     def tolerance(self, log_value: float) -> float:
         return max(self.abs_tol, self.rel_tol * abs(log_value))
 
     def describe_tolerance(self) -> str:
+        if not self.scored:
+            return "reported"
         parts = []
         if self.rel_tol:
             parts.append(f"{100 * self.rel_tol:.0f} %")
@@ -466,7 +498,9 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
     throttle mean (4 points), std (40 %) and creep (1 %/min), flap frequency (0.5 Hz), battery
     sag (35 %); the lateral rms before the yaw D gain switch of the hold flights (35 % or
     8 mm); per complete step its 10-90 % rise time (30 %), overshoot (15 points) and cross-axis
-    excursion (50 %)."""
+    excursion (50 %). Reported beside them without a verdict (the issue sets them no
+    tolerance): the rudder command's mean, std and std of its 1 s means, and the elevator
+    command's std of 1 s means (% of full deflection)."""
     q: list[Quantity] = []
     for i, axis in enumerate("xyz"):
         q.append(Quantity(f"steady rms {axis}", "mm", lambda s, i=i: s.position.rms_mm[i], 8.0, 0.35))
@@ -502,6 +536,21 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
     q.append(Quantity("throttle creep", "%/min", lambda s: s.throttle_flap.throttle_drift_pct_per_min, 1.0))
     q.append(Quantity("flap frequency", "Hz", lambda s: s.throttle_flap.flap_freq_hz.mean, 0.5))
     q.append(Quantity("battery sag", "V/min", lambda s: s.battery.sag_v_per_min, 0.0, 0.35))
+    if log.surface_commands is not None:
+        for name, read in (
+            ("rudder command mean", lambda c: c.rudder.mean),
+            ("rudder command std", lambda c: c.rudder.std),
+            ("rudder command std of 1 s means", lambda c: c.rudder_1s_std),
+            ("elevator command std of 1 s means", lambda c: c.elevator_1s_std),
+        ):
+            q.append(
+                Quantity(
+                    name,
+                    "% of full",
+                    lambda s, r=read: None if s.surface_commands is None else 100.0 * r(s.surface_commands),
+                    scored=False,
+                )
+            )
     if log.position_before_yaw_dgain is not None:
         q.append(
             Quantity(
@@ -570,8 +619,8 @@ def compare(log: FlightSummary, sims: Sequence[FlightSummary]) -> list[Compariso
             p10, p90 = (float(x) for x in np.percentile(values, [10, 90]))
         else:
             mean = p10 = p90 = None
-        tol = q.tolerance(lv) if lv is not None else None
-        ok = None if lv is None or mean is None else bool(abs(mean - lv) <= tol)
+        tol = q.tolerance(lv) if lv is not None and q.scored else None
+        ok = None if tol is None or mean is None else bool(abs(mean - lv) <= tol)
         out.append(Comparison(q.name, q.unit, lv, mean, p10, p90, len(values), tol, q.describe_tolerance(), ok))
     return out
 
@@ -599,9 +648,11 @@ class FlightValidation:
             "adaptation_s": self.scenario.adaptation_s,
             "initial_voltage_v": self.scenario.initial_voltage_v,
             "ahrs_heading_reset": self.scenario.ahrs_heading_reset,
+            "ahrs_rate_low_pass": self.scenario.ahrs_rate_low_pass,
             "ahrs_startup_error_deg": list(self.scenario.ahrs_startup_error_deg),
             "ahrs_startup_spread_deg": self.scenario.ahrs_startup_spread_deg,
             "ahrs_flapping_before_s": self.scenario.ahrs_flapping_before_s,
+            "wind_speed_changes": [list(c) for c in self.scenario.wind_speed_changes],
             "gain_changes": [
                 {"t_s": self.scenario.start_s + c.t_s, "variable": c.variable, "value": c.value}
                 for c in self.scenario.gain_changes
@@ -739,7 +790,11 @@ def _startup_note(s: Scenario) -> str:
     if roll == pitch == 0.0 and s.ahrs_startup_spread_deg == 0.0:
         return ", AHRS settled at control start"
     note = f", AHRS off by {roll:g} / {pitch:g} deg (roll / pitch) at the flapping's start"
-    return note + (f", {s.ahrs_flapping_before_s:.1f} s of flapping before control" if s.ahrs_flapping_before_s else "")
+    note += f", {s.ahrs_flapping_before_s:.1f} s of flapping before control" if s.ahrs_flapping_before_s else ""
+    if s.wind_speed_changes:
+        changes = ", ".join(f"{v:g} m/s at {t:.1f} s" for t, v in s.wind_speed_changes)
+        note += f"; the tunnel-speed setting changes during the run, not replayed: {changes}"
+    return note
 
 
 def format_validation(v: FlightValidation) -> str:
@@ -749,6 +804,7 @@ def format_validation(v: FlightValidation) -> str:
         f"### {v.name}: {v.log_summary.kind} at {s.wind_speed_mps:.1f} m/s, {len(v.replays)} seeds, "
         f"{v.crashes} crashed"
         + (", AHRS heading reset at every tracking packet" if s.ahrs_heading_reset else "")
+        + (f", AHRS rate low-pass {s.ahrs_rate_low_pass:g}" if s.ahrs_rate_low_pass > 1.0 else "")
         + _startup_note(s),
         "",
         "| quantity | log | simulation mean [10-90 %] | tolerance | ok |",
@@ -783,6 +839,10 @@ _SUMMARY_ROWS = (
     "flap frequency",
     "battery sag",
     "lateral rms before the yaw D switch",
+    "rudder command mean",
+    "rudder command std",
+    "rudder command std of 1 s means",
+    "elevator command std of 1 s means",
 )
 _MONTHS = ("Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec")
 
@@ -816,7 +876,9 @@ def summary_table(results: Sequence[FlightValidation], effect: Comparison | None
             if c is None or c.log is None:
                 cells.append("-")
             else:
-                cells.append(f"{_fmt(c.log, digits)} / {_fmt(c.sim_mean, digits)}" + ("" if c.ok else " **x**"))
+                cells.append(
+                    f"{_fmt(c.log, digits)} / {_fmt(c.sim_mean, digits)}" + ("" if c.ok in (True, None) else " **x**")
+                )
         lines.append(f"| {name} [{unit}] | " + " | ".join(cells) + f" | {tolerance} |")
 
     def count(v: FlightValidation, steps: bool) -> str:

@@ -118,6 +118,9 @@ def test_values_worked_by_hand(flights):
     #   throttle = 8368 / 9600 = 87.1666...%; body_phi = 288 * 2^-12 = 0.0703125 rad,
     #   body_theta = -983 * 2^-12 = -0.239990234375 rad, body_psi = -104 * 2^-12 = -0.025390625 rad
     assert _at(f.throttle_pct, 100.356) == pytest.approx(87.16666666666667)
+    #   elevator command = cmd_pitch / 9600 = -451 / 9600, rudder = cmd_yaw / 9600 = -2024 / 9600
+    assert _at(f.elevator_command, 100.356) == pytest.approx(-451 / 9600) == pytest.approx(-0.046979166666666666)
+    assert _at(f.rudder_command, 100.356) == pytest.approx(-0.21083333333333334)
     np.testing.assert_allclose(_at(f.euler_pprz_rad, 100.356), [0.0703125, -0.239990234375, -0.025390625])
     #   wing-axis tilt = asin(sin(0.0703125) cos(-0.23999)) = asin(0.0702546 * 0.9713403) = asin(0.0682411)
     #   = 0.0682942 rad
@@ -339,6 +342,33 @@ def test_step_response_first_and_second_order():
     )
     (step,) = _summary(_trace(position_m=pos, setpoint_m=sp)).steps
     assert step.overshoot_pct == pytest.approx(100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2)), abs=0.3)
+
+
+def test_surface_commands_their_spread_and_the_spread_of_their_1_s_means():
+    """A rudder command of a 4.5 Hz tone (amplitude 0.3: the aliased flap jitter, std 0.3 / sqrt 2)
+    on a square wave of +-0.05 with a 20 s period: the 10 Hz samples' std combines both, the 1 s
+    means keep the square wave (std 0.05) and lose the tone (a 1 s mean of 4.5 Hz keeps sin(pi 4.5)
+    / (pi 4.5) ~ 7 % of it); mean -0.1 as the offset. The elevator: a constant, std 0."""
+    from delfly_gym.flightlogs.statistics import bin_means_std
+
+    t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
+    square = 0.05 * np.sign(np.sin(2 * np.pi * t / 20.0 + 1e-9))
+    rudder = -0.1 + square + 0.3 * np.sin(2 * np.pi * 4.5 * t + 0.3)
+    s = _summary(_trace(rudder_command=rudder, elevator_command=np.full(len(t), 0.04)))
+    sc = s.surface_commands
+    assert sc.elevator.mean == pytest.approx(0.04) and sc.elevator.std == pytest.approx(0.0, abs=1e-12)
+    assert sc.elevator_1s_std == pytest.approx(0.0, abs=1e-12)
+    assert sc.rudder.mean == pytest.approx(-0.1, abs=0.01)
+    assert sc.rudder.std == pytest.approx(math.hypot(0.05, 0.3 / math.sqrt(2)), rel=0.03)
+    assert sc.rudder_1s_std == pytest.approx(0.05, rel=0.1)
+    assert _summary(_trace()).surface_commands is None  # a trace without them
+    # the bins: consecutive 1 s from the first time; a bin short of 80 % of its samples is left out
+    t10 = np.arange(0.0, 4.0, 0.1)
+    v = np.repeat([1.0, 2.0, 3.0, 4.0], 10)
+    assert bin_means_std(t10, v) == pytest.approx(np.std([1.0, 2.0, 3.0, 4.0]))
+    keep = np.r_[np.arange(0, 30), np.arange(33, 40)]  # the last bin keeps 7 of 10 samples
+    assert bin_means_std(t10[keep], v[keep]) == pytest.approx(np.std([1.0, 2.0, 3.0]))
+    assert math.isnan(bin_means_std(t10[:12], v[:12]))  # one full bin only
 
 
 def test_throttle_ramp_drift_and_battery_sag():

@@ -722,3 +722,48 @@ def test_the_tuning_days_floor_is_the_jets_meander():
     assert PlantConfig(wind_speed_mps=0.8, **kwargs).lateral_meander_std_mps == 0.025
     with pytest.raises(ValueError, match=r"TunnelCondition\.lateral_gust_floor_time_s must be in"):
         TunnelCondition("slow", 0.05, 10.0, 0.04, "", lateral_gust_floor_time_s=601.0)
+
+
+def test_the_ahrs_rate_low_pass_is_the_firmwares_per_propagation_filter():
+    """AhrsParams.rate_low_pass = n: ``rate += (gyro - rate) / n`` at each 500 Hz propagation, as
+    a decay of (1 - 1/n) per propagation applied per physics step; the loop's D terms read it.
+    By hand: n = 10 at 500 Hz over a 1/480 s step decays by 0.9 ** (500 / 480) = 0.89624; n <= 1
+    is off. In the kernel, at rest in exact trim, a filtered rate decays by that per substep
+    (16 a period); with the flapping's rocking it halves the board's yaw rocking in the rudder
+    command (the 13 July gains' yaw D 300: the logs' rudder std 30-37 % of full)."""
+    from delfly_gym.plant.dynamics import S_RATE_LP, rate_low_pass_decay
+    from delfly_gym.plant.sensors import AhrsParams
+
+    assert rate_low_pass_decay(10.0, 500.0, 1.0 / 480.0) == pytest.approx(0.9 ** (500.0 / 480.0), rel=1e-14)
+    assert rate_low_pass_decay(1.0, 500.0, 1.0 / 480.0) == 0.0 == rate_low_pass_decay(0.0, 500.0, 0.002)
+    assert AhrsParams().rate_low_pass == 1.0 and AhrsParams(rate_low_pass=np.float64(10.0)).rate_low_pass == 10.0
+    for bad in (1001.0, -1.0, math.nan):
+        with pytest.raises(ValueError, match=r"AhrsParams\.rate_low_pass"):
+            AhrsParams(rate_low_pass=bad)
+
+    sim = TunnelSimulator(PlantConfig(wind_speed_mps=0.8, **DISTURBANCES_OFF, ahrs=AhrsParams(rate_low_pass=10.0)))
+    sim.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)
+    assert sim.state[0, S_RATE_LP] == sim.state[0, S_RATE_LP + 1] == 0.0  # settled on the zero biases
+    sim.state[0, S_RATE_LP], sim.state[0, S_RATE_LP + 1] = 1e-6, -2e-6
+    sim.step()
+    a16 = (0.9 ** (500.0 / 480.0)) ** 16
+    # (the loop's D terms react to the injected rates and move the body a little: 3 % here)
+    np.testing.assert_allclose(sim.state[0, [S_RATE_LP, S_RATE_LP + 1]], [1e-6 * a16, -2e-6 * a16], rtol=0.05)
+
+    def rudder_std(n: float) -> float:
+        from delfly_gym.plant.attitude import AttitudeGains
+        from delfly_gym.plant.dynamics import S_RUDDER_CMD
+
+        gains = AttitudeGains.from_firmware(2024, 200, 800, 1300, 300, 60, pitch_offset_rad=math.radians(70))
+        config = PlantConfig(wind_speed_mps=0.8, ahrs=AhrsParams(rate_low_pass=n), attitude_gains=gains)
+        s = TunnelSimulator(config)
+        s.reset_vehicle(0, np.random.default_rng(1), exact_trim=True)
+        r = []
+        for k in range(30 * 20):
+            s.step()
+            if k >= 30 * 5:
+                r.append(s.state[0, S_RUDDER_CMD])
+        return float(np.std(r))
+
+    off, on = rudder_std(1.0), rudder_std(10.0)
+    assert 0.4 < on / off < 0.8, (on, off)

@@ -8,15 +8,17 @@ import numpy as np
 import pytest
 
 from baselines import CascadeController
-from baselines.firmware import FirmwareGains, heading_reset_of_defines
+from baselines.firmware import FirmwareGains, heading_reset_of_defines, rate_low_pass_of_defines
 from baselines.replay import (
     CONTROL_START_AHRS_ERROR_DEG,
+    FlightValidation,
     GainChange,
     Scenario,
     compare,
     fly_scenario,
     format_validation,
     lateral_d_gain_effect,
+    summary_table,
     validate,
 )
 from delfly_gym.envs.position_hold import DelFlyPositionHoldEnv
@@ -97,13 +99,14 @@ def test_scenario_of_the_hold_flight(hold_flight):
     assert sc.ahrs_startup_error_deg == CONTROL_START_AHRS_ERROR_DEG == (-15.0, -12.0)
     assert sc.env_kwargs()["ahrs"] == AhrsParams(
         heading_reset_on_tracking=True,
+        rate_low_pass=1.0,  # 11 July's airframe: no rate low-pass
         startup_roll_error_rad=math.radians(-15.0),
         startup_pitch_error_rad=math.radians(-12.0),
         startup_error_std_rad=math.radians(2.0),
         startup_filtered_s=sc.ahrs_flapping_before_s,  # launched 0.26 s before NAV
     )
     assert sc.ahrs_flapping_before_s == pytest.approx(0.26, abs=0.05)
-    assert sc.settled().env_kwargs()["ahrs"] == AhrsParams(heading_reset_on_tracking=True)
+    assert sc.settled().env_kwargs()["ahrs"] == AhrsParams(heading_reset_on_tracking=True, rate_low_pass=1.0)
     for bad in ((-30.0, 0.0), (0.0,), (math.nan, 0.0), [-15.0, -12.0]):
         with pytest.raises(ValueError, match="ahrs_startup_error_deg"):
             dataclasses.replace(sc, ahrs_startup_error_deg=bad)
@@ -120,7 +123,7 @@ def test_scenario_of_a_step_flight(step_flight):
     assert p1 == pytest.approx((0.0, 0.5 - 0.0098876953125, 0.0)) and p2 == pytest.approx((0.0, 0.0, 0.0))
     # 13 July's firmware: AHRS_USE_GPS_HEADING_ONLY 0, the complementary blend (the plant's default)
     assert sc.ahrs_heading_reset is False
-    assert sc.settled().env_kwargs()["ahrs"] == AhrsParams()
+    assert sc.settled().env_kwargs()["ahrs"] == AhrsParams(rate_low_pass=10.0)  # and its rate low-pass
     assert sc.ahrs_flapping_before_s == pytest.approx(1.5, abs=0.3)  # launched 1.5 s before NAV
     # the 09:36 run is the log's second launch: its AHRS filter had 26.5 s of flapping already
     second = Scenario.from_flight(read_flight(shipped_flights()["16_07_13__09_36_28"]))
@@ -157,7 +160,25 @@ def test_the_ahrs_heading_mode_comes_from_the_airframe_defines(hold_flight, step
     for flight, reset in ((hold_flight, True), (step_flight, False)):
         with pytest.raises(Made):
             fly_scenario(Scenario.from_flight(flight).settled(), seed=0, env_kwargs={"ahrs": rocking})
-        assert made[-1]["ahrs"] == dataclasses.replace(rocking, heading_reset_on_tracking=reset)
+        assert made[-1]["ahrs"].heading_reset_on_tracking == reset
+        assert made[-1]["ahrs"].mount_rocking_yaw_rad_per_n == 0.1
+
+
+def test_the_ahrs_rate_low_pass_comes_from_the_airframe_defines(hold_flight, step_flight):
+    """AHRS_PROPAGATE_LOW_PASS_RATES (section AHRS, prefix AHRS_): 10 on 13 July; on 11 July the
+    airframe names it AHRS_AHRS_... (0), which the firmware does not read: off, as absent, 0 or 1.
+    The scenario sets it in the replay's AHRS, over a caller's."""
+    assert step_flight.gains["AHRS.PROPAGATE_LOW_PASS_RATES"] == "10"
+    assert "AHRS.PROPAGATE_LOW_PASS_RATES" not in hold_flight.gains
+    assert rate_low_pass_of_defines(step_flight.gains) == 10.0 and rate_low_pass_of_defines(hold_flight.gains) == 1.0
+    assert rate_low_pass_of_defines({}) == 1.0 == rate_low_pass_of_defines({"AHRS.PROPAGATE_LOW_PASS_RATES": "0"})
+    for bad in ("fast", "-3", "2000"):
+        with pytest.raises(ValueError, match=r"AHRS\.PROPAGATE_LOW_PASS_RATES"):
+            rate_low_pass_of_defines({"AHRS.PROPAGATE_LOW_PASS_RATES": bad})
+    for flight, n in ((hold_flight, 1.0), (step_flight, 10.0)):
+        sc = Scenario.from_flight(flight)
+        assert sc.ahrs_rate_low_pass == n
+        assert sc.env_kwargs(AhrsParams(rate_low_pass=3.0))["ahrs"].rate_low_pass == n
 
 
 def test_replay_applies_gain_changes_and_steps_at_their_times(step_flight, monkeypatch):
@@ -207,6 +228,36 @@ def test_reset_restores_the_configured_attitude_gains():
     assert env.attitude_gains == configured
 
 
+def test_the_tunnel_speed_is_the_setting_in_force_at_control_start(hold_flight):
+    """A later uplink of the tunnel-speed setting does not move the replay's speed: one after the
+    run is ignored, one during it is named (and not replayed: a replay flies one speed); a
+    repeated value is no change."""
+    from delfly_gym.flightlogs import SettingChange
+
+    base = Scenario.from_flight(hold_flight)
+    (wind,) = [c for c in hold_flight.settings_changes if "speed_wind" in c.var]
+    assert base.wind_speed_mps == 0.8 and base.wind_speed_changes == ()
+    extra = (
+        dataclasses.replace(wind, t_s=base.start_s + 20.0, value=0.8),  # the same value again
+        dataclasses.replace(wind, t_s=base.start_s + 30.0, value=1.2),
+        dataclasses.replace(wind, t_s=base.end_s + 5.0, value=0.0),  # after the run
+    )
+    changes = tuple(sorted(hold_flight.settings_changes + extra, key=lambda c: c.t_s))
+    assert all(isinstance(c, SettingChange) for c in changes)
+    flight = dataclasses.replace(hold_flight, settings_changes=changes, wind_speed_mps=0.0)
+    sc = Scenario.from_flight(flight)
+    assert sc.wind_speed_mps == 0.8 and sc.wind_speed_changes == ((pytest.approx(30.0), 1.2),)
+    assert sc.env_kwargs()["wind_speed_mps"] == 0.8
+    named = FlightValidation(flight.name, sc, flight, summarize(flight), (), ())
+    assert "the tunnel-speed setting changes during the run, not replayed: 1.2 m/s at 30.0 s" in format_validation(
+        named
+    )
+    assert named.as_dict()["wind_speed_changes"] == [[pytest.approx(30.0), 1.2]]
+    no_setting = dataclasses.replace(hold_flight, settings_changes=(), wind_speed_mps=None)
+    with pytest.raises(ValueError, match="has no tunnel-speed setting"):
+        Scenario.from_flight(no_setting)
+
+
 def test_compare_reports_band_tolerance_and_verdict(step_flight):
     log = summarize(step_flight)
     rows = {c.quantity: c for c in compare(log, [log, log])}
@@ -217,6 +268,11 @@ def test_compare_reports_band_tolerance_and_verdict(step_flight):
     assert any(q.startswith("step 1 (y +0.5 m) rise") for q in rows)
     empty = {c.quantity: c for c in compare(log, [])}
     assert empty["steady rms y"].sim_mean is None and empty["steady rms y"].ok is None
+    # reported beside the log's without a verdict: the surface commands (% of full deflection)
+    rudder = rows["rudder command std"]
+    assert rudder.log == pytest.approx(100.0 * log.surface_commands.rudder.std) and rudder.unit == "% of full"
+    assert rudder.tolerance is None and rudder.ok is None and rudder.tolerance_text == "reported"
+    assert rows["rudder command mean"].log == pytest.approx(100.0 * log.surface_commands.rudder.mean)
 
 
 def test_reduced_validation_of_two_flights():
@@ -257,6 +313,11 @@ def test_reduced_validation_of_two_flights():
         rows = {c.quantity: c for c in v.comparisons}
         for q in expected[v.name]:
             assert rows[q].ok, f"{q}:\n{format_validation(v)}"
+    for v in results:  # the replays log their surface commands too; reported, not counted
+        rudder = {c.quantity: c for c in v.comparisons}["rudder command std"]
+        assert rudder.ok is None and rudder.n_sim == 4 and 10.0 < rudder.sim_mean < 90.0
+    scored = sum(c.ok is not None for v in results for c in v.comparisons)
+    assert f"/{scored + 1} figures within tolerance in all" in summary_table(results, lateral_d_gain_effect(results))
     effect = lateral_d_gain_effect(results)
     assert effect is not None and effect.log == pytest.approx(44.2384 / 35.4192, rel=1e-3)
     # the tunnel of the day reaches the plant: on the PIV days' steadier tunnel (the plant's

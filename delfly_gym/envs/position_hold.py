@@ -206,7 +206,8 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
       complementary filter that removes it (``AhrsParams.startup_*``, ``filter_*``); the
       default starts settled, so the default trajectories are those of 0.3 bit for bit. 0.5
       adds the jet's lateral meander (``lateral_gust_floor_time_s``: the lateral floor as a slow
-      process of its own, which the tuning days' tunnel uses); off by default, the default
+      process of its own, which the tuning days' tunnel uses) and the AHRS's rate low-pass of
+      the 13 July 2016 firmware (``AhrsParams.rate_low_pass``); both off by default, the default
       trajectories unchanged.
     """
 

@@ -64,6 +64,12 @@ def format_summary(s: FlightSummary) -> str:
         _ms("throttle", tf.throttle_pct, "%") + f", drift {_f(tf.throttle_drift_pct_per_min, 3)} %/min",
         _ms("flap frequency", tf.flap_freq_hz, "Hz", 3) + f", drift {_f(tf.flap_freq_drift_hz_per_min, 4)} Hz/min",
     ]
+    if (sc := s.surface_commands) is not None:
+        lines += [
+            "surface commands [fraction of full deflection]:",
+            _ms("elevator", sc.elevator, "", 3) + f", std of 1 s means {_f(sc.elevator_1s_std, 3)}",
+            _ms("rudder", sc.rudder, "", 3) + f", std of 1 s means {_f(sc.rudder_1s_std, 3)}",
+        ]
     b = s.battery
     lines.append(
         f"battery: {_f(b.v_start_ctrl)} -> {_f(b.v_end_ctrl)} V over {_f(b.ctrl_duration_s)} s of control, "

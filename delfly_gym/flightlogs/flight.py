@@ -139,6 +139,9 @@ class Flight:
     * ``heading_ahrs_rad``: on-board heading [rad], DELFLY_STATE ``heading`` at 4 Hz.
     * ``heading_optitrack_rad``: OptiTrack heading [rad] in (-pi, pi], GPS ``course`` at 4 Hz.
     * ``cmd_pitch_rad``: speed-control fuselage pitch command [rad], DELFLY_SPEEDCTRL at 2 Hz.
+    * ``elevator_command`` / ``rudder_command``: the attitude loop's elevator and rudder
+      commands as fractions of full deflection in [-1, 1], TUNE_HOVER ``cmd_pitch`` / ``cmd_yaw``
+      over 9600 at 10 Hz (before the servos' trims: the airframe sets the servo neutrals).
     * ``speedctrl_cmd_throttle_pct`` / ``speedctrl_cmd_flapfreq_hz``: speed-control commands, 2 Hz.
     * ``speedctrl_mode``: speed-control mode (1 ENTER, 2 CONTROL, 3 ADAPT), 2 Hz. Not logged in
       two step flights: then control is taken to start with NAV.
@@ -171,6 +174,8 @@ class Flight:
     heading_ahrs_rad: Series | None = None
     heading_optitrack_rad: Series | None = None
     cmd_pitch_rad: Series | None = None
+    elevator_command: Series | None = None
+    rudder_command: Series | None = None
     speedctrl_cmd_throttle_pct: Series | None = None
     speedctrl_cmd_flapfreq_hz: Series | None = None
     speedctrl_mode: Series | None = None
@@ -195,6 +200,12 @@ class Flight:
     def wing_axis_tilt_rad(self) -> Series:
         """Tilt of the wing (body y) axis above the horizontal [rad], at the attitude rate."""
         return Series(self.euler_fus_rad.t_s, wing_axis_tilt(self.attitude_pprz_rad.values))
+
+    @property
+    def wind_speed_uplinks(self) -> tuple[tuple[float, float], ...]:
+        """Every uplink of the tunnel-speed setting in time order: ``(t_s, m/s)`` (``wind_speed_mps``
+        is the last one's value)."""
+        return tuple((c.t_s, c.value) for c in self.settings_changes if _WIND_SETTING_VAR in c.var)
 
     @property
     def setpoint_schedule(self) -> tuple[tuple[float, tuple[float, float, float]], ...]:
@@ -379,6 +390,8 @@ def read_flight(log_path: str | Path) -> Flight:
         heading_ahrs_rad=Series(state.t_s, state["heading"] * _ANGLE_SCALE_RAD),
         heading_optitrack_rad=_series(gps, None if gps is None else _wrap(np.radians(gps["course"] / 10.0))),
         cmd_pitch_rad=_series(speed, None if speed is None else speed["cmd_pitch"] * _ANGLE_SCALE_RAD),
+        elevator_command=Series(hover.t_s, hover["cmd_pitch"] / MAX_PPRZ),
+        rudder_command=Series(hover.t_s, hover["cmd_yaw"] / MAX_PPRZ),
         speedctrl_cmd_throttle_pct=_series(speed, None if speed is None else speed["cmd_throttle"] / MAX_PPRZ * 100),
         speedctrl_cmd_flapfreq_hz=_series(speed, None if speed is None else speed["cmd_flapfreq"]),
         speedctrl_mode=_series(speed, None if speed is None else speed["mode"].astype(np.int64)),

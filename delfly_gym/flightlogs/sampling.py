@@ -4,7 +4,8 @@ statistics (:func:`delfly_gym.flightlogs.statistics.summarize`).
 
 The telemetry of the July 2016 flights (:class:`LogRates` defaults): position, velocity, set-point,
 flap frequency and headings at 4 Hz (DELFLY_STATE / DELFLY_GUIDANCE / GPS), attitude and throttle at
-10 Hz (ROTORCRAFT_TUNE_HOVER), speed-control mode and commands at 2 Hz, flight-plan block at 2 Hz
+10 Hz (ROTORCRAFT_TUNE_HOVER: also the elevator and rudder commands), speed-control mode and
+commands at 2 Hz, flight-plan block at 2 Hz
 (NAV_STATUS), autopilot mode and in-flight flag every 1.5 s (ROTORCRAFT_STATUS), battery every 3 s
 in 0.1 V steps, truncated as the firmware truncates (ENERGY). Each stream is a zero-order sample
 of the dense trace: the value of the last dense sample at or before ``t0 + k / rate``. The logged
@@ -35,7 +36,8 @@ class DenseTrace:
       int (1 ENTER, 2 CONTROL, 3 ADAPT), ``block`` (T,) flight-plan block number;
     * optional signals: ``velocity_mps`` (T, 3) [m/s], ``cmd_pitch_rad`` (T,) [rad],
       ``heading_optitrack_rad`` (T,) [rad], ``heading_ahrs_rad`` (T,) [rad] (the on-board
-      heading, of the Paparazzi body frame).
+      heading, of the Paparazzi body frame), ``elevator_command`` / ``rudder_command`` (T,) (the
+      attitude loop's commands, fractions of full deflection).
     """
 
     t_s: np.ndarray
@@ -53,6 +55,8 @@ class DenseTrace:
     cmd_pitch_rad: np.ndarray | None = None
     heading_optitrack_rad: np.ndarray | None = None
     heading_ahrs_rad: np.ndarray | None = None
+    elevator_command: np.ndarray | None = None
+    rudder_command: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -129,6 +133,8 @@ def sample_like_log(
         heading_optitrack_rad=at(t_pos, trace.heading_optitrack_rad),
         heading_ahrs_rad=at(t_pos, trace.heading_ahrs_rad),
         cmd_pitch_rad=at(t_sc, trace.cmd_pitch_rad),
+        elevator_command=at(t_att, trace.elevator_command),
+        rudder_command=at(t_att, trace.rudder_command),
         speedctrl_mode=None if trace.speedctrl_mode is None else at(t_sc, np.asarray(trace.speedctrl_mode, np.int64)),
         block=None if trace.block is None else at(t_nav, np.asarray(trace.block, np.int64)),
         gains=dict(gains or {}),

@@ -47,6 +47,15 @@ Attitude, throttle, flap, headings
     its spread about that line (``pitch_command``: not in ``summary.json``): on the hold flights
     a slow climb of the command (~7 deg/min) is most of its std.
 
+Surface commands (``surface_commands``: not in ``summary.json``)
+    The attitude loop's elevator and rudder commands (fractions of full deflection, TUNE_HOVER
+    ``cmd_pitch`` / ``cmd_yaw`` over 9600, 10 Hz snapshots) over the steady samples: mean and
+    population std of the samples, and the population std of their 1 s means (the steady
+    samples grouped into consecutive 1 s bins of the clock, from the first steady sample; a bin
+    counts with at least 80 % of the samples the median interval gives it). The 10 Hz snapshots
+    alias the commands' flap-frequency jitter (14-15 Hz) to 4-5 Hz, which a 1 s mean removes:
+    its spread is the commands' slow part.
+
 Battery
     Over the ENERGY samples within the control interval (first to last control sample):
     ``sag_v_per_min`` is the least-squares slope; ``v_start_ctrl`` / ``v_end_ctrl`` are the medians
@@ -215,6 +224,17 @@ class PitchCommandStats:
 
 
 @dataclass(frozen=True)
+class SurfaceCommandStats:
+    """The elevator and rudder commands over the steady samples (fractions of full deflection):
+    their samples' mean and std and the std of their 1 s means (see the module docstring)."""
+
+    elevator: MeanStd
+    rudder: MeanStd
+    elevator_1s_std: float
+    rudder_1s_std: float
+
+
+@dataclass(frozen=True)
 class FlightSummary:
     """Every figure of one flight. ``attitude_deg`` keys: ``phi_f, the_f, psi_f`` (fuselage Euler
     angles), ``phi_p, the_p, psi_p`` (Paparazzi frame), ``wing_axis_tilt``, and where logged
@@ -244,6 +264,7 @@ class FlightSummary:
     setting_uplinks: tuple[dict, ...]
     block_uplinks: tuple[dict, ...]
     pitch_command: PitchCommandStats | None = None
+    surface_commands: SurfaceCommandStats | None = None
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict (NaN -> None, tuples -> lists)."""
@@ -477,6 +498,39 @@ def pitch_command_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> Pitc
     return PitchCommandStats(drift, float(residual.std()), len(v))
 
 
+def bin_means_std(t_s: np.ndarray, values: np.ndarray, bin_s: float = 1.0, min_fill: float = 0.8) -> float:
+    """Population std of the means of ``values`` in consecutive ``bin_s`` bins of ``t_s`` (from
+    its first time), counting the bins that hold at least ``min_fill`` of the samples the median
+    interval gives a bin; NaN with fewer than two such bins."""
+    t = np.asarray(t_s, dtype=np.float64)
+    v = np.asarray(values, dtype=np.float64)
+    if len(t) < 2:
+        return math.nan
+    per_bin = bin_s / float(np.median(np.diff(t)))
+    k = np.floor((t - t[0]) / bin_s + 1e-9).astype(np.int64)
+    counts = np.bincount(k)
+    sums = np.bincount(k, weights=v)
+    full = counts >= min_fill * per_bin - 1e-9
+    if np.count_nonzero(full) < 2:
+        return math.nan
+    return float(np.std(sums[full] / counts[full]))
+
+
+def surface_command_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> SurfaceCommandStats | None:
+    """The elevator and rudder commands over the steady samples (None where the flight lacks
+    either)."""
+    elevator = _steady_values(tl, flags, flight.elevator_command)
+    rudder = _steady_values(tl, flags, flight.rudder_command)
+    if elevator is None or rudder is None:
+        return None
+    return SurfaceCommandStats(
+        elevator=_mean_std(elevator[1]),
+        rudder=_mean_std(rudder[1]),
+        elevator_1s_std=bin_means_std(*elevator),
+        rudder_1s_std=bin_means_std(*rudder),
+    )
+
+
 def throttle_flap_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> ThrottleFlapStats:
     """Throttle and flap frequency over the steady samples, with linear drifts."""
     tt, th = _steady_values(tl, flags, flight.throttle_pct)
@@ -665,4 +719,5 @@ def summarize(flight: Flight, config: SummaryConfig = SummaryConfig()) -> Flight
         ),
         block_uplinks=tuple({"t_s": b.t_s, "block": b.block, "name": b.name} for b in flight.block_changes),
         pitch_command=pitch_command_stats(flight, tl, flags),
+        surface_commands=surface_command_stats(flight, tl, flags),
     )

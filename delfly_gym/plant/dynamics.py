@@ -101,6 +101,10 @@ STATE_FIELDS: tuple[str, ...] = (
     # the jet's lateral meander (PlantConfig.lateral_gust_floor_time_s > 0; zero while it is off):
     # tunnel-frame lateral air velocity (y_w) added to the Dryden lateral gust
     "lateral_meander_mps",
+    # the AHRS's low-passed body rates (q, r of frame p: AhrsParams.rate_low_pass), which the
+    # attitude loop's D terms read
+    "rate_low_pass_q_rad_s",
+    "rate_low_pass_r_rad_s",
 )
 N_STATE = len(STATE_FIELDS)
 S = {name: i for i, name in enumerate(STATE_FIELDS)}
@@ -129,6 +133,7 @@ S_REGIME = S["tunnel_regime"]
 S_INTENSITY = S["tunnel_intensity"]
 S_LAT_FACTOR = S["tunnel_lateral_factor"]
 S_MEANDER = S["lateral_meander_mps"]
+S_RATE_LP = S["rate_low_pass_q_rad_s"]
 
 # ---- commands ----------------------------------------------------------------------------------
 # mode 0: attitude (pitch and heading set-points to the attitude loop); 1: actuator (direct
@@ -182,6 +187,8 @@ PLANT_FIELDS: tuple[str, ...] = (
     "ahrs_filter_omega_rad_s",
     "ahrs_filter_zeta",
     "ahrs_filter_weight",
+    "ahrs_rate_low_pass",  # AhrsParams.rate_low_pass, propagate_hz
+    "ahrs_propagate_hz",
     # derived from the entries above and the physics step by derive_plant (per-substep constants)
     "servo_gain",
     "servo_max_step_rad",
@@ -221,6 +228,8 @@ PLANT_FIELDS: tuple[str, ...] = (
     "meander_time_s",
     "meander_decay",
     "meander_gain",
+    # per physics step: the decay of the AHRS's rate low-pass (0: off)
+    "rate_low_pass_decay",
 )
 N_PLANT = len(PLANT_FIELDS)
 P = {name: i for i, name in enumerate(PLANT_FIELDS)}
@@ -274,6 +283,7 @@ P_INT_GUSTY_SCALE, P_INT_RAMP_DECAY = P["intermittency_gusty_scale"], P["intermi
 P_INT_LEAVE_CALM, P_INT_LEAVE_GUSTY = P["intermittency_leave_calm"], P["intermittency_leave_gusty"]
 P_MEANDER_STD, P_MEANDER_TIME = P["meander_std_mps"], P["meander_time_s"]
 P_MEANDER_DECAY, P_MEANDER_GAIN = P["meander_decay"], P["meander_gain"]
+P_RATE_LP_N, P_PROPAGATE_HZ, P_RATE_LP_DECAY = P["ahrs_rate_low_pass"], P["ahrs_propagate_hz"], P["rate_low_pass_decay"]
 
 N_GYRO_NOISE = 2  # per substep: gyro q and r (the attitude loop's rates)
 N_SLOW_NOISE = 7  # per period: wind drift, AHRS errors (3), gyro biases (3)
@@ -352,6 +362,7 @@ def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
     body would call, and at a cold start load, four compiled functions.)"""
     pp[P_SERVO_GAIN] = servo_gain(dt, pp[P_SERVO_LAG])
     pp[P_SERVO_MAX_STEP] = pp[P_SERVO_RATE] * dt
+    pp[P_RATE_LP_DECAY] = rate_low_pass_decay(pp[P_RATE_LP_N], pp[P_PROPAGATE_HZ], dt)
     pp[P_MOTOR_DECAY] = motor_decay(dt, pp[P_MOTOR_LAG])
     pp[P_BATT_DECAY] = battery_decay(control_dt, pp[P_R1], pp[P_C1])
     pp[P_DRIFT_DECAY], pp[P_DRIFT_GAIN] = ou_coefficients(pp[P_DRIFT_STD], pp[P_DRIFT_TIME], control_dt)
@@ -377,6 +388,17 @@ def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
     ) = intermittency_coefficients(
         pp[P_INT_CALM_S], pp[P_INT_GUSTY_S], pp[P_INT_CALM_SCALE], pp[P_INT_RAMP_S], control_dt
     )
+
+
+@register_jitable
+def rate_low_pass_decay(n: float, propagate_hz: float, dt: float) -> float:
+    """The per-step decay of the AHRS's rate low-pass over a physics step ``dt``: the firmware
+    (``AHRS_PROPAGATE_LOW_PASS_RATES`` = ``n``) updates ``rate += (gyro - rate) / n`` at each
+    propagation (``propagate_hz``), a decay of ``1 - 1/n`` per propagation, the same per second
+    here; 0 (off: the raw rates) for ``n`` <= 1."""
+    if not n > 1.0:
+        return 0.0
+    return math.exp(propagate_hz * dt * math.log(1.0 - 1.0 / n))
 
 
 @register_jitable
@@ -670,6 +692,11 @@ def substep_forces(
             gyro_p = rate_p + ax * w_rock + state[b, S_GYRO_BIAS] + gn * normals[b, i_gyro + 2]
             write_estimate(state, b, cr, sr, cp, sp, cy, sy, gyro_p, gyro_q, gyro_r, co, so)
 
+        lp = pp[b, P_RATE_LP_DECAY]
+        if lp > 0.0:  # the AHRS's low-passed rates, which the loop's D terms read
+            gyro_q = lp * state[b, S_RATE_LP] + (1.0 - lp) * gyro_q
+            gyro_r = lp * state[b, S_RATE_LP + 1] + (1.0 - lp) * gyro_r
+            state[b, S_RATE_LP], state[b, S_RATE_LP + 1] = gyro_q, gyro_r
         if cmd[b, C_MODE] == 0.0:
             elev_cmd, rud_cmd = attitude_step_row(
                 state,

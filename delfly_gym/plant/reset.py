@@ -24,6 +24,7 @@ from .dynamics import (
     S_FLAP_PHASE,
     S_GYRO_BIAS,
     S_MEANDER,
+    S_RATE_LP,
     S_SOC,
     S_TURB,
     S_V1,
@@ -238,6 +239,8 @@ def write_reset(
     s[S_AHRS_STARTUP + 1] = pp[_P_STARTUP_PITCH] + pp[_P_STARTUP_STD] * n[8]
     # the jet's lateral meander from its stationary distribution (0 while it is off)
     s[S_MEANDER] = pp[_P_MEANDER_STD] * n[9]
+    # the AHRS's low-passed rates settled on the gyros at rest (their biases, frame p)
+    s[S_RATE_LP], s[S_RATE_LP + 1] = s[S_GYRO_BIAS + 1], s[S_GYRO_BIAS + 2]
     if pp[_P_STARTUP_FILTERED] > 0.0:  # the filter already at work for that long
         f11, _, f21, _ = complementary_filter_transition(
             pp[_P_FILTER_OMEGA], pp[_P_FILTER_ZETA], pp[_P_FILTER_WEIGHT], pp[_P_STARTUP_FILTERED]

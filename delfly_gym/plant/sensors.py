@@ -78,6 +78,25 @@ class AhrsParams:
     (its last packet just reset it). Evidence: the 11 July logs' on-board heading spread is
     8.8 / 5.0 deg (0.8 / 1.2 m/s) where replays with the blend give 4.0 / 3.4.
 
+    **The rate low-pass** (0.5). ``rate_low_pass``: the firmware's ``AHRS_PROPAGATE_LOW_PASS_RATES``
+    define ``n`` (``ahrs_int_cmpl_quat.c`` at ``DelFly_OJF_jul2016``): at each propagation
+    (``propagate_hz``, the airframe's ``AHRS_PROPAGATE_FREQUENCY`` 500) the body rates the AHRS
+    exports are ``rate += (gyro - rate) / n``, while the attitude itself integrates the raw
+    gyro; the attitude loop's D terms read the low-passed rates. The kernel applies the same
+    decay per second at each physics step to the q and r rates of frame p (the ones the loop
+    reads; the observation's rates stay the gyro's). At ``n`` = 10 and 500 Hz the flapping
+    line (14.5 Hz) passes at 0.51 of its amplitude, 54 deg late; the heading loop's 0.5-1 Hz
+    at 0.99, 6 deg late. ``n`` <= 1: off, the default (the 11 July 2016 airframe's: its
+    ``AHRS.AHRS_PROPAGATE_LOW_PASS_RATES`` 0 is not the define the firmware reads; the 13 July
+    airframe sets 10; which one the paper's PIV flights flew is not known, and the plant's
+    calibrated defaults, trajectories and tables stay those of 0.4: with 10 the paper's table
+    moves by at most 0.1 mm and 0.1 points, the tuned cascade's 0.8 m/s PIV-ready share falls
+    from 89 to 79 %); the replays take it from each log
+    (``baselines.firmware.rate_low_pass_of_defines``).
+    Evidence: with the 13 July yaw D gain (300) the unfiltered D term put the board's yaw
+    rocking into the rudder at 55 % of full deflection (std of the 10 Hz command) against the
+    logs' 30-37 %; with the low-pass 33 %; the 11 July replays (off) 27 / 21 % against 31 / 18 %.
+
     **The start-up error and the complementary filter** (0.4). The firmware's
     ``ahrs_int_cmpl_quat`` corrects the gyro-propagated roll and pitch towards the
     accelerometers' gravity direction with a proportional gain ``2 zeta omega w`` and its gyro
@@ -138,6 +157,8 @@ class AhrsParams:
     filter_omega_rad_s: float = 0.063
     filter_zeta: float = 0.9
     filter_weight: float = 0.2
+    rate_low_pass: float = 1.0
+    propagate_hz: float = 500.0
 
     def __post_init__(self) -> None:
         check_number_fields(self)
@@ -173,6 +194,10 @@ class AhrsParams:
             raise ValueError(f"AhrsParams.filter_zeta must be in (0, 5], got {self.filter_zeta!r}")
         if self.startup_filtered_s > 3600.0:
             raise ValueError(f"AhrsParams.startup_filtered_s must be in [0, 3600] s, got {self.startup_filtered_s!r}")
+        if self.rate_low_pass > 1000.0:
+            raise ValueError(f"AhrsParams.rate_low_pass must be in [0, 1000], got {self.rate_low_pass!r}")
+        if not 50.0 <= self.propagate_hz <= 10000.0:
+            raise ValueError(f"AhrsParams.propagate_hz must be in [50, 10000] Hz, got {self.propagate_hz!r}")
         if self.startup_error_std_rad > 0.2:
             raise ValueError(f"AhrsParams.startup_error_std_rad must be <= 0.2 rad, got {self.startup_error_std_rad!r}")
 

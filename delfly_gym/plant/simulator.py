@@ -43,7 +43,9 @@ from .dynamics import (
     N_STATE,
     N_SUMMARY,
     Q_FINITE,
+    S_ELEV_CMD,
     S_RUDDER,
+    S_RUDDER_CMD,
     S_TIME,
     S_VOLT,
     CompiledPeriod,
@@ -234,6 +236,8 @@ def plant_vector(config: PlantConfig) -> np.ndarray:
         "ahrs_filter_omega_rad_s": c.ahrs.filter_omega_rad_s,
         "ahrs_filter_zeta": c.ahrs.filter_zeta,
         "ahrs_filter_weight": c.ahrs.filter_weight,
+        "ahrs_rate_low_pass": c.ahrs.rate_low_pass,
+        "ahrs_propagate_hz": c.ahrs.propagate_hz,
         "intermittency_calm_s": c.intermittency_calm_s,
         "intermittency_gusty_s": c.intermittency_gusty_s,
         "intermittency_calm_scale": c.intermittency_calm_scale,
@@ -823,3 +827,9 @@ class TunnelSimulator:
 
     def rudder_rad(self, b: int = 0) -> float:
         return float(self.state[b, S_RUDDER])
+
+    def surface_commands(self, b: int = 0) -> tuple[float, float]:
+        """Vehicle ``b``'s latest elevator and rudder commands of the on-board loop, as fractions
+        of full deflection in [-1, 1] (the firmware's ``cmd_pitch`` / ``cmd_yaw`` over
+        MAX_PPRZ, the telemetry's ROTORCRAFT_TUNE_HOVER), before the servos' trims and lags."""
+        return float(self.state[b, S_ELEV_CMD]), float(self.state[b, S_RUDDER_CMD])

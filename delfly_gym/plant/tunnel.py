@@ -137,7 +137,7 @@ TUNING_DAYS_2016_07 = TunnelCondition(
         "0.9 simulated on the PIV days' tunnel), x wander and tracked heading; a grid over the "
         "drift (2-8 %) and the lateral floor (0.015-0.045 m/s) of the replays (python -m baselines.replay "
         "validate), best at 5 % and 0.04 m/s, and again at 4-5 % with the 256 Hz attitude loop. The floor "
-        "as the jet's slow meander (0.4): the 13 July step flights' lateral deviation has 6-8 mm rms in "
+        "as the jet's slow meander (0.5): the 13 July step flights' lateral deviation has 6-8 mm rms in "
         "each of the 0.25-0.5 and 0.5-1 Hz bands, the floor in the Dryden filter (0.6 s at 0.8 m/s) gave "
         "16-22 mm there and a PIV-ready share of 5-6 % against the logs' 22-23 %; the OU meander, a grid "
         "over 0.02-0.04 m/s and 1-4 s at 20 seeds, best at 0.025 m/s and 2 s (88 of 106 replay figures "
