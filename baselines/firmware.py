@@ -209,7 +209,7 @@ class FirmwareGains:
 def rate_low_pass_of_defines(defines: Mapping[str, object]) -> float:
     """The AHRS's rate low-pass of the firmware a flight flew: the airframe define
     ``AHRS_PROPAGATE_LOW_PASS_RATES`` (:data:`RATE_LOW_PASS_DEFINE`), ``n`` in the firmware's
-    ``rate += (gyro - rate) / n`` per propagation (``ahrs_int_cmpl_quat.c`` at
+    ``rate += (gyro - rate) / n`` per propagation, one per 512 Hz gyro sample (``ahrs_int_cmpl_quat.c`` at
     ``DelFly_OJF_jul2016``); absent, 0 or 1: off (returned as 1). 13 July: 10; 11 July: off.
     See ``delfly_gym.plant.sensors.AhrsParams.rate_low_pass``.
 

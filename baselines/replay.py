@@ -252,13 +252,17 @@ class Scenario:
         held = np.minimum(held, np.maximum(start - flap.t_s, 0.0))
         flapping_before = float(held[(flap.t_s < start) & (flap.values >= FLAPPING_FLAP_HZ)].sum())
 
-        # the tunnel-speed setting in force at control start (else the run's first), and its
-        # changes during the run (the last uplink of a log may come after the run)
+        # the tunnel-speed setting in force at control start, and its changes during the run (the
+        # last uplink of a log may come after the run); set only during the run, its first
+        # setting counts from the start and is named as a change too
         before = [v for t, v in uplinks if t <= start]
-        wind = before[-1] if before else uplinks[0][1]
-        wind_changes = []
-        for t, v in uplinks:
-            if start < t < end and v != (wind_changes[-1][1] if wind_changes else wind):
+        during = [(t, v) for t, v in uplinks if start < t < end]
+        if not before and not during:
+            raise ValueError(f"flight {flight.name} sets no tunnel speed before the end of its NAV run at {end:.1f} s")
+        wind = before[-1] if before else during[0][1]
+        wind_changes = [] if before else [(during[0][0] - start, float(wind))]
+        for t, v in during:
+            if v != (wind_changes[-1][1] if wind_changes else wind):
                 wind_changes.append((t - start, float(v)))
 
         if gains.pitch_offset_deg is None:  # the frame the flight flew in
@@ -599,6 +603,7 @@ class Comparison:
     tolerance: float | None
     tolerance_text: str
     ok: bool | None
+    scored: bool = True
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -621,7 +626,9 @@ def compare(log: FlightSummary, sims: Sequence[FlightSummary]) -> list[Compariso
             mean = p10 = p90 = None
         tol = q.tolerance(lv) if lv is not None and q.scored else None
         ok = None if tol is None or mean is None else bool(abs(mean - lv) <= tol)
-        out.append(Comparison(q.name, q.unit, lv, mean, p10, p90, len(values), tol, q.describe_tolerance(), ok))
+        out.append(
+            Comparison(q.name, q.unit, lv, mean, p10, p90, len(values), tol, q.describe_tolerance(), ok, q.scored)
+        )
     return out
 
 
@@ -877,7 +884,7 @@ def summary_table(results: Sequence[FlightValidation], effect: Comparison | None
                 cells.append("-")
             else:
                 cells.append(
-                    f"{_fmt(c.log, digits)} / {_fmt(c.sim_mean, digits)}" + ("" if c.ok in (True, None) else " **x**")
+                    f"{_fmt(c.log, digits)} / {_fmt(c.sim_mean, digits)}" + ("" if c.ok or not c.scored else " **x**")
                 )
         lines.append(f"| {name} [{unit}] | " + " | ".join(cells) + f" | {tolerance} |")
 

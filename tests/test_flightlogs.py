@@ -369,6 +369,13 @@ def test_surface_commands_their_spread_and_the_spread_of_their_1_s_means():
     keep = np.r_[np.arange(0, 30), np.arange(33, 40)]  # the last bin keeps 7 of 10 samples
     assert bin_means_std(t10[keep], v[keep]) == pytest.approx(np.std([1.0, 2.0, 3.0]))
     assert math.isnan(bin_means_std(t10[:12], v[:12]))  # one full bin only
+    # unsorted times are sorted, non-finite samples left out, no positive interval gives NaN
+    shuffled = np.random.default_rng(0).permutation(len(t10))
+    assert bin_means_std(t10[shuffled], v[shuffled]) == pytest.approx(np.std([1.0, 2.0, 3.0, 4.0]))
+    holed = v.copy()
+    holed[5] = math.nan
+    assert bin_means_std(t10, holed) == pytest.approx(np.std([1.0, 2.0, 3.0, 4.0]))
+    assert math.isnan(bin_means_std(np.zeros(20), np.ones(20)))
 
 
 def test_throttle_ramp_drift_and_battery_sag():

@@ -725,7 +725,7 @@ def test_the_tuning_days_floor_is_the_jets_meander():
 
 
 def test_the_ahrs_rate_low_pass_is_the_firmwares_per_propagation_filter():
-    """AhrsParams.rate_low_pass = n: ``rate += (gyro - rate) / n`` at each 500 Hz propagation, as
+    """AhrsParams.rate_low_pass = n: ``rate += (gyro - rate) / n`` at each propagation, as
     a decay of (1 - 1/n) per propagation applied per physics step; the loop's D terms read it.
     By hand: n = 10 at 500 Hz over a 1/480 s step decays by 0.9 ** (500 / 480) = 0.89624; n <= 1
     is off. In the kernel, at rest in exact trim, a filtered rate decays by that per substep
@@ -746,7 +746,7 @@ def test_the_ahrs_rate_low_pass_is_the_firmwares_per_propagation_filter():
     assert sim.state[0, S_RATE_LP] == sim.state[0, S_RATE_LP + 1] == 0.0  # settled on the zero biases
     sim.state[0, S_RATE_LP], sim.state[0, S_RATE_LP + 1] = 1e-6, -2e-6
     sim.step()
-    a16 = (0.9 ** (500.0 / 480.0)) ** 16
+    a16 = (0.9 ** (512.0 / 480.0)) ** 16  # the default propagation: every 512 Hz gyro sample
     # (the loop's D terms react to the injected rates and move the body a little: 3 % here)
     np.testing.assert_allclose(sim.state[0, [S_RATE_LP, S_RATE_LP + 1]], [1e-6 * a16, -2e-6 * a16], rtol=0.05)
 

@@ -256,6 +256,14 @@ def test_the_tunnel_speed_is_the_setting_in_force_at_control_start(hold_flight):
     no_setting = dataclasses.replace(hold_flight, settings_changes=(), wind_speed_mps=None)
     with pytest.raises(ValueError, match="has no tunnel-speed setting"):
         Scenario.from_flight(no_setting)
+    # set only during the run: flown from the start, and named; only after it: not replayable
+    others = tuple(c for c in hold_flight.settings_changes if "speed_wind" not in c.var)
+    late = dataclasses.replace(wind, t_s=base.start_s + 12.0, value=0.9)
+    only_during = Scenario.from_flight(dataclasses.replace(hold_flight, settings_changes=(*others, late)))
+    assert only_during.wind_speed_mps == 0.9 and only_during.wind_speed_changes == ((pytest.approx(12.0), 0.9),)
+    after = dataclasses.replace(wind, t_s=base.end_s + 1.0)
+    with pytest.raises(ValueError, match="sets no tunnel speed before the end of its NAV run"):
+        Scenario.from_flight(dataclasses.replace(hold_flight, settings_changes=(*others, after)))
 
 
 def test_compare_reports_band_tolerance_and_verdict(step_flight):
@@ -272,6 +280,7 @@ def test_compare_reports_band_tolerance_and_verdict(step_flight):
     rudder = rows["rudder command std"]
     assert rudder.log == pytest.approx(100.0 * log.surface_commands.rudder.std) and rudder.unit == "% of full"
     assert rudder.tolerance is None and rudder.ok is None and rudder.tolerance_text == "reported"
+    assert not rudder.scored and c.scored and rudder.as_dict()["scored"] is False
     assert rows["rudder command mean"].log == pytest.approx(100.0 * log.surface_commands.rudder.mean)
 
 

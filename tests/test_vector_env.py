@@ -66,12 +66,19 @@ def test_env_i_with_seed_s_flies_like_the_single_env_with_seed_s(mode):
 SPELLS = {"intermittency_calm_s": 1.0, "intermittency_gusty_s": 1.5, "intermittency_calm_scale": 0.2}
 STARTUP = {"ahrs": AhrsParams(startup_roll_error_rad=-0.26, startup_pitch_error_rad=-0.2, startup_error_std_rad=0.035)}
 MEANDER = {"lateral_gust_floor_mps": 0.05, "lateral_gust_floor_time_s": 0.5, **SPELLS}
+RATE_LOW_PASS = {"ahrs": AhrsParams(rate_low_pass=10.0)}
 
 
 @pytest.mark.parametrize(
     "extra",
-    [{}, SPELLS, STARTUP, MEANDER],
-    ids=["steady-tunnel", "calm-and-gusty-spells", "ahrs-start-up-error", "jet-meander-in-spells"],
+    [{}, SPELLS, STARTUP, MEANDER, RATE_LOW_PASS],
+    ids=[
+        "steady-tunnel",
+        "calm-and-gusty-spells",
+        "ahrs-start-up-error",
+        "jet-meander-in-spells",
+        "ahrs-rate-low-pass",
+    ],
 )
 def test_staggered_resets_of_randomised_airframes_match_the_single_env(extra):
     """Sub-envs whose episodes end at different steps (a tight box, so they leave it at

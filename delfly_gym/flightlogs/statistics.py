@@ -501,12 +501,20 @@ def pitch_command_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> Pitc
 def bin_means_std(t_s: np.ndarray, values: np.ndarray, bin_s: float = 1.0, min_fill: float = 0.8) -> float:
     """Population std of the means of ``values`` in consecutive ``bin_s`` bins of ``t_s`` (from
     its first time), counting the bins that hold at least ``min_fill`` of the samples the median
-    interval gives a bin; NaN with fewer than two such bins."""
+    interval gives a bin; non-finite samples are left out, the times sorted; NaN with fewer than
+    two such bins or no positive median interval."""
     t = np.asarray(t_s, dtype=np.float64)
     v = np.asarray(values, dtype=np.float64)
+    keep = np.isfinite(t) & np.isfinite(v)
+    t, v = t[keep], v[keep]
+    order = np.argsort(t, kind="stable")
+    t, v = t[order], v[order]
     if len(t) < 2:
         return math.nan
-    per_bin = bin_s / float(np.median(np.diff(t)))
+    step = float(np.median(np.diff(t)))
+    if not step > 0.0:
+        return math.nan
+    per_bin = bin_s / step
     k = np.floor((t - t[0]) / bin_s + 1e-9).astype(np.int64)
     counts = np.bincount(k)
     sums = np.bincount(k, weights=v)

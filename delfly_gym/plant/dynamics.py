@@ -394,7 +394,7 @@ def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
 def rate_low_pass_decay(n: float, propagate_hz: float, dt: float) -> float:
     """The per-step decay of the AHRS's rate low-pass over a physics step ``dt``: the firmware
     (``AHRS_PROPAGATE_LOW_PASS_RATES`` = ``n``) updates ``rate += (gyro - rate) / n`` at each
-    propagation (``propagate_hz``), a decay of ``1 - 1/n`` per propagation, the same per second
+    propagation (``propagate_hz``, one per gyro sample), a decay of ``1 - 1/n`` per propagation, the same per second
     here; 0 (off: the raw rates) for ``n`` <= 1."""
     if not n > 1.0:
         return 0.0

@@ -80,12 +80,13 @@ class AhrsParams:
 
     **The rate low-pass** (0.5). ``rate_low_pass``: the firmware's ``AHRS_PROPAGATE_LOW_PASS_RATES``
     define ``n`` (``ahrs_int_cmpl_quat.c`` at ``DelFly_OJF_jul2016``): at each propagation
-    (``propagate_hz``, the airframe's ``AHRS_PROPAGATE_FREQUENCY`` 500) the body rates the AHRS
+    (``propagate_hz``: one per gyro sample, every main cycle of the airframe's ``MAIN_FREQ``
+    512 Hz; its ``AHRS_PROPAGATE_FREQUENCY`` 500 only sets the integration step) the body rates the AHRS
     exports are ``rate += (gyro - rate) / n``, while the attitude itself integrates the raw
     gyro; the attitude loop's D terms read the low-passed rates. The kernel applies the same
     decay per second at each physics step to the q and r rates of frame p (the ones the loop
-    reads; the observation's rates stay the gyro's). At ``n`` = 10 and 500 Hz the flapping
-    line (14.5 Hz) passes at 0.51 of its amplitude, 54 deg late; the heading loop's 0.5-1 Hz
+    reads; the observation's rates stay the gyro's). At ``n`` = 10 and 512 Hz the flapping
+    line (14.5 Hz) passes at 0.52 of its amplitude, 54 deg late; the heading loop's 0.5-1 Hz
     at 0.99, 6 deg late. ``n`` <= 1: off, the default (the 11 July 2016 airframe's: its
     ``AHRS.AHRS_PROPAGATE_LOW_PASS_RATES`` 0 is not the define the firmware reads; the 13 July
     airframe sets 10; which one the paper's PIV flights flew is not known, and the plant's
@@ -158,7 +159,7 @@ class AhrsParams:
     filter_zeta: float = 0.9
     filter_weight: float = 0.2
     rate_low_pass: float = 1.0
-    propagate_hz: float = 500.0
+    propagate_hz: float = 512.0
 
     def __post_init__(self) -> None:
         check_number_fields(self)
