@@ -41,10 +41,11 @@ def _heading(flight: Flight) -> tuple[Series | None, str]:
 
 def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title: str | None = None) -> Path:
     """Deviation from the set-point (mm) per axis, heading (deg), the on-board wing-axis tilt
-    (2 s means, deg) and pitch command (deg, where logged), throttle (%) and battery (V) of the
+    (2 s means, deg) and pitch command (deg, where logged), the rudder command (2 s means, % of
+    full deflection, where logged), throttle (%) and battery (V) of the
     logged flight (black) and of the simulated ones (the first in orange, the others faint) over
     the log's clock; the steady segments of the log shaded."""
-    fig, axes = plt.subplots(8, 1, figsize=(11, 14), sharex=True)
+    fig, axes = plt.subplots(9, 1, figsize=(11, 15.5), sharex=True)
     log_summary = summarize(log)
     for a, b in log_summary.steady_segments_s:
         for ax in axes:
@@ -73,8 +74,13 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
         if flight.cmd_pitch_rad is not None and len(flight.cmd_pitch_rad):
             cmd = flight.cmd_pitch_rad
             axes[5].plot(cmd.t_s, np.degrees(cmd.values), color=color, alpha=alpha, lw=0.6)
-        axes[6].plot(flight.throttle_pct.t_s, flight.throttle_pct.values, color=color, alpha=alpha, lw=0.6)
-        axes[7].step(flight.battery_v.t_s, flight.battery_v.values, where="post", color=color, alpha=alpha, lw=lw)
+        rudder = flight.rudder_command
+        if rudder is not None and len(rudder):
+            axes[6].plot(
+                rudder.t_s, 100.0 * _running_mean(rudder.t_s, rudder.values, 2.0), color=color, alpha=alpha, lw=lw
+            )
+        axes[7].plot(flight.throttle_pct.t_s, flight.throttle_pct.values, color=color, alpha=alpha, lw=0.6)
+        axes[8].step(flight.battery_v.t_s, flight.battery_v.values, where="post", color=color, alpha=alpha, lw=lw)
     _, heading_label = _heading(log)
     labels = (
         "x - x_sp [mm]",
@@ -83,6 +89,7 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
         f"{heading_label} [deg]",
         "wing-axis tilt, 2 s [deg]",
         "pitch command [deg]",
+        "rudder command, 2 s [%]",
         "throttle [%]",
         "battery [V]",
     )
