@@ -260,10 +260,12 @@ class Scenario:
         if not before and not during:
             raise ValueError(f"flight {flight.name} sets no tunnel speed before the end of its NAV run at {end:.1f} s")
         wind = before[-1] if before else during[0][1]
-        wind_changes = [] if before else [(during[0][0] - start, float(wind))]
+        wind_changes = []
+        last = wind if before else None
         for t, v in during:
-            if v != (wind_changes[-1][1] if wind_changes else wind):
+            if v != last:
                 wind_changes.append((t - start, float(v)))
+                last = v
 
         if gains.pitch_offset_deg is None:  # the frame the flight flew in
             gains = dataclasses.replace(gains, pitch_offset_deg=math.degrees(flight.pitch_offset_rad))

@@ -601,12 +601,11 @@ def substep_forces(
         # air velocity in the tunnel frame (the wind blows towards -x_w), then relative velocity
         # (tunnel frame = D * MuJoCo world, D = diag(1, -1, -1))
         drift = state[b, S_DRIFT]
-        if pp[b, P_INT_CALM_S] > 0.0:  # the intermittent drift
-            drift *= state[b, S_INTENSITY]
-        wx = -(pp[b, P_WIND] * (1.0 + drift) + gu)
         meander = state[b, S_MEANDER]  # the jet's lateral meander (0 while off)
-        if pp[b, P_INT_CALM_S] > 0.0:  # in spells, as the floor it is
+        if pp[b, P_INT_CALM_S] > 0.0:  # the intermittent drift, and the meander as the floor it is
+            drift *= state[b, S_INTENSITY]
             meander *= state[b, S_INTENSITY]
+        wx = -(pp[b, P_WIND] * (1.0 + drift) + gu)
         rel_m0 = qvel[b, 0] - wx
         rel_m1 = qvel[b, 1] + (gv + meander)  # MuJoCo y = -y_w
         rel_m2 = qvel[b, 2] + gw  # MuJoCo z = -z_w
