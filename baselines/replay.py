@@ -69,6 +69,9 @@ CONTROL_START_AHRS_SPREAD_DEG = 2.0
 FLAPPING_FLAP_HZ = 10.0
 """A logged flap frequency from which the vehicle counts as in flapping flight (it idles at
 6-7 Hz before a launch, trims at 13-15 Hz)."""
+MAX_START_OFFSET_M = 0.8
+"""The largest start offset from the set-point a replay takes per axis (m; the env's safety box
+is +-1 m about the set-point): a log's larger one is clipped to it."""
 
 
 @dataclass(frozen=True)
@@ -96,6 +99,10 @@ class Scenario:
         setpoint_schedule: ``(t_s, (x, y, z))`` after control start, tunnel frame, relative to
             ``setpoint0_m``.
         setpoint0_m: the logged set-point at control start (tunnel frame, m).
+        start_offset_m: where the vehicle was at control start, its tracked position less
+            ``setpoint0_m`` (tunnel frame, m): the replay starts it there (the shipped first
+            launches 0.37-0.51 m to the side of the set-point), each axis within
+            :data:`MAX_START_OFFSET_M`. Default at the set-point.
         adaptation_s: when the log's speed control switched to CONTROL, after control start
             (s); the replayed cascade switches then. None where the log does not record the
             speed-control mode (then the cascade's default :class:`~baselines.cascade.SwitchRule`,
@@ -151,6 +158,7 @@ class Scenario:
     ahrs_startup_spread_deg: float = CONTROL_START_AHRS_SPREAD_DEG
     ahrs_flapping_before_s: float = 0.0
     wind_speed_changes: tuple[tuple[float, float], ...] = ()
+    start_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         if not isinstance(self.tunnel, TunnelCondition):
@@ -171,6 +179,16 @@ class Scenario:
         before = self.ahrs_flapping_before_s
         if not (is_real_number(before) and math.isfinite(before) and 0.0 <= before <= 3600.0):
             raise ValueError(f"Scenario.ahrs_flapping_before_s must be in [0, 3600] s, got {before!r}")
+        off = self.start_offset_m
+        if not (
+            isinstance(off, tuple)
+            and len(off) == 3
+            and all(is_real_number(o) and math.isfinite(o) and abs(o) <= MAX_START_OFFSET_M for o in off)
+        ):
+            raise ValueError(
+                f"Scenario.start_offset_m must be three numbers within +-{MAX_START_OFFSET_M} m, got {off!r}"
+            )
+        object.__setattr__(self, "start_offset_m", tuple(float(o) for o in off))
         # numpy scalars accepted, stored as floats (the validation's JSON)
         object.__setattr__(self, "ahrs_startup_error_deg", (float(err[0]), float(err[1])))
         object.__setattr__(self, "ahrs_startup_spread_deg", float(spread))
@@ -217,6 +235,10 @@ class Scenario:
                 changes.append(GainChange(c.t_s - start, c.var, c.value, gains_after))
 
         sp0 = tuple(float(v) for v in np.asarray(flight.setpoint_m.hold(start), dtype=np.float64))
+        # the vehicle where the tracking system saw it at control start (the timeline's samples
+        # are the position samples), within the replay's bounds
+        pos0 = np.asarray(flight.position_m.hold(start), dtype=np.float64)
+        offset = np.clip(pos0 - np.asarray(sp0), -MAX_START_OFFSET_M, MAX_START_OFFSET_M)
         schedule = []
         for t, p in flight.setpoint_schedule:
             if start < t < end:
@@ -285,6 +307,7 @@ class Scenario:
             ahrs_rate_low_pass=rate_low_pass_of_defines(flight.gains),
             ahrs_flapping_before_s=flapping_before,
             wind_speed_changes=tuple(wind_changes),
+            start_offset_m=tuple(float(o) for o in offset),  # type: ignore[arg-type]
         )
 
     def env_kwargs(self, ahrs: AhrsParams | None = None) -> dict[str, Any]:
@@ -362,23 +385,27 @@ def fly_scenario(
 def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None) -> SimulatedFlight:
     base = env.unwrapped
     controller = CascadeController.from_firmware(env, scenario.gains, switch=scenario.switch_rule())
-    obs, info = env.reset(seed=seed)
+    # the env's frame has its origin where the vehicle starts: the logged position at control
+    # start, ``start_offset_m`` from the set-point
+    offset = np.asarray(scenario.start_offset_m, dtype=np.float64)
+    obs, info = env.reset(seed=seed, options={"set_point_m": -offset})
     controller.reset()
-    schedule = list(scenario.setpoint_schedule)
+    schedule = [(t, np.asarray(p, dtype=np.float64) - offset) for t, p in scenario.setpoint_schedule]
     changes = list(scenario.gain_changes)
     dt = float(base.config.control_dt_s)
-    sp0 = np.asarray(scenario.setpoint0_m)
+    origin = np.asarray(scenario.setpoint0_m) + offset  # of the env's frame, in the tunnel's
     n_max = int(math.ceil(scenario.duration_s / dt)) + 1
     t = np.empty(n_max)
     pos, sp, vel, att, true_att = (np.empty((n_max, 3)) for _ in range(5))
     throttle, flap, volt, cmd_pitch, elevator, rudder = (np.empty(n_max) for _ in range(6))
+    integrators = np.full((n_max, 3), np.nan)  # roll, pitch, yaw: the loop has no roll integrator
     mode = np.empty(n_max, dtype=np.int64)
     k = 0
     terminated = truncated = False
     while not (terminated or truncated):
         now = k * dt
         while schedule and schedule[0][0] <= now + 1e-9:
-            obs = base.move_set_point(np.asarray(schedule.pop(0)[1], dtype=np.float64))
+            obs = base.move_set_point(schedule.pop(0)[1])
         while changes and changes[0].t_s <= now + 1e-9:
             change = changes.pop(0)
             base.set_attitude_gains(change.gains.attitude_gains(scenario.attitude_call_rate_hz))
@@ -386,7 +413,7 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
         action, _ = controller.predict(obs)
         obs, _, terminated, truncated, info = env.step(action)
         t[k] = scenario.start_s + info["sim_time_s"]
-        set_point = base.set_point_m + sp0
+        set_point = base.set_point_m + origin
         sp[k] = set_point
         pos[k] = info["position_error_m"] + set_point
         vel[k] = info["velocity_mps"]
@@ -397,6 +424,7 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
         volt[k] = info["battery_voltage_v"]
         cmd_pitch[k] = math.radians(controller.last_command[0, 0])
         elevator[k], rudder[k] = base.sim.surface_commands(0)  # a snapshot, as the telemetry's
+        integrators[k, 1:] = base.sim.attitude_integrators(0)
         mode[k] = SPEEDCTRL_CONTROL if controller.correcting[0] else SPEEDCTRL_ADAPT
         k += 1
     reason = ""
@@ -439,6 +467,7 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
         heading_ahrs_rad=heading_ahrs,
         elevator_command=elevator[:n],
         rudder_command=rudder[:n],
+        attitude_integrators=integrators[:n],
     )
     flight = sample_like_log(
         trace,
@@ -547,6 +576,7 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
             ("rudder command mean", lambda c: c.rudder.mean),
             ("rudder command std", lambda c: c.rudder.std),
             ("rudder command std of 1 s means", lambda c: c.rudder_1s_std),
+            ("elevator command mean", lambda c: c.elevator.mean),
             ("elevator command std of 1 s means", lambda c: c.elevator_1s_std),
         ):
             q.append(
@@ -554,6 +584,20 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
                     name,
                     "% of full",
                     lambda s, r=read: None if s.surface_commands is None else 100.0 * r(s.surface_commands),
+                    scored=False,
+                )
+            )
+    for axis in ("pitch", "yaw"):  # the trim the loop holds (the plant has no roll integrator)
+        if log.attitude_integrators is not None and axis in log.attitude_integrators:
+            q.append(
+                Quantity(
+                    f"{axis} integrator mean",
+                    "% of its clamp",
+                    lambda s, a=axis: (
+                        None
+                        if not s.attitude_integrators or a not in s.attitude_integrators
+                        else 100.0 * s.attitude_integrators[a].mean
+                    ),
                     scored=False,
                 )
             )
@@ -851,7 +895,10 @@ _SUMMARY_ROWS = (
     "rudder command mean",
     "rudder command std",
     "rudder command std of 1 s means",
+    "elevator command mean",
     "elevator command std of 1 s means",
+    "pitch integrator mean",
+    "yaw integrator mean",
 )
 _MONTHS = ("Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec")
 

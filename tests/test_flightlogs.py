@@ -28,7 +28,7 @@ from delfly_gym.flightlogs import (
     summarize,
 )
 from delfly_gym.flightlogs.__main__ import main as cli_main
-from delfly_gym.flightlogs.flight import fuselage_from_pprz, pprz_from_fuselage, wing_axis_tilt
+from delfly_gym.flightlogs.flight import INTEGRATOR_CLAMP, fuselage_from_pprz, pprz_from_fuselage, wing_axis_tilt
 
 HOLD_V08 = "16_07_11__20_19_38"
 HOLD_V12 = "16_07_11__20_27_19"
@@ -122,6 +122,10 @@ def test_values_worked_by_hand(flights):
     assert _at(f.elevator_command, 100.356) == pytest.approx(-451 / 9600) == pytest.approx(-0.046979166666666666)
     assert _at(f.rudder_command, 100.356) == pytest.approx(-0.21083333333333334)
     np.testing.assert_allclose(_at(f.euler_pprz_rad, 100.356), [0.0703125, -0.239990234375, -0.025390625])
+    # 100.743 124 STAB_ATTITUDE_INT 10389 1347 -20397 614 -965 -1405 0 -989 -691 30380 4124 -64210 ...
+    #   integrators = sum_err_* * 2^-15 = (0.92712..., 0.12585..., -1.95953...), the clamp 100000 * 2^-15
+    np.testing.assert_allclose(_at(f.attitude_integrators, 100.743), np.array([30380, 4124, -64210]) / 32768.0)
+    assert INTEGRATOR_CLAMP == pytest.approx(3.0517578125)
     #   wing-axis tilt = asin(sin(0.0703125) cos(-0.23999)) = asin(0.0702546 * 0.9713403) = asin(0.0682411)
     #   = 0.0682942 rad
     assert _at(f.wing_axis_tilt_rad, 100.356) == pytest.approx(0.0682942, abs=1e-7)
@@ -342,6 +346,28 @@ def test_step_response_first_and_second_order():
     )
     (step,) = _summary(_trace(position_m=pos, setpoint_m=sp)).steps
     assert step.overshoot_pct == pytest.approx(100 * math.exp(-math.pi * zeta / math.sqrt(1 - zeta**2)), abs=0.3)
+
+
+def test_integrators_as_shares_of_their_clamp():
+    """The attitude-loop integrators: sampled at 2 Hz as STAB_ATTITUDE_INT; per axis the steady
+    samples' mean and std as fractions of the clamp and the share at it; a NaN column (the
+    plant's missing roll integrator) is left out."""
+    t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
+    n = len(t)
+    clamp = INTEGRATOR_CLAMP
+    pitch = np.full(n, 0.25 * clamp)
+    yaw = np.where(t < 66.0, -clamp, -0.5 * clamp)  # steady 15-115 s: 51 s at the clamp, 49 s at half
+    integ = np.column_stack([np.full(n, np.nan), pitch, yaw])
+    flight = sample_like_log(_trace(attitude_integrators=integ), pitch_offset_rad=math.radians(70))
+    assert np.allclose(np.diff(flight.attitude_integrators.t_s), 0.5)
+    ints = summarize(flight).attitude_integrators
+    assert set(ints) == {"pitch", "yaw"}
+    assert ints["pitch"].mean == pytest.approx(0.25) and ints["pitch"].std == pytest.approx(0.0, abs=1e-12)
+    assert ints["pitch"].at_clamp == 0.0
+    # steady samples at 2 Hz from 15 to 115 s (201): 15-65.5 at the clamp (102), 66-115 at half (99)
+    assert ints["yaw"].n == 201 and ints["yaw"].at_clamp == pytest.approx(102 / 201)
+    assert ints["yaw"].mean == pytest.approx(-(102 + 0.5 * 99) / 201)
+    assert summarize(sample_like_log(_trace(), pitch_offset_rad=1.2)).attitude_integrators is None
 
 
 def test_surface_commands_their_spread_and_the_spread_of_their_1_s_means():

@@ -205,6 +205,26 @@ def test_attitude_loop_frame_and_firmware_gains():
         AttitudeGains.paper_low_speed().to_array()
 
 
+def test_the_attitude_loops_integrators_start_with_the_trim_and_carry_the_steady_moments():
+    """``TunnelSimulator.attitude_integrators``: at reset the pitch integrator holds the trim
+    elevator command over the I gain (as after a stabilised take-off), the yaw one nothing; in
+    flight they carry what the loop holds against the airframe's steady moments, within the clamp."""
+    cfg = PlantConfig(wind_speed_mps=0.8, **DISTURBANCES_OFF)
+    sim = TunnelSimulator(cfg)
+    sim.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)
+    trim, gains = sim.trims[0], cfg.gains()
+    pitch0, yaw0 = sim.attitude_integrators(0)
+    assert yaw0 == 0.0 and 0.0 < pitch0 < gains.integrator_limit
+    elevator = []
+    for _ in range(60):  # 2 s at the trim: the loop's elevator command is its preloaded I term
+        sim.set_commands(0, trim.pitch_rad, 0.0, trim.throttle_pct)
+        sim.step()
+        elevator.append(sim.surface_commands(0)[0])
+    assert np.mean(elevator) == pytest.approx(gains.k_i_theta * pitch0, abs=0.01)
+    pitch, yaw = sim.attitude_integrators(0)
+    assert pitch == pytest.approx(pitch0, rel=0.05) and 0.0 < abs(yaw) <= gains.integrator_limit
+
+
 def test_the_attitude_loop_counts_in_firmware_ticks_at_its_call_rate():
     """The firmware's reference model and integrator count in nominal 512 Hz ticks: called at
     256 Hz (the campaign's speed control) they run at half speed in real time. So a loop at 256

@@ -93,6 +93,12 @@ def test_scenario_of_the_hold_flight(hold_flight):
     assert change.t_s == pytest.approx(107.452 - 33.069)  # logged at 107.452 s
     assert change.gains.psi_d == 200.0 and sc.gains.psi_d == 0.0
     assert sc.setpoint_schedule == ()
+    # the vehicle at control start: "33.069 124 DELFLY_STATE 2 3912 272 -10626 ..." (x 2^-13 m)
+    # against the set-point (4096, 64, -16384) x 2^-13 m: 0.70 m below it
+    assert sc.start_offset_m == pytest.approx(((3912 - 4096) / 8192, (272 - 64) / 8192, (-10626 + 16384) / 8192))
+    for bad in ((0.0, 0.0), (0.0, 0.0, 0.9), (0.0, math.inf, 0.0), [0.0, 0.0, 0.0]):
+        with pytest.raises(ValueError, match="start_offset_m"):
+            dataclasses.replace(sc, start_offset_m=bad)
     # 11 July's firmware: AHRS_USE_GPS_HEADING_ONLY 1, the heading reset at every packet
     assert sc.ahrs_heading_reset is True
     # the replay starts at control start: the AHRS off by the campaign's start-up error
@@ -215,6 +221,18 @@ def test_replay_applies_gain_changes_and_steps_at_their_times(step_flight, monke
     assert r.flight.position_m.t_s[0] == pytest.approx(sc.start_s + 1.0 / 30.0)  # the log's clock
     assert np.diff(r.flight.position_m.t_s) == pytest.approx(0.25)  # sampled at 4 Hz
     assert np.all(np.abs(r.flight.position_m.values[:, 2] - sc.setpoint0_m[2]) < 0.5)  # the log's coordinates
+    # it starts where the real vehicle was at control start (the reset's offset is 5 cm at most
+    # per axis, and the first sample comes a control period later): 0.31 m to the side
+    assert sc.start_offset_m[1] == pytest.approx(0.306, abs=0.01)
+    start = np.add(sc.setpoint0_m, sc.start_offset_m)
+    np.testing.assert_allclose(r.flight.position_m.values[0], start, atol=0.06)
+    # the loop's pitch and yaw integrators logged as the telemetry's, no roll integrator
+    ints = r.flight.attitude_integrators
+    assert np.all(np.isnan(ints.values[:, 0])) and np.all(np.isfinite(ints.values[:, 1:]))
+    assert np.diff(ints.t_s) == pytest.approx(0.5)
+    # at the origin the same replay stays at the set-point
+    centred = fly_scenario(dataclasses.replace(sc, start_offset_m=(0.0, 0.0, 0.0)), seed=3, log_flight=step_flight)
+    np.testing.assert_allclose(centred.flight.position_m.values[0], sc.setpoint0_m, atol=0.06)
 
 
 def test_reset_restores_the_configured_attitude_gains():
@@ -282,6 +300,12 @@ def test_compare_reports_band_tolerance_and_verdict(step_flight):
     assert rudder.tolerance is None and rudder.ok is None and rudder.tolerance_text == "reported"
     assert not rudder.scored and c.scored and rudder.as_dict()["scored"] is False
     assert rows["rudder command mean"].log == pytest.approx(100.0 * log.surface_commands.rudder.mean)
+    assert rows["elevator command mean"].log == pytest.approx(100.0 * log.surface_commands.elevator.mean)
+    # the integrators as shares of their clamp (the 13 July yaw integrator at -93 % of it)
+    yaw = rows["yaw integrator mean"]
+    assert yaw.log == pytest.approx(100.0 * log.attitude_integrators["yaw"].mean) and yaw.log < -80.0
+    assert yaw.unit == "% of its clamp" and yaw.ok is None and not yaw.scored
+    assert "pitch integrator mean" in rows and "roll integrator mean" not in rows
 
 
 def test_reduced_validation_of_two_flights():

@@ -70,6 +70,12 @@ def format_summary(s: FlightSummary) -> str:
             _ms("elevator", sc.elevator, "", 3) + f", std of 1 s means {_f(sc.elevator_1s_std, 3)}",
             _ms("rudder", sc.rudder, "", 3) + f", std of 1 s means {_f(sc.rudder_1s_std, 3)}",
         ]
+    if s.attitude_integrators:
+        lines.append("attitude-loop integrators [fraction of the clamp]:")
+        lines += [
+            f"  {axis}: mean {_f(i.mean, 3)}, std {_f(i.std, 3)}, at the clamp {_f(100.0 * i.at_clamp, 1)} % (n={i.n})"
+            for axis, i in s.attitude_integrators.items()
+        ]
     b = s.battery
     lines.append(
         f"battery: {_f(b.v_start_ctrl)} -> {_f(b.v_end_ctrl)} V over {_f(b.ctrl_duration_s)} s of control, "

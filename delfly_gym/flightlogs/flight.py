@@ -28,6 +28,8 @@ from .paparazzi import LogConfig, LogData, LogFormatError, MessageTable, read_da
 
 __all__ = [
     "AP_MODE_NAV",
+    "INTEGRATOR_CLAMP",
+    "INTEGRATOR_SCALE",
     "MAX_PPRZ",
     "SPEEDCTRL_ADAPT",
     "SPEEDCTRL_CONTROL",
@@ -55,6 +57,13 @@ _POS_SCALE_M = 2.0**-13  # DelFly messages: int32 * 2^-13 m
 _SPEED_SCALE_MPS = 2.0**-19  # int32 * 2^-19 m/s
 _ANGLE_SCALE_RAD = 2.0**-12  # int32 * 2^-12 rad
 _STD_POS_SCALE_M = 2.0**-8  # standard messages (ROTORCRAFT_FP, WP_MOVED_ENU): int32 * 2^-8 m
+#: The attitude loop's integrators (STAB_ATTITUDE_INT ``sum_err_*``) count in the firmware's
+#: quaternion fixed point (``INT32_QUAT_FRAC`` 15): 2^15 is one unit of the plant's integrator,
+#: whose clamp (:attr:`~delfly_gym.plant.attitude.AttitudeGains.integrator_limit`, 3.05) is the
+#: firmware's ``INTEGRATOR_BOUND`` of 100000.
+INTEGRATOR_SCALE = 2.0**-15
+#: The firmware's integrator clamp (``INTEGRATOR_BOUND`` 100000) in that unit.
+INTEGRATOR_CLAMP = 100000 * INTEGRATOR_SCALE
 
 _WIND_SETTING_VAR = "delfly_state.h.speed_wind"
 _PITCH_OFFSET_SETTING_VAR = "speed_control.pitch_offset"
@@ -142,6 +151,11 @@ class Flight:
     * ``elevator_command`` / ``rudder_command``: the attitude loop's elevator and rudder
       commands as fractions of full deflection in [-1, 1], TUNE_HOVER ``cmd_pitch`` / ``cmd_yaw``
       over 9600 at 10 Hz (before the servos' trims: the airframe sets the servo neutrals).
+    * ``attitude_integrators``: the attitude loop's integrators (roll, pitch, yaw of the Paparazzi
+      body frame) (J, 3) in the plant's integrator unit (:data:`INTEGRATOR_SCALE`; the clamp is
+      +-3.05), STAB_ATTITUDE_INT ``sum_err_*`` at 2 Hz. The roll integrator drives nothing (the
+      DelFly has no roll actuator; the firmware's roll set-point is 0) and a simulated flight has
+      none (NaN).
     * ``speedctrl_cmd_throttle_pct`` / ``speedctrl_cmd_flapfreq_hz``: speed-control commands, 2 Hz.
     * ``speedctrl_mode``: speed-control mode (1 ENTER, 2 CONTROL, 3 ADAPT), 2 Hz. Not logged in
       two step flights: then control is taken to start with NAV.
@@ -176,6 +190,7 @@ class Flight:
     cmd_pitch_rad: Series | None = None
     elevator_command: Series | None = None
     rudder_command: Series | None = None
+    attitude_integrators: Series | None = None
     speedctrl_cmd_throttle_pct: Series | None = None
     speedctrl_cmd_flapfreq_hz: Series | None = None
     speedctrl_mode: Series | None = None
@@ -313,8 +328,8 @@ def _require(data: LogData, name: str) -> MessageTable:
     return m
 
 
-def _xyz(m: MessageTable, prefix: str, scale: float) -> np.ndarray:
-    return np.column_stack([m[prefix + a] for a in "xyz"]) * scale
+def _xyz(m: MessageTable, prefix: str, scale: float, axes: tuple[str, ...] = ("x", "y", "z")) -> np.ndarray:
+    return np.column_stack([m[prefix + a] for a in axes]) * scale
 
 
 def read_flight(log_path: str | Path) -> Flight:
@@ -371,6 +386,7 @@ def read_flight(log_path: str | Path) -> Flight:
     pitch_offset = float(offsets.hold(nav_t[0] if len(nav_t) else state.t_s[-1]))
 
     speed = data.get("DELFLY_SPEEDCTRL")
+    stab = data.get("STAB_ATTITUDE_INT")
     gps = data.get("GPS")
     nav = data.get("ROTORCRAFT_NAV_STATUS")
     return Flight(
@@ -392,6 +408,9 @@ def read_flight(log_path: str | Path) -> Flight:
         cmd_pitch_rad=_series(speed, None if speed is None else speed["cmd_pitch"] * _ANGLE_SCALE_RAD),
         elevator_command=Series(hover.t_s, hover["cmd_pitch"] / MAX_PPRZ),
         rudder_command=Series(hover.t_s, hover["cmd_yaw"] / MAX_PPRZ),
+        attitude_integrators=_series(
+            stab, None if stab is None else _xyz(stab, "sum_err_", INTEGRATOR_SCALE, ("phi", "theta", "psi"))
+        ),
         speedctrl_cmd_throttle_pct=_series(speed, None if speed is None else speed["cmd_throttle"] / MAX_PPRZ * 100),
         speedctrl_cmd_flapfreq_hz=_series(speed, None if speed is None else speed["cmd_flapfreq"]),
         speedctrl_mode=_series(speed, None if speed is None else speed["mode"].astype(np.int64)),

@@ -5,8 +5,8 @@ statistics (:func:`delfly_gym.flightlogs.statistics.summarize`).
 The telemetry of the July 2016 flights (:class:`LogRates` defaults): position, velocity, set-point,
 flap frequency and headings at 4 Hz (DELFLY_STATE / DELFLY_GUIDANCE / GPS), attitude and throttle at
 10 Hz (ROTORCRAFT_TUNE_HOVER: also the elevator and rudder commands), speed-control mode and
-commands at 2 Hz, flight-plan block at 2 Hz
-(NAV_STATUS), autopilot mode and in-flight flag every 1.5 s (ROTORCRAFT_STATUS), battery every 3 s
+commands at 2 Hz, the attitude loop's integrators at 2 Hz (STAB_ATTITUDE_INT), flight-plan block
+at 2 Hz (NAV_STATUS), autopilot mode and in-flight flag every 1.5 s (ROTORCRAFT_STATUS), battery every 3 s
 in 0.1 V steps, truncated as the firmware truncates (ENERGY). Each stream is a zero-order sample
 of the dense trace: the value of the last dense sample at or before ``t0 + k / rate``. The logged
 streams also jitter by ~10 ms and are a few tens of ms out of phase; the samples here are exact.
@@ -37,7 +37,9 @@ class DenseTrace:
     * optional signals: ``velocity_mps`` (T, 3) [m/s], ``cmd_pitch_rad`` (T,) [rad],
       ``heading_optitrack_rad`` (T,) [rad], ``heading_ahrs_rad`` (T,) [rad] (the on-board
       heading, of the Paparazzi body frame), ``elevator_command`` / ``rudder_command`` (T,) (the
-      attitude loop's commands, fractions of full deflection).
+      attitude loop's commands, fractions of full deflection), ``attitude_integrators`` (T, 3)
+      (its roll, pitch and yaw integrators in the plant's unit; NaN where not modelled: the
+      plant has no roll integrator).
     """
 
     t_s: np.ndarray
@@ -57,6 +59,7 @@ class DenseTrace:
     heading_ahrs_rad: np.ndarray | None = None
     elevator_command: np.ndarray | None = None
     rudder_command: np.ndarray | None = None
+    attitude_integrators: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,7 @@ class LogRates:
     position_hz: float = 4.0
     attitude_hz: float = 10.0
     speedctrl_hz: float = 2.0
+    integrators_hz: float = 2.0
     nav_status_hz: float = 2.0
     status_period_s: float = 1.5
     battery_period_s: float = 3.0
@@ -103,6 +107,7 @@ def sample_like_log(
     t_pos = _times(t, 1.0 / rates.position_hz)
     t_att = _times(t, 1.0 / rates.attitude_hz)
     t_sc = _times(t, 1.0 / rates.speedctrl_hz)
+    t_int = _times(t, 1.0 / rates.integrators_hz)
     t_nav = _times(t, 1.0 / rates.nav_status_hz)
     t_st = _times(t, rates.status_period_s)
     t_bat = _times(t, rates.battery_period_s)
@@ -135,6 +140,7 @@ def sample_like_log(
         cmd_pitch_rad=at(t_sc, trace.cmd_pitch_rad),
         elevator_command=at(t_att, trace.elevator_command),
         rudder_command=at(t_att, trace.rudder_command),
+        attitude_integrators=at(t_int, trace.attitude_integrators),
         speedctrl_mode=None if trace.speedctrl_mode is None else at(t_sc, np.asarray(trace.speedctrl_mode, np.int64)),
         block=None if trace.block is None else at(t_nav, np.asarray(trace.block, np.int64)),
         gains=dict(gains or {}),

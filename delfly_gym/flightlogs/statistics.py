@@ -56,6 +56,12 @@ Surface commands (``surface_commands``: not in ``summary.json``)
     alias the commands' flap-frequency jitter (14-15 Hz) to 4-5 Hz, which a 1 s mean removes:
     its spread is the commands' slow part.
 
+Attitude-loop integrators (``attitude_integrators``: not in ``summary.json``)
+    STAB_ATTITUDE_INT ``sum_err_phi / theta / psi`` (2 Hz) over the steady samples, as fractions of
+    the firmware's clamp (``INTEGRATOR_BOUND``, 100000): per axis the samples' mean and std and the
+    share of them at the clamp (``|I| >= 0.995`` of it). With the commands' means they give the
+    vehicle's trim: what the loop holds against the airframe's steady pitch and yaw moments.
+
 Battery
     Over the ENERGY samples within the control interval (first to last control sample):
     ``sag_v_per_min`` is the least-squares slope; ``v_start_ctrl`` / ``v_end_ctrl`` are the medians
@@ -95,11 +101,12 @@ from dataclasses import dataclass, fields, is_dataclass
 import numpy as np
 
 from ..metrics import PIV_THRESHOLD_M, PIV_WINDOW_S, window_samples
-from .flight import AP_MODE_NAV, SPEEDCTRL_CONTROL, Flight, Series
+from .flight import AP_MODE_NAV, INTEGRATOR_CLAMP, SPEEDCTRL_CONTROL, Flight, Series
 
 __all__ = [
     "BatteryStats",
     "FlightSummary",
+    "IntegratorStats",
     "MeanStd",
     "PositionStats",
     "StepStats",
@@ -107,6 +114,7 @@ __all__ = [
     "ThrottleFlapStats",
     "Timeline",
     "find_steps",
+    "integrator_stats",
     "piv_ready_windows",
     "position_stats",
     "runs",
@@ -235,10 +243,26 @@ class SurfaceCommandStats:
 
 
 @dataclass(frozen=True)
+class IntegratorStats:
+    """One attitude-loop integrator over the steady samples, as a fraction of its clamp: the
+    samples' mean and std, the share of them at the clamp, and how many there were."""
+
+    mean: float
+    std: float
+    at_clamp: float
+    n: int
+
+
+#: The share of the clamp from which an integrator sample counts as at the clamp.
+AT_CLAMP_FRACTION = 0.995
+
+
+@dataclass(frozen=True)
 class FlightSummary:
     """Every figure of one flight. ``attitude_deg`` keys: ``phi_f, the_f, psi_f`` (fuselage Euler
     angles), ``phi_p, the_p, psi_p`` (Paparazzi frame), ``wing_axis_tilt``, and where logged
-    ``cmd_pitch``, ``optitrack_heading``, ``ahrs_heading_4Hz`` (deg). ``position_settle_sensitivity``
+    ``cmd_pitch``, ``optitrack_heading``, ``ahrs_heading_4Hz`` (deg). ``attitude_integrators``
+    keys: ``roll``, ``pitch``, ``yaw`` (where the flight has them). ``position_settle_sensitivity``
     keys: ``"settle_10s"``, ``"settle_25s"``. ``kind`` is derived: ``"steps"`` when steps were
     found, else ``"hold"``."""
 
@@ -265,6 +289,7 @@ class FlightSummary:
     block_uplinks: tuple[dict, ...]
     pitch_command: PitchCommandStats | None = None
     surface_commands: SurfaceCommandStats | None = None
+    attitude_integrators: dict[str, IntegratorStats] | None = None
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict (NaN -> None, tuples -> lists)."""
@@ -539,6 +564,25 @@ def surface_command_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> Su
     )
 
 
+def integrator_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> dict[str, IntegratorStats] | None:
+    """The attitude loop's integrators over the steady samples (module docstring), per axis where
+    the flight has it (a column of NaN, as a simulated roll integrator, is left out); None where
+    the flight logs none."""
+    steady = _steady_values(tl, flags, flight.attitude_integrators)
+    if steady is None:
+        return None
+    _, values = steady
+    out: dict[str, IntegratorStats] = {}
+    for i, axis in enumerate(("roll", "pitch", "yaw")):
+        v = values[:, i] / INTEGRATOR_CLAMP
+        v = v[np.isfinite(v)]
+        if len(v) == 0:
+            continue
+        ms = _mean_std(v)
+        out[axis] = IntegratorStats(ms.mean, ms.std, float(np.mean(np.abs(v) >= AT_CLAMP_FRACTION)), ms.n)
+    return out or None
+
+
 def throttle_flap_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> ThrottleFlapStats:
     """Throttle and flap frequency over the steady samples, with linear drifts."""
     tt, th = _steady_values(tl, flags, flight.throttle_pct)
@@ -728,4 +772,5 @@ def summarize(flight: Flight, config: SummaryConfig = SummaryConfig()) -> Flight
         block_uplinks=tuple({"t_s": b.t_s, "block": b.block, "name": b.name} for b in flight.block_changes),
         pitch_command=pitch_command_stats(flight, tl, flags),
         surface_commands=surface_command_stats(flight, tl, flags),
+        attitude_integrators=integrator_stats(flight, tl, flags),
     )

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from .aero import ROLL_BIAS, YAW_BIAS
-from .attitude import N_GAINS, AttitudeGains
+from .attitude import A_INT_PS, A_INT_TH, N_GAINS, AttitudeGains
 from .battery import battery_current, charge_of_open_circuit_voltage, open_circuit_voltage
 from .config import (
     MAX_WIND_SPEED_MPS,
@@ -43,6 +43,7 @@ from .dynamics import (
     N_STATE,
     N_SUMMARY,
     Q_FINITE,
+    S_ATT,
     S_ELEV_CMD,
     S_RUDDER,
     S_RUDDER_CMD,
@@ -833,3 +834,10 @@ class TunnelSimulator:
         of full deflection in [-1, 1] (the firmware's ``cmd_pitch`` / ``cmd_yaw`` over
         MAX_PPRZ, the telemetry's ROTORCRAFT_TUNE_HOVER), before the servos' trims and lags."""
         return float(self.state[b, S_ELEV_CMD]), float(self.state[b, S_RUDDER_CMD])
+
+    def attitude_integrators(self, b: int = 0) -> tuple[float, float]:
+        """Vehicle ``b``'s on-board pitch and yaw integrators, in the firmware's unit (its
+        ``sum_err`` over 2^15, the telemetry's STAB_ATTITUDE_INT; clamped at
+        :attr:`AttitudeGains.integrator_limit`). The loop has no roll integrator: no roll
+        actuator."""
+        return float(self.state[b, S_ATT + A_INT_TH]), float(self.state[b, S_ATT + A_INT_PS])
