@@ -515,6 +515,13 @@ class Quantity:
         return " or ".join(parts)
 
 
+def _nearest_turn(angle_deg: float, reference_deg: float) -> float:
+    """``angle_deg`` plus the whole turns that bring it within half a turn of ``reference_deg``
+    (a simulated phase beside a log's: the seeds' mean and band then need no circular
+    statistics)."""
+    return reference_deg + (angle_deg - reference_deg + 180.0) % 360.0 - 180.0
+
+
 def _std(summary: FlightSummary, key: str) -> float | None:
     m = summary.attitude_deg.get(key)
     return None if m is None or m.n == 0 else float(m.std)
@@ -584,6 +591,20 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
                     name,
                     "% of full",
                     lambda s, r=read: None if s.surface_commands is None else 100.0 * r(s.surface_commands),
+                    scored=False,
+                )
+            )
+    if log.flap_line is not None:  # the rocking's form: the on-board attitude's flap line
+        for name, read in (
+            ("AHRS flap line: heading phase to pitch", lambda f: f.heading_phase_deg),
+            ("AHRS flap line: roll phase to pitch", lambda f: f.roll_phase_deg),
+        ):
+            near = read(log.flap_line)  # the simulated phase taken within half a turn of the log's
+            q.append(
+                Quantity(
+                    name,
+                    "deg",
+                    lambda s, r=read, ref=near: None if s.flap_line is None else _nearest_turn(r(s.flap_line), ref),
                     scored=False,
                 )
             )
@@ -899,6 +920,8 @@ _SUMMARY_ROWS = (
     "elevator command std of 1 s means",
     "pitch integrator mean",
     "yaw integrator mean",
+    "AHRS flap line: heading phase to pitch",
+    "AHRS flap line: roll phase to pitch",
 )
 _MONTHS = ("Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec")
 

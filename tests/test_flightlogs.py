@@ -370,6 +370,27 @@ def test_integrators_as_shares_of_their_clamp():
     assert summarize(sample_like_log(_trace(), pitch_offset_rad=1.2)).attitude_integrators is None
 
 
+@pytest.mark.parametrize("flap_hz", [14.5, 15.6, 13.3])
+def test_flap_line_phases_between_the_attitude_axes(flap_hz):
+    """A flap-frequency tone in the on-board attitude, sampled at 10 Hz (aliased to 4.5, 4.4 and
+    3.3 Hz; 15.6 Hz folds over the Nyquist frequency, which mirrors the phases): heading 60 deg
+    ahead of pitch and roll 30 deg behind, with slow wander and noise beside it, give those
+    phases back (in (-180, 180]) and a coherence near 1."""
+    t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
+    rng = np.random.default_rng(1)
+    w = 2.0 * np.pi * flap_hz * t
+    pitch = -0.15 + 0.03 * np.sin(w) + 0.02 * np.sin(2 * np.pi * 0.05 * t)
+    heading = 0.1 + 0.05 * np.sin(w + math.radians(60.0)) + 0.003 * rng.standard_normal(len(t))
+    roll = 0.04 * np.sin(w - math.radians(30.0)) + 0.002 * rng.standard_normal(len(t))
+    euler = fuselage_from_pprz(np.column_stack([roll, pitch, heading]), math.radians(70.0))
+    line = _summary(_trace(euler_fus_rad=euler, flap_freq_hz=np.full(len(t), flap_hz))).flap_line
+    assert line.alias_hz == pytest.approx(abs(flap_hz - 10.0 * round(flap_hz / 10.0)))
+    assert line.heading_phase_deg == pytest.approx(60.0, abs=3.0)
+    assert line.roll_phase_deg == pytest.approx(-30.0, abs=3.0)
+    assert line.heading_coherence > 0.95 and line.roll_coherence > 0.95
+    assert line.n_windows == 19  # 100 s of steady samples: 19 windows of 10 s at half overlap
+
+
 def test_surface_commands_their_spread_and_the_spread_of_their_1_s_means():
     """A rudder command of a 4.5 Hz tone (amplitude 0.3: the aliased flap jitter, std 0.3 / sqrt 2)
     on a square wave of +-0.05 with a 20 s period: the 10 Hz samples' std combines both, the 1 s

@@ -306,6 +306,13 @@ def test_compare_reports_band_tolerance_and_verdict(step_flight):
     assert yaw.log == pytest.approx(100.0 * log.attitude_integrators["yaw"].mean) and yaw.log < -80.0
     assert yaw.unit == "% of its clamp" and yaw.ok is None and not yaw.scored
     assert "pitch integrator mean" in rows and "roll integrator mean" not in rows
+    # the flap line's phases, a simulated one taken within half a turn of the log's
+    phase = rows["AHRS flap line: heading phase to pitch"]
+    assert phase.log == pytest.approx(log.flap_line.heading_phase_deg) and phase.sim_mean == pytest.approx(phase.log)
+    from baselines.replay import _nearest_turn
+
+    assert _nearest_turn(179.0, -92.0) == pytest.approx(-181.0) and _nearest_turn(-181.0, -92.0) == -181.0
+    assert _nearest_turn(10.0, 170.0) == 10.0 and _nearest_turn(-170.0, 170.0) == pytest.approx(190.0)
 
 
 def test_reduced_validation_of_two_flights():

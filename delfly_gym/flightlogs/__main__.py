@@ -76,6 +76,12 @@ def format_summary(s: FlightSummary) -> str:
             f"  {axis}: mean {_f(i.mean, 3)}, std {_f(i.std, 3)}, at the clamp {_f(100.0 * i.at_clamp, 1)} % (n={i.n})"
             for axis, i in s.attitude_integrators.items()
         ]
+    if (fl := s.flap_line) is not None:
+        lines.append(
+            f"flap line of the on-board attitude at {_f(fl.alias_hz, 2)} Hz ({fl.n_windows} windows): heading "
+            f"{_f(fl.heading_phase_deg, 0)} deg (coherence {_f(fl.heading_coherence, 2)}), roll "
+            f"{_f(fl.roll_phase_deg, 0)} deg (coherence {_f(fl.roll_coherence, 2)}) relative to pitch"
+        )
     b = s.battery
     lines.append(
         f"battery: {_f(b.v_start_ctrl)} -> {_f(b.v_end_ctrl)} V over {_f(b.ctrl_duration_s)} s of control, "

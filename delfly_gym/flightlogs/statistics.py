@@ -62,6 +62,19 @@ Attitude-loop integrators (``attitude_integrators``: not in ``summary.json``)
     share of them at the clamp (``|I| >= 0.995`` of it). With the commands' means they give the
     vehicle's trim: what the loop holds against the airframe's steady pitch and yaw moments.
 
+Flap-frequency line of the on-board attitude (``flap_line``: not in ``summary.json``)
+    The 10 Hz snapshots of the on-board attitude (the Paparazzi frame) alias the board's rocking
+    at the flap frequency ``f`` (13-15 Hz) to ``|f - 10 round(f / 10)|`` Hz (3-5 Hz). Over every
+    steady segment, in windows of 100 samples (10 s) overlapping by half, each detrended
+    (linear) and Hann-windowed, the cross-spectrum of pitch with heading and with roll is
+    averaged and read at the peak of the pitch-heading cross-spectrum within 0.5 Hz of the alias
+    of the steady mean flap frequency: the phase of heading and of roll relative to pitch (deg,
+    in (-180, 180], positive leading; the sign restored where the line folds over the Nyquist
+    frequency, ``f`` above 15 Hz) and their coherence. The roll and heading lines are the
+    fuselage's rocking and the board's on its mount together, so the phases pin the rocking's
+    form. Channels of one message share their sampling instant: the snapshots' timing jitter
+    (~10 ms, large at 14 Hz) blurs each line's power but leaves the phase between channels.
+
 Battery
     Over the ENERGY samples within the control interval (first to last control sample):
     ``sag_v_per_min`` is the least-squares slope; ``v_start_ctrl`` / ``v_end_ctrl`` are the medians
@@ -105,6 +118,7 @@ from .flight import AP_MODE_NAV, INTEGRATOR_CLAMP, SPEEDCTRL_CONTROL, Flight, Se
 
 __all__ = [
     "BatteryStats",
+    "FlapLineStats",
     "FlightSummary",
     "IntegratorStats",
     "MeanStd",
@@ -114,6 +128,7 @@ __all__ = [
     "ThrottleFlapStats",
     "Timeline",
     "find_steps",
+    "flap_line_stats",
     "integrator_stats",
     "piv_ready_windows",
     "position_stats",
@@ -253,6 +268,20 @@ class IntegratorStats:
     n: int
 
 
+@dataclass(frozen=True)
+class FlapLineStats:
+    """The flap-frequency line of the 10 Hz on-board attitude (module docstring): where it
+    aliases to (Hz), the phase of heading and roll relative to pitch (deg, in (-180, 180]), their
+    coherence with pitch there, and how many 10 s windows were averaged."""
+
+    alias_hz: float
+    heading_phase_deg: float
+    roll_phase_deg: float
+    heading_coherence: float
+    roll_coherence: float
+    n_windows: int
+
+
 #: The share of the clamp from which an integrator sample counts as at the clamp.
 AT_CLAMP_FRACTION = 0.995
 
@@ -290,6 +319,7 @@ class FlightSummary:
     pitch_command: PitchCommandStats | None = None
     surface_commands: SurfaceCommandStats | None = None
     attitude_integrators: dict[str, IntegratorStats] | None = None
+    flap_line: FlapLineStats | None = None
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict (NaN -> None, tuples -> lists)."""
@@ -583,6 +613,68 @@ def integrator_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> dict[st
     return out or None
 
 
+def flap_line_stats(
+    flight: Flight,
+    tl: Timeline,
+    segments: list[np.ndarray],
+    flap_hz: float,
+    window: int = 100,
+    sample_hz: float = 10.0,
+    search_hz: float = 0.5,
+) -> FlapLineStats | None:
+    """The flap-frequency line of the on-board attitude over the steady ``segments`` (module
+    docstring); ``flap_hz``: the steady mean flap frequency. None without a full window of
+    attitude samples in a segment or a finite flap frequency."""
+    if not math.isfinite(flap_hz) or len(flight.attitude_pprz_rad) == 0:
+        return None
+    att = flight.attitude_pprz_rad
+    taper = np.hanning(window)
+    sums = np.zeros((3, window // 2 + 1), dtype=np.complex128)  # pitch-heading, pitch-roll, auto
+    power = np.zeros((3, window // 2 + 1))  # roll, pitch, heading
+    n = 0
+    for g in segments:
+        if len(g) == 0:
+            continue
+        m = (att.t_s >= tl.t_s[g[0]]) & (att.t_s <= tl.t_s[g[-1]])
+        e = np.asarray(att.values[m], dtype=np.float64)
+        if len(e) < window:
+            continue
+        e = np.column_stack([e[:, 0], e[:, 1], np.unwrap(e[:, 2])])
+        x = np.arange(window, dtype=np.float64)
+        for i0 in range(0, len(e) - window + 1, window // 2):
+            w = e[i0 : i0 + window]
+            fit = np.polynomial.polynomial.polyfit(x, w, 1)  # linear trend per column
+            w = (w - (fit[0] + np.outer(x, fit[1]))) * taper[:, None]
+            spec = np.fft.rfft(w, axis=0)  # roll, pitch, heading columns
+            sums[0] += np.conj(spec[:, 1]) * spec[:, 2]
+            sums[1] += np.conj(spec[:, 1]) * spec[:, 0]
+            power += (np.abs(spec) ** 2).T
+            n += 1
+    if n == 0:
+        return None
+    freq = np.fft.rfftfreq(window, 1.0 / sample_hz)
+    folded = flap_hz - sample_hz * round(flap_hz / sample_hz)  # < 0: seen as its mirror image
+    alias = abs(folded)
+    near = np.flatnonzero(np.abs(freq - alias) <= search_hz)
+    k = int(near[np.argmax(np.abs(sums[0, near]))])
+    sign = -1.0 if folded < 0.0 else 1.0
+
+    def phase(z: complex) -> float:  # deg in (-180, 180]
+        return float(180.0 - (180.0 - sign * math.degrees(np.angle(z))) % 360.0)
+
+    def coherence(z: complex, a: float, b: float) -> float:
+        return float(abs(z) ** 2 / (a * b)) if a > 0.0 and b > 0.0 else math.nan
+
+    return FlapLineStats(
+        alias_hz=float(alias),
+        heading_phase_deg=phase(sums[0, k]),
+        roll_phase_deg=phase(sums[1, k]),
+        heading_coherence=coherence(sums[0, k], power[1, k], power[2, k]),
+        roll_coherence=coherence(sums[1, k], power[1, k], power[0, k]),
+        n_windows=n,
+    )
+
+
 def throttle_flap_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> ThrottleFlapStats:
     """Throttle and flap frequency over the steady samples, with linear drifts."""
     tt, th = _steady_values(tl, flags, flight.throttle_pct)
@@ -746,6 +838,7 @@ def summarize(flight: Flight, config: SummaryConfig = SummaryConfig()) -> Flight
         after = position_stats(tl, [g for g in after_segs if len(g)], config)
 
     steps = find_steps(flight, tl, config)
+    throttle_flap = throttle_flap_stats(flight, tl, flags)
     return FlightSummary(
         flight=flight.name,
         kind="steps" if steps else "hold",
@@ -763,7 +856,7 @@ def summarize(flight: Flight, config: SummaryConfig = SummaryConfig()) -> Flight
         position_before_yaw_dgain=before,
         position_after_yaw_dgain=after,
         attitude_deg=attitude_stats(flight, tl, flags),
-        throttle_flap=throttle_flap_stats(flight, tl, flags),
+        throttle_flap=throttle_flap,
         battery=battery_stats(flight, tl, config.battery_window_s),
         steps=tuple(steps),
         setting_uplinks=tuple(
@@ -773,4 +866,5 @@ def summarize(flight: Flight, config: SummaryConfig = SummaryConfig()) -> Flight
         pitch_command=pitch_command_stats(flight, tl, flags),
         surface_commands=surface_command_stats(flight, tl, flags),
         attitude_integrators=integrator_stats(flight, tl, flags),
+        flap_line=flap_line_stats(flight, tl, segs, throttle_flap.flap_freq_hz.mean),
     )
