@@ -43,6 +43,8 @@ from delfly_gym.flightlogs import DenseTrace, Flight, FlightSummary, sample_like
 from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL_CONTROL, pprz_from_fuselage
 from delfly_gym.flightlogs.statistics import runs, timeline
 from delfly_gym.parallel import run_jobs
+from delfly_gym.plant.actuators import AirframeParams, ServoParams
+from delfly_gym.plant.aero import AeroParams
 from delfly_gym.plant.attitude import FIRMWARE_CALL_RATE_HZ
 from delfly_gym.plant.checks import is_real_number
 from delfly_gym.plant.sensors import AhrsParams
@@ -988,6 +990,56 @@ def summary_table(results: Sequence[FlightValidation], effect: Comparison | None
     return "\n".join(lines)
 
 
+#: The plant components ``--set`` reaches, with the instance each override starts from.
+PLANT_COMPONENTS: dict[str, Any] = {
+    "aero": AeroParams.fitted,
+    "airframe": AirframeParams,
+    "ahrs": AhrsParams,
+    "servo": ServoParams,
+}
+
+
+def plant_overrides(settings: Sequence[str]) -> dict[str, Any]:
+    """Env arguments from ``COMPONENT.FIELD=VALUE`` strings (``--set``): each component of
+    :data:`PLANT_COMPONENTS` (aero from the shipped fit, the others from their defaults) with its
+    named numeric fields replaced. An ``ahrs`` keeps each flight's firmware heading mode, rate
+    low-pass and start-up error (:meth:`Scenario.env_kwargs`).
+
+    Raises:
+        ValueError: a malformed setting, an unknown component or field, a non-finite value, or
+            one the component rejects; the message names it.
+    """
+    changes: dict[str, dict[str, float]] = {}
+    for text in settings:
+        key, sep, raw = str(text).partition("=")
+        component, dot, name = key.strip().partition(".")
+        if not (sep and dot and name):
+            raise ValueError(
+                f"--set takes COMPONENT.FIELD=VALUE (e.g. aero.rock_pitch_phase_rad=-1.5708), got {text!r}"
+            )
+        if component not in PLANT_COMPONENTS:
+            raise ValueError(f"--set {text!r}: the component must be one of {sorted(PLANT_COMPONENTS)}")
+        base = PLANT_COMPONENTS[component]()
+        fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
+        if name not in fields or isinstance(fields[name], bool) or not is_real_number(fields[name]):
+            numeric = sorted(k for k, v in fields.items() if is_real_number(v) and not isinstance(v, bool))
+            raise ValueError(f"--set {text!r}: {component} has no numeric field {name!r} (its fields: {numeric})")
+        try:
+            value = float(raw)
+        except ValueError:
+            value = math.nan
+        if not math.isfinite(value):
+            raise ValueError(f"--set {text!r}: the value must be a finite number")
+        changes.setdefault(component, {})[name] = value
+    out: dict[str, Any] = {}
+    for component, values in changes.items():
+        try:
+            out[component] = dataclasses.replace(PLANT_COMPONENTS[component](), **values)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"--set {component}: {exc}") from exc
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """``python -m baselines.replay validate [LOG ...] [--seeds N] [--json] [--out DIR]``."""
     import argparse
@@ -1037,7 +1089,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="start every replay with a settled AHRS instead of the campaign's roll and pitch error at control "
         "start, which the firmware's complementary filter removes in about 44 s (the plant's 0.3 replays)",
     )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="COMPONENT.FIELD=VALUE",
+        help="fly a changed plant parameter (repeatable; SI units): COMPONENT is aero (from the shipped fit), "
+        "airframe, ahrs or servo, e.g. --set aero.rock_pitch_phase_rad=-1.5708",
+    )
     args = parser.parse_args(argv)
+    try:
+        overrides = plant_overrides(args.set)
+    except ValueError as exc:
+        parser.error(str(exc))
     if not (math.isfinite(args.attitude_call_rate) and args.attitude_call_rate > 0.0):
         parser.error(f"--attitude-call-rate must be a finite number > 0 (Hz), got {args.attitude_call_rate}")
 
@@ -1053,6 +1117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             paths,
             seeds=args.seeds,
             first_seed=args.first_seed,
+            env_kwargs=overrides or None,
             workers=args.workers,
             progress=True,
             tunnel=args.tunnel,
@@ -1069,6 +1134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "attitude_call_rate_hz": args.attitude_call_rate,
         "ahrs_startup_error_deg": [0.0, 0.0] if args.settled_ahrs else list(CONTROL_START_AHRS_ERROR_DEG),
         "ahrs_startup_spread_deg": 0.0 if args.settled_ahrs else CONTROL_START_AHRS_SPREAD_DEG,
+        "set": list(args.set),
         "flights": [v.as_dict() for v in results],
         "campaign": [effect.as_dict()] if effect else [],
     }
@@ -1087,7 +1153,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     tables.append(
         f"{n_ok}/{n_all} figures within tolerance (tunnel: {args.tunnel}; "
         f"attitude loop at {args.attitude_call_rate:g} Hz; "
-        + ("settled AHRS)" if args.settled_ahrs else "the campaign's AHRS start-up error)")
+        + ("settled AHRS" if args.settled_ahrs else "the campaign's AHRS start-up error")
+        + "".join(f"; {x}" for x in args.set)
+        + ")"
     )
     (args.out / "validation.md").write_text("\n\n".join(tables) + "\n")
     summary = summary_table(results, effect)

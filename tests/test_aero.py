@@ -111,3 +111,65 @@ def test_parameters_keep_their_physical_sign():
         dataclasses.replace(AP, normal_flap_n_per_hz_mps=-1e-3)
     with pytest.raises(ValueError, match="normal_aoa_saturation"):
         dataclasses.replace(AP, normal_aoa_saturation=1.2)
+
+
+def test_the_pitch_rockings_phase_against_the_roll_rocking():
+    """``rock_pitch_phase_rad`` delays the pitch harmonic's fundamental (``r_m X_T sin(phi +
+    delta_m)``) and leaves the roll harmonic (``r_l X_T sin phi``) and the second harmonic as they
+    are; at 0 it is the model of before, entry for entry."""
+    f = 14.0
+    thrust = flapping_thrust(0.0, f, A)
+    late = dataclasses.replace(AP, rock_pitch_phase_rad=-math.pi / 2)
+    lat = late.to_array()
+    assert len(lat) == len(A) and lat[-2:] == pytest.approx([0.0, -1.0], abs=1e-15)
+    for phase in (0.0, 0.7, 2.0, 4.5):
+        base = np.array(aero_wrench(0, 0, 0, 0, 0, 0, f, 0.0, 0.0, 0.0, 0.0, A))
+        now = np.array(aero_wrench(0, 0, 0, 0, 0, 0, f, phase, 0.0, 0.0, 1.0, A))
+        shifted = np.array(aero_wrench(0, 0, 0, 0, 0, 0, f, phase, 0.0, 0.0, 1.0, lat))
+        second = AP.rock_second_harmonic * math.sin(2 * phase)
+        # sin(phase - pi / 2) = -cos(phase)
+        assert now[4] - base[4] == pytest.approx(thrust * AP.rock_pitch_arm_m * (math.sin(phase) + second), abs=1e-15)
+        assert shifted[4] - base[4] == pytest.approx(
+            thrust * AP.rock_pitch_arm_m * (-math.cos(phase) + second), abs=1e-15
+        )
+        assert shifted[3] == now[3] and shifted[0] == now[0] and shifted[2] == now[2]
+    for bad in (4.0, math.nan):
+        with pytest.raises(ValueError, match="rock_pitch_phase_rad"):
+            dataclasses.replace(AP, rock_pitch_phase_rad=bad)
+
+
+@pytest.mark.parametrize("phase_deg", [0.0, -90.0])
+def test_rocking_in_phase_rectifies_into_a_yaw_moment(phase_deg):
+    """Euler's equation ``I_zz r' = (I_xx - I_yy) p q + N``: roll and pitch rocking in phase leave a
+    mean yaw moment ``(I_xx - I_yy) mean(p q)`` on the fuselage, which the rudder's trim must carry;
+    in quadrature (the pitch rocking 90 deg late) it averages out. Measured on the plant flying
+    its trim open loop for 3 s (the attitude loop holding pitch and heading)."""
+    from delfly_gym.plant.simulator import PlantConfig, TunnelSimulator
+
+    aero = dataclasses.replace(AP, rock_pitch_phase_rad=math.radians(phase_deg))
+    cfg = PlantConfig(
+        wind_speed_mps=0.8,
+        control_rate_hz=120.0,
+        physics_substeps=4,
+        aero=aero,
+        turbulence_intensity=0.0,
+        sensor_noise=0.0,
+    )
+    sim = TunnelSimulator(cfg)
+    sim.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)
+    trim = sim.trims[0]
+    rates = []
+    for k in range(120 * 4):
+        sim.set_commands(0, trim.pitch_rad, 0.0, trim.throttle_pct)
+        sim.step()
+        if k >= 120:
+            rates.append(sim.body_rates_rad_s()[0].copy())
+    p, q = np.array(rates)[:, 0], np.array(rates)[:, 1]
+    ixx, iyy, _ = cfg.airframe.inertia_kgm2
+    moment = (ixx - iyy) * float(np.mean(p * q))
+    rocking = 0.5 * np.std(p) * np.std(q) * 2 * abs(ixx - iyy)  # the product's amplitude scale
+    assert rocking > 3e-4  # the rocking itself is there either way
+    if phase_deg == 0.0:
+        assert moment < -0.8 * rocking  # nearly the whole product (-6.4e-4 N m with the shipped rocking)
+    else:
+        assert abs(moment) < 0.15 * rocking

@@ -435,3 +435,33 @@ def test_the_start_up_fit_recovers_the_logs_roll_climb(hold_flight, tmp_path):
     assert (tmp_path / "fit.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(SystemExit):
         fit_main(["--weight", "2"])
+
+
+def test_plant_overrides_for_the_validation():
+    """``--set COMPONENT.FIELD=VALUE``: the named fields of the named components replaced (aero
+    from the shipped fit), several per component; every mistake named."""
+    from baselines.replay import main, plant_overrides
+    from delfly_gym.plant.actuators import AirframeParams
+    from delfly_gym.plant.aero import AeroParams
+
+    out = plant_overrides(
+        ["aero.rock_pitch_phase_rad=-1.5708", "aero.yaw_damping_nms=1e-3", "airframe.yaw_moment_bias_nm=2e-4"]
+    )
+    assert out["aero"] == dataclasses.replace(AeroParams.fitted(), rock_pitch_phase_rad=-1.5708, yaw_damping_nms=1e-3)
+    assert out["airframe"] == AirframeParams(yaw_moment_bias_nm=2e-4) and set(out) == {"aero", "airframe"}
+    assert plant_overrides([]) == {}
+    for bad, match in (
+        ("aero.rock_pitch_phase_rad", "COMPONENT.FIELD=VALUE"),
+        ("rock_pitch_phase_rad=1", "COMPONENT.FIELD=VALUE"),
+        ("tunnel.drift=1", "component must be one of"),
+        ("aero.no_such=1", "no numeric field 'no_such'"),
+        ("airframe.inertia_kgm2=1", "no numeric field"),
+        ("aero.yaw_damping_nms=nan", "finite number"),
+        ("aero.yaw_damping_nms=x", "finite number"),
+        ("aero.rock_pitch_phase_rad=4", "rock_pitch_phase_rad must be in"),
+        ("aero.yaw_damping_nms=-1", "yaw_damping_nms"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            plant_overrides([bad])
+    with pytest.raises(SystemExit):
+        main(["validate", "--set", "aero.no_such=1"])

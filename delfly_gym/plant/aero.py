@@ -23,10 +23,12 @@ Model (each coefficient keeps its physical sign; see :class:`AeroParams`):
   wake carries no information on the stream's direction); dihedral roll stiffness
   ``-(l_f f + l_V V) v`` (sideslip rolls the vehicle away, so a rudder-induced bank turns into a
   heading change); rate damping growing with flap frequency in every axis;
-* the flapping harmonic (body rocking): pitch moment ``r_m X_T (sin phi + r_2 sin(2 phi))``,
+* the flapping harmonic (body rocking): pitch moment ``r_m X_T (sin(phi + delta_m) + r_2 sin(2 phi))``,
   force ripples ``r_x X_T sin(2 phi)`` along x_f and ``r_z X_T sin(phi)`` along z_f, and a roll
   moment ``r_l X_T sin(phi)`` about the fuselage axis (the left and right wing pairs of the
-  hand-built drive do not beat exactly alike);
+  hand-built drive do not beat exactly alike); ``delta_m`` (``rock_pitch_phase_rad``, default 0)
+  sets the pitch rocking's phase against the roll rocking and the autopilot board's rocking on
+  its mount, which move with ``sin phi``;
 * airframe imperfections as constant roll and yaw moments (a slightly twisted tail).
 """
 
@@ -77,7 +79,10 @@ AERO_FIELDS: tuple[str, ...] = (
     "rock_roll_arm_m",
     "roll_moment_bias_nm",
     "yaw_moment_bias_nm",
+    "rock_pitch_phase_rad",
 )
+"""The parameters in the kernels' array order; :meth:`AeroParams.to_array` appends the cosine and
+sine of ``rock_pitch_phase_rad`` (:data:`ROCK_PITCH_COS`, :data:`ROCK_PITCH_SIN`)."""
 (
     THRUST_F2,
     THRUST_F1,
@@ -112,8 +117,10 @@ AERO_FIELDS: tuple[str, ...] = (
     ROCK_ROLL_ARM,
     ROLL_BIAS,
     YAW_BIAS,
+    ROCK_PITCH_PHASE,
 ) = range(len(AERO_FIELDS))
-N_AERO = len(AERO_FIELDS)
+ROCK_PITCH_COS, ROCK_PITCH_SIN = len(AERO_FIELDS), len(AERO_FIELDS) + 1
+N_AERO = len(AERO_FIELDS) + 2
 
 FITTED_PARAMS_PATH = Path(__file__).with_name("data") / "aero_params.json"
 
@@ -161,6 +168,7 @@ class AeroParams:
     rock_roll_arm_m: float = 0.063
     roll_moment_bias_nm: float = 0.0
     yaw_moment_bias_nm: float = 0.0
+    rock_pitch_phase_rad: float = 0.0
 
     def __post_init__(self) -> None:
         check_number_fields(self)
@@ -176,10 +184,14 @@ class AeroParams:
             raise ValueError("AeroParams.normal_aoa_saturation must be < 1")
         if self.normal_speed_knee_mps <= 0.0:
             raise ValueError("AeroParams.normal_speed_knee_mps must be > 0")
+        if not abs(self.rock_pitch_phase_rad) <= math.pi:
+            raise ValueError(f"AeroParams.rock_pitch_phase_rad must be in [-pi, pi], got {self.rock_pitch_phase_rad!r}")
 
     def to_array(self) -> np.ndarray:
-        """The parameters packed in :data:`AERO_FIELDS` order, for the compiled kernels."""
-        return np.array([getattr(self, n) for n in AERO_FIELDS], dtype=np.float64)
+        """The parameters packed in :data:`AERO_FIELDS` order, then the cosine and sine of the
+        pitch rocking's phase (:data:`N_AERO` entries), for the compiled kernels."""
+        phase = self.rock_pitch_phase_rad
+        return np.array([*(getattr(self, n) for n in AERO_FIELDS), math.cos(phase), math.sin(phase)], dtype=np.float64)
 
     @classmethod
     def fitted(cls, path: Path | str | None = None) -> AeroParams:
@@ -189,10 +201,17 @@ class AeroParams:
         return dataclasses.replace(cls(), **data["params"])
 
 
-# thrust_f1 may be negative (a thrust threshold); the biases, the pitch offset and the roll
-# rocking's arm (its phase) carry a sign.
+# thrust_f1 may be negative (a thrust threshold); the biases, the pitch offset, the roll
+# rocking's arm (its phase) and the pitch rocking's phase carry a sign.
 _SIGNED_FIELDS = frozenset(
-    {"thrust_f1_n_per_hz", "pitch_offset_nm", "roll_moment_bias_nm", "yaw_moment_bias_nm", "rock_roll_arm_m"}
+    {
+        "thrust_f1_n_per_hz",
+        "pitch_offset_nm",
+        "roll_moment_bias_nm",
+        "yaw_moment_bias_nm",
+        "rock_roll_arm_m",
+        "rock_pitch_phase_rad",
+    }
 )
 
 
@@ -263,7 +282,9 @@ def aero_wrench_row(
         s1 = sin_phase
         s2 = 2.0 * s1 * cos_phase  # sin(2 phase)
         amp = rocking * thrust
-        my += amp * ap[b, ROCK_PITCH_ARM] * (s1 + ap[b, ROCK_SECOND] * s2)
+        # sin(phase + delta_m) = sin(phase) cos(delta_m) + cos(phase) sin(delta_m)
+        pitch_wave = s1 * ap[b, ROCK_PITCH_COS] + cos_phase * ap[b, ROCK_PITCH_SIN]
+        my += amp * ap[b, ROCK_PITCH_ARM] * (pitch_wave + ap[b, ROCK_SECOND] * s2)
         mx += amp * ap[b, ROCK_ROLL_ARM] * s1
         fx += amp * ap[b, ROCK_FORCE_X] * s2
         fz += amp * ap[b, ROCK_FORCE_Z] * s1
