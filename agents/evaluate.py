@@ -47,6 +47,7 @@ from delfly_gym.evaluation import (
 )
 from delfly_gym.evaluation.report import write_report
 from delfly_gym.plant.config import PlantConfig
+from delfly_gym.plant.overrides import plant_overrides
 from delfly_gym.plant.turbulence import tunnel_turbulence_intensity
 
 from .policy import SHIPPED_POLICY, load_policy, load_shipped_policy, shipped_policies
@@ -144,6 +145,7 @@ def describe_conditions(args: argparse.Namespace) -> str:
         parts.append(f"link latency x{args.latency_scale:g}")
     if args.turbulence_scale is not None:
         parts.append(f"turbulence x{args.turbulence_scale:g}")
+    parts += [f"plant {x}" for x in getattr(args, "set", None) or []]
     return ", ".join(parts)
 
 
@@ -263,6 +265,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="also write videos/: an MP4 of the first seed's flight (10 s after settling) per controller and "
         "speed, the paper's cascade and the others side by side, and a small GIF of that",
     )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="COMPONENT.FIELD=VALUE",
+        help="fly a changed plant parameter (repeatable; SI units): COMPONENT is aero (from the shipped fit), "
+        "airframe, ahrs or servo, e.g. --set aero.rock_pitch_phase_rad=-1.5708 (named in the tables)",
+    )
     p.add_argument("--video-camera", default="track", help="camera of the videos: track, side, behind or wide")
     p.add_argument("--video-seconds", type=float, default=10.0, help="length of each video after settling (s)")
     return p.parse_args(argv)
@@ -362,6 +372,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         env_kwargs["sensor_noise"] = args.sensor_noise
     if args.latency_scale is not None:
         env_kwargs["link_latency_scale"] = args.latency_scale
+    try:
+        env_kwargs.update(plant_overrides(args.set))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     conditions = describe_conditions(args)
     try:
         check_conditions(args, env_kwargs)

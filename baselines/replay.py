@@ -43,10 +43,9 @@ from delfly_gym.flightlogs import DenseTrace, Flight, FlightSummary, sample_like
 from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL_CONTROL, pprz_from_fuselage
 from delfly_gym.flightlogs.statistics import runs, timeline
 from delfly_gym.parallel import run_jobs
-from delfly_gym.plant.actuators import AirframeParams, ServoParams
-from delfly_gym.plant.aero import AeroParams
 from delfly_gym.plant.attitude import FIRMWARE_CALL_RATE_HZ
 from delfly_gym.plant.checks import is_real_number
+from delfly_gym.plant.overrides import plant_overrides
 from delfly_gym.plant.sensors import AhrsParams
 from delfly_gym.plant.tunnel import TUNING_DAYS_2016_07, TUNNEL_CONDITIONS, TunnelCondition, tunnel_condition
 
@@ -988,56 +987,6 @@ def summary_table(results: Sequence[FlightValidation], effect: Comparison | None
     lines.append("")
     lines.append(f"{n_ok}/{n_all} figures within tolerance in all.")
     return "\n".join(lines)
-
-
-#: The plant components ``--set`` reaches, with the instance each override starts from.
-PLANT_COMPONENTS: dict[str, Any] = {
-    "aero": AeroParams.fitted,
-    "airframe": AirframeParams,
-    "ahrs": AhrsParams,
-    "servo": ServoParams,
-}
-
-
-def plant_overrides(settings: Sequence[str]) -> dict[str, Any]:
-    """Env arguments from ``COMPONENT.FIELD=VALUE`` strings (``--set``): each component of
-    :data:`PLANT_COMPONENTS` (aero from the shipped fit, the others from their defaults) with its
-    named numeric fields replaced. An ``ahrs`` keeps each flight's firmware heading mode, rate
-    low-pass and start-up error (:meth:`Scenario.env_kwargs`).
-
-    Raises:
-        ValueError: a malformed setting, an unknown component or field, a non-finite value, or
-            one the component rejects; the message names it.
-    """
-    changes: dict[str, dict[str, float]] = {}
-    for text in settings:
-        key, sep, raw = str(text).partition("=")
-        component, dot, name = key.strip().partition(".")
-        if not (sep and dot and name):
-            raise ValueError(
-                f"--set takes COMPONENT.FIELD=VALUE (e.g. aero.rock_pitch_phase_rad=-1.5708), got {text!r}"
-            )
-        if component not in PLANT_COMPONENTS:
-            raise ValueError(f"--set {text!r}: the component must be one of {sorted(PLANT_COMPONENTS)}")
-        base = PLANT_COMPONENTS[component]()
-        fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
-        if name not in fields or isinstance(fields[name], bool) or not is_real_number(fields[name]):
-            numeric = sorted(k for k, v in fields.items() if is_real_number(v) and not isinstance(v, bool))
-            raise ValueError(f"--set {text!r}: {component} has no numeric field {name!r} (its fields: {numeric})")
-        try:
-            value = float(raw)
-        except ValueError:
-            value = math.nan
-        if not math.isfinite(value):
-            raise ValueError(f"--set {text!r}: the value must be a finite number")
-        changes.setdefault(component, {})[name] = value
-    out: dict[str, Any] = {}
-    for component, values in changes.items():
-        try:
-            out[component] = dataclasses.replace(PLANT_COMPONENTS[component](), **values)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"--set {component}: {exc}") from exc
-    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -551,6 +551,13 @@ def test_command_line_robustness_conditions(tmp_path, capsys):
     assert ev.settings["turbulence_scale"] == 2 and ev.settings["env_kwargs"]["sensor_noise"] == 3
     assert evaluate_main([*args, "--overwrite", "--tracking-outage", "5"]) == 2  # past the 2 s window's end
     assert "--tracking-outage" in capsys.readouterr().err
+    # a plant parameter changed: flown, named, recorded; a wrong one refused by name
+    assert evaluate_main([*args, "--overwrite", "--set", "aero.rock_pitch_phase_rad=-1.5"]) == 0
+    assert "plant aero.rock_pitch_phase_rad=-1.5" in capsys.readouterr().out
+    (ev,) = [Evaluation.from_json(d) for d in json.loads((tmp_path / "evaluation.json").read_text())]
+    assert "rock_pitch_phase_rad=-1.5" in ev.settings["env_kwargs"]["aero"]
+    assert evaluate_main([*args, "--overwrite", "--set", "aero.no_such=1"]) == 2
+    assert "no numeric field 'no_such'" in capsys.readouterr().err
 
 
 def test_episodes_that_crashed_before_scoring_count_as_crashes_and_leave_the_rms_alone():

@@ -738,7 +738,7 @@ def test_the_tuning_days_floor_is_the_jets_meander():
     kwargs = TUNING_DAYS_2016_07.env_kwargs()
     assert kwargs["lateral_gust_floor_time_s"] == 2.0 and kwargs["lateral_gust_floor_mps"] == 0.025
     assert TUNING_DAYS_2016_07_INTERMITTENT.env_kwargs()["lateral_gust_floor_time_s"] == 2.0
-    assert "lateral_gust_floor_time_s" not in PIV_DAYS.env_kwargs()  # the plant's defaults fly
+    assert PIV_DAYS.env_kwargs()["lateral_gust_floor_time_s"] == 0.0  # the floor in the Dryden filter, named
     assert PlantConfig(wind_speed_mps=0.8, **kwargs).lateral_meander_std_mps == 0.025
     with pytest.raises(ValueError, match=r"TunnelCondition\.lateral_gust_floor_time_s must be in"):
         TunnelCondition("slow", 0.05, 10.0, 0.04, "", lateral_gust_floor_time_s=601.0)

@@ -396,6 +396,7 @@ def test_tunnel_conditions_are_plant_arguments():
         "wind_drift": defaults.wind_drift,
         "wind_drift_time_s": defaults.wind_drift_time_s,
         "lateral_gust_floor_mps": defaults.lateral_gust_floor_mps,
+        "lateral_gust_floor_time_s": defaults.lateral_gust_floor_time_s,
     }  # the PIV days are the calibrated defaults
     config = PlantConfig(wind_speed_mps=0.8, **TUNING_DAYS_2016_07.env_kwargs())
     assert (config.wind_drift, config.lateral_gust_floor_mps, config.lateral_gust_floor_time_s) == (0.05, 0.025, 2.0)
@@ -440,9 +441,10 @@ def test_the_start_up_fit_recovers_the_logs_roll_climb(hold_flight, tmp_path):
 def test_plant_overrides_for_the_validation():
     """``--set COMPONENT.FIELD=VALUE``: the named fields of the named components replaced (aero
     from the shipped fit), several per component; every mistake named."""
-    from baselines.replay import main, plant_overrides
+    from baselines.replay import main
     from delfly_gym.plant.actuators import AirframeParams
     from delfly_gym.plant.aero import AeroParams
+    from delfly_gym.plant.overrides import plant_overrides
 
     out = plant_overrides(
         ["aero.rock_pitch_phase_rad=-1.5708", "aero.yaw_damping_nms=1e-3", "airframe.yaw_moment_bias_nm=2e-4"]

@@ -96,15 +96,15 @@ class TunnelCondition:
         return self.intermittency_calm_s > 0.0
 
     def env_kwargs(self) -> dict[str, float]:
-        """The env (plant) arguments that fly this condition (the intermittency's only where it
-        is on: off, the plant's defaults fly)."""
+        """The env (plant) arguments that fly this condition: the drift and the lateral floor
+        always (a floor in the Dryden filter as an explicit 0 s meander time), the
+        intermittency's only where it is on (off, the plant's defaults fly)."""
         kwargs = {
             "wind_drift": self.wind_drift,
             "wind_drift_time_s": self.wind_drift_time_s,
             "lateral_gust_floor_mps": self.lateral_gust_floor_mps,
+            "lateral_gust_floor_time_s": self.lateral_gust_floor_time_s,
         }
-        if self.lateral_gust_floor_time_s > 0.0:
-            kwargs["lateral_gust_floor_time_s"] = self.lateral_gust_floor_time_s
         if self.intermittent:
             kwargs.update(
                 intermittency_calm_s=self.intermittency_calm_s,
