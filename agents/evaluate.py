@@ -47,7 +47,7 @@ from delfly_gym.evaluation import (
 )
 from delfly_gym.evaluation.report import write_report
 from delfly_gym.plant.config import PlantConfig
-from delfly_gym.plant.overrides import plant_overrides
+from delfly_gym.plant.overrides import add_set_argument, plant_overrides
 from delfly_gym.plant.turbulence import tunnel_turbulence_intensity
 
 from .policy import SHIPPED_POLICY, load_policy, load_shipped_policy, shipped_policies
@@ -265,14 +265,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="also write videos/: an MP4 of the first seed's flight (10 s after settling) per controller and "
         "speed, the paper's cascade and the others side by side, and a small GIF of that",
     )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="COMPONENT.FIELD=VALUE",
-        help="fly a changed plant parameter (repeatable; SI units): COMPONENT is aero (from the shipped fit), "
-        "airframe, ahrs or servo, e.g. --set aero.rock_pitch_phase_rad=-1.5708 (named in the tables)",
-    )
+    add_set_argument(p)
     p.add_argument("--video-camera", default="track", help="camera of the videos: track, side, behind or wide")
     p.add_argument("--video-seconds", type=float, default=10.0, help="length of each video after settling (s)")
     return p.parse_args(argv)

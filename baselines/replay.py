@@ -45,7 +45,7 @@ from delfly_gym.flightlogs.statistics import runs, timeline
 from delfly_gym.parallel import run_jobs
 from delfly_gym.plant.attitude import FIRMWARE_CALL_RATE_HZ
 from delfly_gym.plant.checks import is_real_number
-from delfly_gym.plant.overrides import plant_overrides
+from delfly_gym.plant.overrides import add_set_argument, plant_overrides
 from delfly_gym.plant.sensors import AhrsParams
 from delfly_gym.plant.tunnel import TUNING_DAYS_2016_07, TUNNEL_CONDITIONS, TunnelCondition, tunnel_condition
 
@@ -1038,14 +1038,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="start every replay with a settled AHRS instead of the campaign's roll and pitch error at control "
         "start, which the firmware's complementary filter removes in about 44 s (the plant's 0.3 replays)",
     )
-    p.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="COMPONENT.FIELD=VALUE",
-        help="fly a changed plant parameter (repeatable; SI units): COMPONENT is aero (from the shipped fit), "
-        "airframe, ahrs or servo, e.g. --set aero.rock_pitch_phase_rad=-1.5708",
-    )
+    add_set_argument(p)
     args = parser.parse_args(argv)
     try:
         overrides = plant_overrides(args.set)

@@ -4,6 +4,7 @@ hypothesis against the logs or the paper's table without editing the package."""
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 from collections.abc import Callable, Sequence
@@ -14,7 +15,7 @@ from .aero import AeroParams
 from .checks import is_real_number
 from .sensors import AhrsParams
 
-__all__ = ["PLANT_COMPONENTS", "plant_overrides"]
+__all__ = ["PLANT_COMPONENTS", "add_set_argument", "plant_overrides"]
 
 #: The plant components ``--set`` reaches, with the instance each override starts from.
 PLANT_COMPONENTS: dict[str, Callable[[], Any]] = {
@@ -65,3 +66,17 @@ def plant_overrides(settings: Sequence[str]) -> dict[str, Any]:
         except (TypeError, ValueError) as exc:
             raise ValueError(f"--set {component}: {exc}") from exc
     return out
+
+
+def add_set_argument(parser: argparse.ArgumentParser) -> None:
+    """Give ``parser`` the repeatable ``--set COMPONENT.FIELD=VALUE`` option (into
+    ``args.set``, a list of strings for :func:`plant_overrides`)."""
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="COMPONENT.FIELD=VALUE",
+        help="fly a changed plant parameter (repeatable; SI units): COMPONENT is "
+        f"{', '.join(sorted(PLANT_COMPONENTS))} (aero from the shipped fit, the others from their defaults), "
+        "e.g. --set aero.rock_pitch_phase_rad=-1.5708; named in the tables and the JSON",
+    )
