@@ -70,6 +70,16 @@ CONTROL_START_AHRS_SPREAD_DEG = 2.0
 FLAPPING_FLAP_HZ = 10.0
 """A logged flap frequency from which the vehicle counts as in flapping flight (it idles at
 6-7 Hz before a launch, trims at 13-15 Hz)."""
+SCENARIO_AHRS_FIELDS = (
+    "heading_reset_on_tracking",
+    "rate_low_pass",
+    "startup_roll_error_rad",
+    "startup_pitch_error_rad",
+    "startup_error_std_rad",
+    "startup_filtered_s",
+)
+"""The AHRS settings a replay takes from its flight (:meth:`Scenario.env_kwargs`), not from an
+``ahrs`` of the plant's."""
 MAX_START_OFFSET_M = 0.8
 """The largest start offset from the set-point a replay takes per axis (m; the env's safety box
 is +-1 m about the set-point): a log's larger one is clipped to it."""
@@ -101,9 +111,11 @@ class Scenario:
             ``setpoint0_m``.
         setpoint0_m: the logged set-point at control start (tunnel frame, m).
         start_offset_m: where the vehicle was at control start, its tracked position less
-            ``setpoint0_m`` (tunnel frame, m): the replay starts it there (the shipped first
-            launches 0.37-0.51 m to the side of the set-point), each axis within
-            :data:`MAX_START_OFFSET_M`. Default at the set-point.
+            ``setpoint0_m`` (tunnel frame, m): the replay starts it there (the shipped flights:
+            11 July 0.70 and 0.84 m below the set-point, 13 July 0.29 m below at 09:36 and 0.35 /
+            0.31 m to its side at 09:46 / 09:58), each axis within :data:`MAX_START_OFFSET_M`
+            (:attr:`start_offset_clipped` says where a log's was clipped). Default at the
+            set-point.
         adaptation_s: when the log's speed control switched to CONTROL, after control start
             (s); the replayed cascade switches then. None where the log does not record the
             speed-control mode (then the cascade's default :class:`~baselines.cascade.SwitchRule`,
@@ -160,6 +172,7 @@ class Scenario:
     ahrs_flapping_before_s: float = 0.0
     wind_speed_changes: tuple[tuple[float, float], ...] = ()
     start_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    start_offset_clipped: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.tunnel, TunnelCondition):
@@ -239,7 +252,8 @@ class Scenario:
         # the vehicle where the tracking system saw it at control start (the timeline's samples
         # are the position samples), within the replay's bounds
         pos0 = np.asarray(flight.position_m.hold(start), dtype=np.float64)
-        offset = np.clip(pos0 - np.asarray(sp0), -MAX_START_OFFSET_M, MAX_START_OFFSET_M)
+        raw_offset = pos0 - np.asarray(sp0)
+        offset = np.clip(raw_offset, -MAX_START_OFFSET_M, MAX_START_OFFSET_M)
         schedule = []
         for t, p in flight.setpoint_schedule:
             if start < t < end:
@@ -309,6 +323,7 @@ class Scenario:
             ahrs_flapping_before_s=flapping_before,
             wind_speed_changes=tuple(wind_changes),
             start_offset_m=tuple(float(o) for o in offset),  # type: ignore[arg-type]
+            start_offset_clipped=bool(np.any(offset != raw_offset)),
         )
 
     def env_kwargs(self, ahrs: AhrsParams | None = None) -> dict[str, Any]:
@@ -388,13 +403,13 @@ def _fly(env: gym.Env, scenario: Scenario, seed: int, log_flight: Flight | None)
     controller = CascadeController.from_firmware(env, scenario.gains, switch=scenario.switch_rule())
     # the env's frame has its origin where the vehicle starts: the logged position at control
     # start, ``start_offset_m`` from the set-point
-    offset = np.asarray(scenario.start_offset_m, dtype=np.float64)
-    obs, info = env.reset(seed=seed, options={"set_point_m": -offset})
+    start = np.asarray(scenario.start_offset_m, dtype=np.float64)
+    obs, info = env.reset(seed=seed, options={"set_point_m": -start})
     controller.reset()
-    schedule = [(t, np.asarray(p, dtype=np.float64) - offset) for t, p in scenario.setpoint_schedule]
+    schedule = [(t, np.asarray(p, dtype=np.float64) - start) for t, p in scenario.setpoint_schedule]
     changes = list(scenario.gain_changes)
     dt = float(base.config.control_dt_s)
-    origin = np.asarray(scenario.setpoint0_m) + offset  # of the env's frame, in the tunnel's
+    origin = np.asarray(scenario.setpoint0_m) + start  # of the env's frame, in the tunnel's
     n_max = int(math.ceil(scenario.duration_s / dt)) + 1
     t = np.empty(n_max)
     pos, sp, vel, att, true_att = (np.empty((n_max, 3)) for _ in range(5))
@@ -493,7 +508,9 @@ def _changes_in(flight: Flight, scenario: Scenario) -> tuple:
 class Quantity:
     """One figure compared: its name, unit, how to read it off a summary and its tolerance
     (absolute ``abs_tol`` or relative ``rel_tol``; the larger applies). ``scored`` False: a
-    figure reported beside the log's without a tolerance (no verdict, not counted)."""
+    figure reported beside the log's without a tolerance (no verdict, not counted).
+    ``circular``: an angle in degrees (a phase): the seeds' values are taken about their circular
+    mean, and that within half a turn of the log's."""
 
     name: str
     unit: str
@@ -501,6 +518,7 @@ class Quantity:
     abs_tol: float = 0.0
     rel_tol: float = 0.0
     scored: bool = True
+    circular: bool = False
 
     def tolerance(self, log_value: float) -> float:
         return max(self.abs_tol, self.rel_tol * abs(log_value))
@@ -517,9 +535,7 @@ class Quantity:
 
 
 def _nearest_turn(angle_deg: float, reference_deg: float) -> float:
-    """``angle_deg`` plus the whole turns that bring it within half a turn of ``reference_deg``
-    (a simulated phase beside a log's: the seeds' mean and band then need no circular
-    statistics)."""
+    """``angle_deg`` plus the whole turns that bring it within half a turn of ``reference_deg``."""
     return reference_deg + (angle_deg - reference_deg + 180.0) % 360.0 - 180.0
 
 
@@ -600,13 +616,13 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
             ("AHRS flap line: heading phase to pitch", lambda f: f.heading_phase_deg),
             ("AHRS flap line: roll phase to pitch", lambda f: f.roll_phase_deg),
         ):
-            near = read(log.flap_line)  # the simulated phase taken within half a turn of the log's
             q.append(
                 Quantity(
                     name,
                     "deg",
-                    lambda s, r=read, ref=near: None if s.flap_line is None else _nearest_turn(r(s.flap_line), ref),
+                    lambda s, r=read: None if s.flap_line is None else r(s.flap_line),
                     scored=False,
+                    circular=True,
                 )
             )
     for axis in ("pitch", "yaw"):  # the trim the loop holds (the plant has no roll integrator)
@@ -687,6 +703,11 @@ def compare(log: FlightSummary, sims: Sequence[FlightSummary]) -> list[Compariso
     for q in flight_quantities(log):
         lv = _finite(q.getter(log))
         values = [v for v in (_finite(q.getter(s)) for s in sims) if v is not None]
+        if values and q.circular:
+            ang = np.radians(values)
+            centre = math.degrees(math.atan2(float(np.mean(np.sin(ang))), float(np.mean(np.cos(ang)))))
+            centre = centre if lv is None else _nearest_turn(centre, lv)
+            values = [_nearest_turn(v, centre) for v in values]
         if values:
             mean = float(np.mean(values))
             p10, p90 = (float(x) for x in np.percentile(values, [10, 90]))
@@ -727,6 +748,8 @@ class FlightValidation:
             "ahrs_startup_error_deg": list(self.scenario.ahrs_startup_error_deg),
             "ahrs_startup_spread_deg": self.scenario.ahrs_startup_spread_deg,
             "ahrs_flapping_before_s": self.scenario.ahrs_flapping_before_s,
+            "start_offset_m": list(self.scenario.start_offset_m),
+            "start_offset_clipped": self.scenario.start_offset_clipped,
             "wind_speed_changes": [list(c) for c in self.scenario.wind_speed_changes],
             "gain_changes": [
                 {"t_s": self.scenario.start_s + c.t_s, "variable": c.variable, "value": c.value}
@@ -866,6 +889,10 @@ def _startup_note(s: Scenario) -> str:
         return ", AHRS settled at control start"
     note = f", AHRS off by {roll:g} / {pitch:g} deg (roll / pitch) at the flapping's start"
     note += f", {s.ahrs_flapping_before_s:.1f} s of flapping before control" if s.ahrs_flapping_before_s else ""
+    if any(s.start_offset_m):
+        x, y, z = s.start_offset_m
+        note += f"; starting {x:+.2f} / {y:+.2f} / {z:+.2f} m (x / y / z) from the set-point, as logged"
+        note += f" (clipped to +-{MAX_START_OFFSET_M:g} m)" if s.start_offset_clipped else ""
     if s.wind_speed_changes:
         changes = ", ".join(f"{v:g} m/s at {t:.1f} s" for t, v in s.wind_speed_changes)
         note += f"; the tunnel-speed setting changes during the run, not replayed: {changes}"
@@ -1044,6 +1071,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides = plant_overrides(args.set)
     except ValueError as exc:
         parser.error(str(exc))
+    for x in args.set:  # what each flight's firmware and start set (Scenario.env_kwargs) is not the plant's
+        name = x.partition("=")[0].strip()
+        if name in {f"ahrs.{f}" for f in SCENARIO_AHRS_FIELDS}:
+            parser.error(
+                f"--set {x!r}: a replay takes {name} from the flight (its airframe defines and the campaign's "
+                "start-up error; --settled-ahrs starts settled)"
+            )
     if not (math.isfinite(args.attitude_call_rate) and args.attitude_call_rate > 0.0):
         parser.error(f"--attitude-call-rate must be a finite number > 0 (Hz), got {args.attitude_call_rate}")
 

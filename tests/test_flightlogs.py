@@ -384,7 +384,7 @@ def test_flap_line_phases_between_the_attitude_axes(flap_hz):
     roll = 0.04 * np.sin(w - math.radians(30.0)) + 0.002 * rng.standard_normal(len(t))
     euler = fuselage_from_pprz(np.column_stack([roll, pitch, heading]), math.radians(70.0))
     line = _summary(_trace(euler_fus_rad=euler, flap_freq_hz=np.full(len(t), flap_hz))).flap_line
-    assert line.alias_hz == pytest.approx(abs(flap_hz - 10.0 * round(flap_hz / 10.0)))
+    assert line.alias_hz == pytest.approx(abs(flap_hz - 10.0 * round(flap_hz / 10.0)), abs=0.051)  # 0.1 Hz bins
     assert line.heading_phase_deg == pytest.approx(60.0, abs=3.0)
     assert line.roll_phase_deg == pytest.approx(-30.0, abs=3.0)
     assert line.heading_coherence > 0.95 and line.roll_coherence > 0.95

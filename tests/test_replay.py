@@ -14,6 +14,7 @@ from baselines.replay import (
     FlightValidation,
     GainChange,
     Scenario,
+    _startup_note,
     compare,
     fly_scenario,
     format_validation,
@@ -230,6 +231,11 @@ def test_replay_applies_gain_changes_and_steps_at_their_times(step_flight, monke
     ints = r.flight.attitude_integrators
     assert np.all(np.isnan(ints.values[:, 0])) and np.all(np.isfinite(ints.values[:, 1:]))
     assert np.diff(ints.t_s) == pytest.approx(0.5)
+    assert "starting -0.03 / +0.31 / -0.02 m (x / y / z) from the set-point" in _startup_note(sc)
+    assert not sc.start_offset_clipped
+    # 11 July's 1.2 m/s launch: 0.84 m below the set-point, taken at the bound
+    slow = Scenario.from_flight(read_flight(shipped_flights()["16_07_11__20_27_19"]))
+    assert slow.start_offset_m[2] == pytest.approx(0.8) and slow.start_offset_clipped
     # at the origin the same replay stays at the set-point
     centred = fly_scenario(dataclasses.replace(sc, start_offset_m=(0.0, 0.0, 0.0)), seed=3, log_flight=step_flight)
     np.testing.assert_allclose(centred.flight.position_m.values[0], sc.setpoint0_m, atol=0.06)
@@ -313,6 +319,15 @@ def test_compare_reports_band_tolerance_and_verdict(step_flight):
 
     assert _nearest_turn(179.0, -92.0) == pytest.approx(-181.0) and _nearest_turn(-181.0, -92.0) == -181.0
     assert _nearest_turn(10.0, 170.0) == 10.0 and _nearest_turn(-170.0, 170.0) == pytest.approx(190.0)
+    # seeds scattered about half a turn from the log's phase: averaged about their circular mean
+    # (175 and -175 deg are 10 deg apart, mean 180), that mean within half a turn of the log's
+    spread = [
+        dataclasses.replace(log, flap_line=dataclasses.replace(log.flap_line, heading_phase_deg=a))
+        for a in (175.0, -175.0)
+    ]
+    phase = {c.quantity: c for c in compare(log, spread)}["AHRS flap line: heading phase to pitch"]
+    assert phase.sim_mean == pytest.approx(_nearest_turn(180.0, log.flap_line.heading_phase_deg))
+    assert phase.sim_p90 - phase.sim_p10 == pytest.approx(8.0)  # 10 deg apart, not 350
 
 
 def test_reduced_validation_of_two_flights():
@@ -353,6 +368,11 @@ def test_reduced_validation_of_two_flights():
         rows = {c.quantity: c for c in v.comparisons}
         for q in expected[v.name]:
             assert rows[q].ok, f"{q}:\n{format_validation(v)}"
+    # the flap line of the on-board attitude: the plant's rocking in phase puts the heading line
+    # half a turn from pitch; the log's sits a quarter turn behind (reported, not counted)
+    line = {c.quantity: c for c in results[1].comparisons}["AHRS flap line: heading phase to pitch"]
+    assert line.ok is None and line.n_sim == 4 and abs(line.sim_mean - line.log) <= 180.0
+    assert abs((line.sim_mean + 180.0) % 360.0 - 180.0) > 160.0 and -120.0 < line.log < -60.0
     for v in results:  # the replays log their surface commands too; reported, not counted
         rudder = {c.quantity: c for c in v.comparisons}["rudder command std"]
         assert rudder.ok is None and rudder.n_sim == 4 and 10.0 < rudder.sim_mean < 90.0
@@ -462,8 +482,11 @@ def test_plant_overrides_for_the_validation():
         ("aero.yaw_damping_nms=x", "finite number"),
         ("aero.rock_pitch_phase_rad=4", "rock_pitch_phase_rad must be in"),
         ("aero.yaw_damping_nms=-1", "yaw_damping_nms"),
+        ("aero.yaw_moment_bias_nm=1e-3", "airframe.yaw_moment_bias_nm"),  # the airframe's is flown
     ):
         with pytest.raises(ValueError, match=match):
             plant_overrides([bad])
     with pytest.raises(SystemExit):
         main(["validate", "--set", "aero.no_such=1"])
+    with pytest.raises(SystemExit):  # the flight's firmware sets it, not the plant
+        main(["validate", "--set", "ahrs.rate_low_pass=5"])

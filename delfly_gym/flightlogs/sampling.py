@@ -69,11 +69,11 @@ class LogRates:
     position_hz: float = 4.0
     attitude_hz: float = 10.0
     speedctrl_hz: float = 2.0
-    integrators_hz: float = 2.0
     nav_status_hz: float = 2.0
     status_period_s: float = 1.5
     battery_period_s: float = 3.0
     battery_resolution_v: float = 0.1
+    integrators_hz: float = 2.0
 
 
 def _times(t: np.ndarray, period_s: float) -> np.ndarray:

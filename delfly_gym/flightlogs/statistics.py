@@ -270,9 +270,10 @@ class IntegratorStats:
 
 @dataclass(frozen=True)
 class FlapLineStats:
-    """The flap-frequency line of the 10 Hz on-board attitude (module docstring): where it
-    aliases to (Hz), the phase of heading and roll relative to pitch (deg, in (-180, 180]), their
-    coherence with pitch there, and how many 10 s windows were averaged."""
+    """The flap-frequency line of the 10 Hz on-board attitude (module docstring): the
+    frequency it was found at (Hz, the cross-spectrum's bin), the phase of heading and roll
+    relative to pitch (deg, in (-180, 180]), their coherence with pitch there, and how many 10 s
+    windows were averaged."""
 
     alias_hz: float
     heading_phase_deg: float
@@ -625,6 +626,11 @@ def flap_line_stats(
     """The flap-frequency line of the on-board attitude over the steady ``segments`` (module
     docstring); ``flap_hz``: the steady mean flap frequency. None without a full window of
     attitude samples in a segment or a finite flap frequency."""
+    if not (window >= 4 and sample_hz > 0.0 and search_hz >= 0.5 * sample_hz / window):
+        raise ValueError(
+            f"flap_line_stats needs window >= 4, sample_hz > 0 and search_hz >= half a bin "
+            f"({0.5 * sample_hz / max(window, 1):g} Hz), got {window}, {sample_hz}, {search_hz}"
+        )
     if not math.isfinite(flap_hz) or len(flight.attitude_pprz_rad) == 0:
         return None
     att = flight.attitude_pprz_rad
@@ -666,7 +672,7 @@ def flap_line_stats(
         return float(abs(z) ** 2 / (a * b)) if a > 0.0 and b > 0.0 else math.nan
 
     return FlapLineStats(
-        alias_hz=float(alias),
+        alias_hz=float(freq[k]),
         heading_phase_deg=phase(sums[0, k]),
         roll_phase_deg=phase(sums[1, k]),
         heading_coherence=coherence(sums[0, k], power[1, k], power[2, k]),

@@ -15,7 +15,7 @@ from .aero import AeroParams
 from .checks import is_real_number
 from .sensors import AhrsParams
 
-__all__ = ["PLANT_COMPONENTS", "add_set_argument", "plant_overrides"]
+__all__ = ["AIRFRAME_FLOWN", "PLANT_COMPONENTS", "add_set_argument", "plant_overrides"]
 
 #: The plant components ``--set`` reaches, with the instance each override starts from.
 PLANT_COMPONENTS: dict[str, Callable[[], Any]] = {
@@ -24,6 +24,10 @@ PLANT_COMPONENTS: dict[str, Callable[[], Any]] = {
     "ahrs": AhrsParams,
     "servo": ServoParams,
 }
+
+
+#: Aero fields the plant takes from the airframe instead (``simulator.aero_vector``).
+AIRFRAME_FLOWN = ("roll_moment_bias_nm", "yaw_moment_bias_nm")
 
 
 def plant_overrides(settings: Sequence[str]) -> dict[str, Any]:
@@ -49,6 +53,11 @@ def plant_overrides(settings: Sequence[str]) -> dict[str, Any]:
             raise ValueError(f"--set {text!r}: the component must be one of {sorted(PLANT_COMPONENTS)}")
         base = PLANT_COMPONENTS[component]()
         fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(base)}
+        if component == "aero" and name in AIRFRAME_FLOWN:
+            raise ValueError(
+                f"--set {text!r}: the plant flies the airframe's {name} (set airframe.{name}; "
+                "AirframeParams carries the built-in imperfections)"
+            )
         if name not in fields or isinstance(fields[name], bool) or not is_real_number(fields[name]):
             numeric = sorted(k for k, v in fields.items() if is_real_number(v) and not isinstance(v, bool))
             raise ValueError(f"--set {text!r}: {component} has no numeric field {name!r} (its fields: {numeric})")

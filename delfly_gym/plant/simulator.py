@@ -838,6 +838,7 @@ class TunnelSimulator:
     def attitude_integrators(self, b: int = 0) -> tuple[float, float]:
         """Vehicle ``b``'s on-board pitch and yaw integrators, in the firmware's unit (its
         ``sum_err`` over 2^15, the telemetry's STAB_ATTITUDE_INT; clamped at
-        :attr:`AttitudeGains.integrator_limit`). The loop has no roll integrator: no roll
-        actuator."""
+        :attr:`AttitudeGains.integrator_limit`, 3.05, the firmware's 100000 / 2^15 = 3.0518
+        rounded: a saturated one reads 99.94 % of the firmware's clamp). The loop has no roll
+        integrator: no roll actuator."""
         return float(self.state[b, S_ATT + A_INT_TH]), float(self.state[b, S_ATT + A_INT_PS])
