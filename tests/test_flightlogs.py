@@ -680,3 +680,16 @@ def test_flightlogs_imports_numpy_and_stdlib_only():
                 ok = m.split(".")[0] in sys.stdlib_module_names or m == "numpy" or m == "delfly_gym.metrics"
                 ok = ok or (path.name == "plots.py" and m.split(".")[0] == "matplotlib")  # the figures only
                 assert ok or m.startswith("delfly_gym.flightlogs"), f"{path.name} imports {m}"
+
+
+def test_overlay_figures_of_a_log_and_a_simulated_flight(flights, tmp_path):
+    """The replay figures: a logged flight and a simulated one (with the loop's integrators, roll
+    NaN) side by side, and the step overlays, written as PNGs."""
+    from delfly_gym.flightlogs.plots import overlay_figure, step_overlay_figure
+
+    log = flights["16_07_13__09_58_39"]
+    t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
+    integ = np.column_stack([np.full(len(t), np.nan), np.full(len(t), 0.8), np.full(len(t), 3.05)])
+    sim = sample_like_log(_trace(attitude_integrators=integ, rudder_command=np.full(len(t), 0.3)), pitch_offset_rad=1.2)
+    for path in (overlay_figure(log, [sim], tmp_path / "o.png"), step_overlay_figure(log, [sim], tmp_path / "s.png")):
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 20_000

@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from .flight import Flight, Series
+from .flight import INTEGRATOR_CLAMP, Flight, Series
 from .statistics import find_steps, summarize, timeline
 
 LOG_COLOR = "black"
@@ -42,10 +42,11 @@ def _heading(flight: Flight) -> tuple[Series | None, str]:
 def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title: str | None = None) -> Path:
     """Deviation from the set-point (mm) per axis, heading (deg), the on-board wing-axis tilt
     (2 s means, deg) and pitch command (deg, where logged), the rudder command (2 s means, % of
-    full deflection, where logged), throttle (%) and battery (V) of the
+    full deflection, where logged), the attitude loop's pitch (dashed) and yaw (solid)
+    integrators (% of their clamp, where logged), throttle (%) and battery (V) of the
     logged flight (black) and of the simulated ones (the first in orange, the others faint) over
     the log's clock; the steady segments of the log shaded."""
-    fig, axes = plt.subplots(9, 1, figsize=(11, 15.5), sharex=True)
+    fig, axes = plt.subplots(10, 1, figsize=(11, 17), sharex=True)
     log_summary = summarize(log)
     for a, b in log_summary.steady_segments_s:
         for ax in axes:
@@ -79,8 +80,13 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
             axes[6].plot(
                 rudder.t_s, 100.0 * _running_mean(rudder.t_s, rudder.values, 2.0), color=color, alpha=alpha, lw=lw
             )
-        axes[7].plot(flight.throttle_pct.t_s, flight.throttle_pct.values, color=color, alpha=alpha, lw=0.6)
-        axes[8].step(flight.battery_v.t_s, flight.battery_v.values, where="post", color=color, alpha=alpha, lw=lw)
+        integ = flight.attitude_integrators
+        if integ is not None and len(integ):
+            share = 100.0 * np.asarray(integ.values) / INTEGRATOR_CLAMP
+            axes[7].plot(integ.t_s, share[:, 1], color=color, alpha=alpha, lw=lw, ls="--")
+            axes[7].plot(integ.t_s, share[:, 2], color=color, alpha=alpha, lw=lw)
+        axes[8].plot(flight.throttle_pct.t_s, flight.throttle_pct.values, color=color, alpha=alpha, lw=0.6)
+        axes[9].step(flight.battery_v.t_s, flight.battery_v.values, where="post", color=color, alpha=alpha, lw=lw)
     _, heading_label = _heading(log)
     labels = (
         "x - x_sp [mm]",
@@ -90,6 +96,7 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
         "wing-axis tilt, 2 s [deg]",
         "pitch command [deg]",
         "rudder command, 2 s [%]",
+        "integrators [% of clamp]: pitch --, yaw",
         "throttle [%]",
         "battery [V]",
     )
