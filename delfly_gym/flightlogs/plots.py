@@ -96,7 +96,7 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
         "wing-axis tilt, 2 s [deg]",
         "pitch command [deg]",
         "rudder command, 2 s [%]",
-        "integrators [% of clamp]: pitch --, yaw",
+        "integrators [% clamp]",
         "throttle [%]",
         "battery [V]",
     )
