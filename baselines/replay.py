@@ -539,6 +539,17 @@ def _nearest_turn(angle_deg: float, reference_deg: float) -> float:
     return reference_deg + (angle_deg - reference_deg + 180.0) % 360.0 - 180.0
 
 
+def _reported(name: str, unit: str, part: str, read: Any, circular: bool = False) -> Quantity:
+    """A figure reported without a verdict: ``read`` of the summary's ``part`` (None where a
+    summary has none)."""
+
+    def getter(s: FlightSummary) -> float | None:
+        value = getattr(s, part)
+        return None if not value else read(value)
+
+    return Quantity(name, unit, getter, scored=False, circular=circular)
+
+
 def _std(summary: FlightSummary, key: str) -> float | None:
     m = summary.attitude_deg.get(key)
     return None if m is None or m.n == 0 else float(m.std)
@@ -558,8 +569,9 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
     sag (35 %); the lateral rms before the yaw D gain switch of the hold flights (35 % or
     8 mm); per complete step its 10-90 % rise time (30 %), overshoot (15 points) and cross-axis
     excursion (50 %). Reported beside them without a verdict (the issue sets them no
-    tolerance): the rudder command's mean, std and std of its 1 s means, and the elevator
-    command's std of 1 s means (% of full deflection)."""
+    tolerance): the rudder command's mean, std and std of its 1 s means, the elevator command's
+    mean and std of 1 s means (% of full deflection), the flap line's heading and roll phases to
+    pitch (deg) and the pitch and yaw integrators' means (% of their clamp)."""
     q: list[Quantity] = []
     for i, axis in enumerate("xyz"):
         q.append(Quantity(f"steady rms {axis}", "mm", lambda s, i=i: s.position.rms_mm[i], 8.0, 0.35))
@@ -597,46 +609,28 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
     q.append(Quantity("battery sag", "V/min", lambda s: s.battery.sag_v_per_min, 0.0, 0.35))
     if log.surface_commands is not None:
         for name, read in (
-            ("rudder command mean", lambda c: c.rudder.mean),
-            ("rudder command std", lambda c: c.rudder.std),
-            ("rudder command std of 1 s means", lambda c: c.rudder_1s_std),
-            ("elevator command mean", lambda c: c.elevator.mean),
-            ("elevator command std of 1 s means", lambda c: c.elevator_1s_std),
+            ("rudder command mean", lambda c: 100.0 * c.rudder.mean),
+            ("rudder command std", lambda c: 100.0 * c.rudder.std),
+            ("rudder command std of 1 s means", lambda c: 100.0 * c.rudder_1s_std),
+            ("elevator command mean", lambda c: 100.0 * c.elevator.mean),
+            ("elevator command std of 1 s means", lambda c: 100.0 * c.elevator_1s_std),
         ):
-            q.append(
-                Quantity(
-                    name,
-                    "% of full",
-                    lambda s, r=read: None if s.surface_commands is None else 100.0 * r(s.surface_commands),
-                    scored=False,
-                )
-            )
+            q.append(_reported(name, "% of full", "surface_commands", read))
     if log.flap_line is not None:  # the rocking's form: the on-board attitude's flap line
         for name, read in (
             ("AHRS flap line: heading phase to pitch", lambda f: f.heading_phase_deg),
             ("AHRS flap line: roll phase to pitch", lambda f: f.roll_phase_deg),
         ):
-            q.append(
-                Quantity(
-                    name,
-                    "deg",
-                    lambda s, r=read: None if s.flap_line is None else r(s.flap_line),
-                    scored=False,
-                    circular=True,
-                )
-            )
+            q.append(_reported(name, "deg", "flap_line", read, circular=True))
     for axis in ("pitch", "yaw"):  # the trim the loop holds (the plant has no roll integrator)
         if log.attitude_integrators is not None and axis in log.attitude_integrators:
+            name = f"{axis} integrator mean"
             q.append(
-                Quantity(
-                    f"{axis} integrator mean",
+                _reported(
+                    name,
                     "% of its clamp",
-                    lambda s, a=axis: (
-                        None
-                        if not s.attitude_integrators or a not in s.attitude_integrators
-                        else 100.0 * s.attitude_integrators[a].mean
-                    ),
-                    scored=False,
+                    "attitude_integrators",
+                    lambda d, a=axis: 100.0 * d[a].mean if a in d else None,
                 )
             )
     if log.position_before_yaw_dgain is not None:

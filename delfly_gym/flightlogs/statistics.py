@@ -631,11 +631,12 @@ def flap_line_stats(
             f"flap_line_stats needs window >= 4, sample_hz > 0 and search_hz >= half a bin "
             f"({0.5 * sample_hz / max(window, 1):g} Hz), got {window}, {sample_hz}, {search_hz}"
         )
-    if not math.isfinite(flap_hz) or len(flight.attitude_pprz_rad) == 0:
-        return None
     att = flight.attitude_pprz_rad
+    if not math.isfinite(flap_hz) or len(att) == 0:
+        return None
     taper = np.hanning(window)
-    sums = np.zeros((3, window // 2 + 1), dtype=np.complex128)  # pitch-heading, pitch-roll, auto
+    x = np.arange(window, dtype=np.float64)
+    sums = np.zeros((2, window // 2 + 1), dtype=np.complex128)  # pitch-heading, pitch-roll
     power = np.zeros((3, window // 2 + 1))  # roll, pitch, heading
     n = 0
     for g in segments:
@@ -646,7 +647,6 @@ def flap_line_stats(
         if len(e) < window:
             continue
         e = np.column_stack([e[:, 0], e[:, 1], np.unwrap(e[:, 2])])
-        x = np.arange(window, dtype=np.float64)
         for i0 in range(0, len(e) - window + 1, window // 2):
             w = e[i0 : i0 + window]
             fit = np.polynomial.polynomial.polyfit(x, w, 1)  # linear trend per column
