@@ -571,7 +571,9 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
     excursion (50 %). Reported beside them without a verdict (the issue sets them no
     tolerance): the rudder command's mean, std and std of its 1 s means, the elevator command's
     mean and std of 1 s means (% of full deflection), the flap line's heading and roll phases to
-    pitch (deg) and the pitch and yaw integrators' means (% of their clamp)."""
+    pitch (deg), the pitch and yaw integrators' means (% of their clamp), and the start-up's
+    largest fore/aft and lateral deviation (mm), on-board pitch change (deg) and elevator
+    command over its steady mean (% of full; :func:`~delfly_gym.flightlogs.statistics.startup_stats`)."""
     q: list[Quantity] = []
     for i, axis in enumerate("xyz"):
         q.append(Quantity(f"steady rms {axis}", "mm", lambda s, i=i: s.position.rms_mm[i], 8.0, 0.35))
@@ -633,6 +635,18 @@ def flight_quantities(log: FlightSummary) -> list[Quantity]:
                     lambda d, a=axis: 100.0 * d[a].mean if a in d else None,
                 )
             )
+    if log.startup is not None:  # the first 15 s of the run: the launch's transient
+        for name, unit, read in (
+            ("start-up: largest fore/aft deviation", "mm", lambda u: 1000.0 * u.max_abs_deviation_x_m),
+            ("start-up: largest lateral deviation", "mm", lambda u: 1000.0 * u.max_abs_deviation_y_m),
+            ("start-up: on-board pitch change", "deg", lambda u: u.pitch_change_deg),
+            (
+                "start-up: elevator command over its steady mean",
+                "% of full",
+                lambda u: None if u.elevator_excess is None else 100.0 * u.elevator_excess,
+            ),
+        ):
+            q.append(_reported(name, unit, "startup", read))
     if log.position_before_yaw_dgain is not None:
         q.append(
             Quantity(
@@ -757,13 +771,15 @@ class FlightValidation:
 
 
 def _replay_job(args: tuple) -> SimulatedFlight:
-    path, seed, env_kwargs, tunnel, call_rate, settled = args  # tunnel: a TunnelCondition (picklable) or None
+    path, seed, env_kwargs, tunnel, call_rate, settled, startup_error = args  # tunnel: a TunnelCondition or None
     from delfly_gym.flightlogs import read_flight
 
     flight = read_flight(path)
     scenario = Scenario.from_flight(flight)
     if settled:
         scenario = scenario.settled()
+    elif startup_error is not None:
+        scenario = dataclasses.replace(scenario, ahrs_startup_error_deg=startup_error)
     if tunnel is not None:
         scenario = dataclasses.replace(scenario, tunnel=tunnel)
     if call_rate is not None:
@@ -782,6 +798,7 @@ def validate(
     tunnel: str | TunnelCondition | None = None,
     attitude_call_rate_hz: float | None = None,
     ahrs_startup: bool = True,
+    ahrs_startup_error_deg: tuple[float, float] | None = None,
 ) -> list[FlightValidation]:
     """Replay every flight ``seeds`` times (seeds ``first_seed ..``) and compare its figures
     with the log's (:func:`compare`). ``workers`` > 1 flies the replays in spawned processes;
@@ -792,6 +809,8 @@ def validate(
     (:class:`~delfly_gym.plant.attitude.AttitudeGains`; None: the scenario's, 256 Hz).
     ``ahrs_startup``: start each replay with the campaign's AHRS error at control start
     (:data:`CONTROL_START_AHRS_ERROR_DEG`); False: a settled AHRS (:meth:`Scenario.settled`).
+    ``ahrs_startup_error_deg``: another start-up error (roll, pitch; deg) for every flight (None:
+    the campaign's; ignored with a settled AHRS).
 
     Raises:
         ValueError: ``seeds`` or ``workers`` below 1, or a log that cannot be replayed.
@@ -813,8 +832,12 @@ def validate(
         scenarios = [dataclasses.replace(sc, attitude_call_rate_hz=attitude_call_rate_hz) for sc in scenarios]
     if not ahrs_startup:
         scenarios = [sc.settled() for sc in scenarios]
+        ahrs_startup_error_deg = None
+    elif ahrs_startup_error_deg is not None:  # checked by the scenario, before any flying
+        scenarios = [dataclasses.replace(sc, ahrs_startup_error_deg=ahrs_startup_error_deg) for sc in scenarios]
+        ahrs_startup_error_deg = scenarios[0].ahrs_startup_error_deg if scenarios else None
     jobs = [
-        (str(p), first_seed + k, env_kwargs, tunnel, attitude_call_rate_hz, not ahrs_startup)
+        (str(p), first_seed + k, env_kwargs, tunnel, attitude_call_rate_hz, not ahrs_startup, ahrs_startup_error_deg)
         for p in log_paths
         for k in range(seeds)
     ]
@@ -944,6 +967,10 @@ _SUMMARY_ROWS = (
     "yaw integrator mean",
     "AHRS flap line: heading phase to pitch",
     "AHRS flap line: roll phase to pitch",
+    "start-up: largest fore/aft deviation",
+    "start-up: largest lateral deviation",
+    "start-up: on-board pitch change",
+    "start-up: elevator command over its steady mean",
 )
 _MONTHS = ("Jan", "Feb", "Mar", "Apr", "May", "Jun", "Jul", "Aug", "Sep", "Oct", "Nov", "Dec")
 
@@ -1018,7 +1045,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pathlib import Path
 
     from delfly_gym.flightlogs import resolve_log, shipped_log_paths
-    from delfly_gym.flightlogs.plots import overlay_figure, step_overlay_figure
+    from delfly_gym.flightlogs.plots import overlay_figure, startup_figure, step_overlay_figure
 
     parser = argparse.ArgumentParser(
         prog="python -m baselines.replay",
@@ -1059,8 +1086,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="start every replay with a settled AHRS instead of the campaign's roll and pitch error at control "
         "start, which the firmware's complementary filter removes in about 44 s (the plant's 0.3 replays)",
     )
+    p.add_argument(
+        "--ahrs-startup-error",
+        metavar="ROLL,PITCH",
+        help="start every replay with this AHRS roll and pitch error (deg, Paparazzi frame) instead of the "
+        f"campaign's (write a negative one with '=': --ahrs-startup-error="
+        f"{CONTROL_START_AHRS_ERROR_DEG[0]:g},{CONTROL_START_AHRS_ERROR_DEG[1]:g})",
+    )
     add_set_argument(p)
     args = parser.parse_args(argv)
+    startup_error = None
+    if args.ahrs_startup_error is not None:
+        if args.settled_ahrs:
+            parser.error("--ahrs-startup-error and --settled-ahrs exclude each other")
+        parts = args.ahrs_startup_error.split(",")
+        try:
+            startup_error = tuple(float(x) for x in parts)
+        except ValueError:
+            startup_error = ()
+        if len(startup_error) != 2 or not all(math.isfinite(x) for x in startup_error):
+            parser.error(
+                f"--ahrs-startup-error must be ROLL,PITCH in deg (two finite numbers), got {args.ahrs_startup_error!r}"
+            )
     try:
         overrides = plant_overrides(args.set)
     except ValueError as exc:
@@ -1093,6 +1140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             tunnel=args.tunnel,
             attitude_call_rate_hz=args.attitude_call_rate,
             ahrs_startup=not args.settled_ahrs,
+            ahrs_startup_error_deg=startup_error,
         )
     except ValueError as exc:
         parser.error(str(exc))
@@ -1102,7 +1150,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "seeds": list(range(args.first_seed, args.first_seed + args.seeds)),
         "tunnel": dataclasses.asdict(tunnel_condition(args.tunnel)),
         "attitude_call_rate_hz": args.attitude_call_rate,
-        "ahrs_startup_error_deg": [0.0, 0.0] if args.settled_ahrs else list(CONTROL_START_AHRS_ERROR_DEG),
+        "ahrs_startup_error_deg": [0.0, 0.0]
+        if args.settled_ahrs
+        else list(startup_error if startup_error is not None else CONTROL_START_AHRS_ERROR_DEG),
         "ahrs_startup_spread_deg": 0.0 if args.settled_ahrs else CONTROL_START_AHRS_SPREAD_DEG,
         "set": list(args.set),
         "flights": [v.as_dict() for v in results],
@@ -1123,7 +1173,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     tables.append(
         f"{n_ok}/{n_all} figures within tolerance (tunnel: {args.tunnel}; "
         f"attitude loop at {args.attitude_call_rate:g} Hz; "
-        + ("settled AHRS" if args.settled_ahrs else "the campaign's AHRS start-up error")
+        + (
+            "settled AHRS"
+            if args.settled_ahrs
+            else "the campaign's AHRS start-up error"
+            if startup_error is None
+            else f"AHRS start-up error {startup_error[0]:g} / {startup_error[1]:g} deg"
+        )
         + "".join(f"; {x}" for x in args.set)
         + ")"
     )
@@ -1135,6 +1191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sims = [r.flight for r in v.replays]
             overlay_figure(v.log, sims, args.out / f"{v.name}.png")
             step_overlay_figure(v.log, sims, args.out / f"{v.name}_steps.png")
+            startup_figure(v.log, sims, args.out / f"{v.name}_startup.png")
     if args.json:
         print(json.dumps(doc, indent=2))
     else:

@@ -14,7 +14,7 @@ select_headless_backend()  # before MuJoCo is imported: its OpenGL platform is c
 # before any kernel is declared: the compiled kernels' cache is keyed by the package's source
 use_source_keyed_cache(["delfly_gym"])
 
-__version__ = "0.6.0"
+__version__ = "0.7.0"
 
 ENV_ID = "DelFly-PositionHold-v0"
 

@@ -8,6 +8,7 @@ the logs themselves are the copies shipped in delfly_gym/flightlogs/data/ojf-201
 from __future__ import annotations
 
 import ast
+import dataclasses
 import gzip
 import json
 import math
@@ -425,6 +426,44 @@ def test_surface_commands_their_spread_and_the_spread_of_their_1_s_means():
     assert math.isnan(bin_means_std(np.zeros(20), np.ones(20)))
 
 
+def test_startup_figures_of_a_known_launch():
+    """NAV from 20 s (the ADAPT phase until 30 s): a launch 0.3 m downstream of the set-point
+    that decays with a 2 s time constant while a 0.5 m lateral swing (sin, 0.25 Hz) fades the
+    same way; the on-board pitch falls 6 deg linearly over the first 15 s; the elevator command
+    is 0.14 for the first 5 s of the run and 0.04 after. The figures: the largest |d| x is the
+    start's 0.3 m, the largest |d| y the swing's first crest at 1 s (0.5 exp(-1/2)), the pitch
+    change the mean over the last 5 s less the mean over the first 2 s (6 x (12.5 - 1) / 15 deg
+    down), the elevator 0.10 over its steady mean. Before NAV the vehicle sat elsewhere (it
+    counts for nothing)."""
+    t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
+    run = np.clip(t - 20.0, 0.0, None)
+    decay = np.exp(-run / 2.0)
+    pos = np.tile([0.5, 0.0, -1.75], (len(t), 1))
+    pos[:, 0] += np.where(t < 20.0, 0.9, -0.3 * decay)
+    pos[:, 1] += np.where(t < 20.0, 0.9, 0.5 * np.sin(2 * np.pi * 0.25 * run) * decay)
+    euler = np.tile(np.radians([2.0, 60.0, 0.0]), (len(t), 1))
+    euler[:, 1] -= np.radians(6.0 / 15.0 * np.clip(run, 0.0, 15.0))
+    elevator = np.where((t >= 20.0) & (run < 5.0), 0.14, 0.04)
+    ap = np.where(t < 20.0, 14, 13)  # NAV from 20 s: reported every 1.5 s, seen from 21 s
+    sc = np.where(t < 30.0, 3, 2)
+    trace = _trace(position_m=pos, euler_fus_rad=euler, elevator_command=elevator, ap_mode=ap, speedctrl_mode=sc)
+    su = _summary(dataclasses.replace(trace, rudder_command=np.zeros(len(t)))).startup
+    assert su is not None and su.start_s == pytest.approx(21.0) and su.window_s == 15.0
+    # from the first NAV sample at 21 s (run 1 s): x at its largest there, y's crest at run 1 s
+    assert su.max_abs_deviation_x_m == pytest.approx(0.3 * math.exp(-0.5), rel=1e-3)
+    assert su.max_abs_deviation_y_m == pytest.approx(0.5 * math.exp(-0.5), rel=1e-3)
+    # pitch: run 1..3 s (mean run 2 s) and run 11..16 s (clipped at 15: mean 14.2 s of the 10 Hz samples)
+    early, late = np.arange(1.0, 3.0, 0.1), np.clip(np.arange(11.0, 16.0 + 1e-9, 0.1), 0.0, 15.0)
+    assert su.pitch_change_deg == pytest.approx(-6.0 / 15.0 * (late.mean() - early.mean()), abs=0.05)
+    # the elevator over [21, 26) s: run 1..5 s at 0.14, 5..6 s at 0.04; steady mean 0.04
+    first = np.arange(1.0, 6.0 - 1e-9, 0.1)
+    assert su.elevator_excess == pytest.approx(np.mean(np.where(first < 5.0, 0.14, 0.04)) - 0.04, abs=2e-3)
+    # without elevator or rudder commands the excess is None; a run shorter than the window: None
+    assert _summary(dataclasses.replace(trace, elevator_command=None)).startup.elevator_excess is None
+    assert _summary(_trace(duration_s=30.0, ap_mode=np.where(np.arange(6001) * DT < 20.0, 14, 13))).startup is None
+    assert _summary(_trace(duration_s=30.0, ap_mode=np.full(6001, 14))).startup is None  # never in NAV
+
+
 def test_throttle_ramp_drift_and_battery_sag():
     t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
     # throttle 80 % + 0.05 %/s = 3 %/min; battery 3.96 V - 0.1 V/min, sampled every 3 s in 0.1 V
@@ -684,12 +723,20 @@ def test_flightlogs_imports_numpy_and_stdlib_only():
 
 def test_overlay_figures_of_a_log_and_a_simulated_flight(flights, tmp_path):
     """The replay figures: a logged flight and a simulated one (with the loop's integrators, roll
-    NaN) side by side, and the step overlays, written as PNGs."""
-    from delfly_gym.flightlogs.plots import overlay_figure, step_overlay_figure
+    NaN) side by side, the step overlays and the start-up, written as PNGs."""
+    from delfly_gym.flightlogs.plots import overlay_figure, startup_figure, step_overlay_figure
 
     log = flights["16_07_13__09_58_39"]
     t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
     integ = np.column_stack([np.full(len(t), np.nan), np.full(len(t), 0.8), np.full(len(t), 3.05)])
-    sim = sample_like_log(_trace(attitude_integrators=integ, rudder_command=np.full(len(t), 0.3)), pitch_offset_rad=1.2)
-    for path in (overlay_figure(log, [sim], tmp_path / "o.png"), step_overlay_figure(log, [sim], tmp_path / "s.png")):
+    sim = sample_like_log(
+        _trace(attitude_integrators=integ, rudder_command=np.full(len(t), 0.3), elevator_command=np.full(len(t), 0.2)),
+        pitch_offset_rad=1.2,
+    )
+    assert summarize(sim).startup is not None
+    for path in (
+        overlay_figure(log, [sim], tmp_path / "o.png"),
+        step_overlay_figure(log, [sim], tmp_path / "s.png"),
+        startup_figure(log, [sim], tmp_path / "u.png"),
+    ):
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 20_000

@@ -376,6 +376,18 @@ def test_reduced_validation_of_two_flights():
     for v in results:  # the replays log their surface commands too; reported, not counted
         rudder = {c.quantity: c for c in v.comparisons}["rudder command std"]
         assert rudder.ok is None and rudder.n_sim == 4 and 10.0 < rudder.sim_mean < 90.0
+    for v in results:  # the start-up's figures: reported, not counted, the log's from its summary
+        rows = {c.quantity: c for c in v.comparisons}
+        su = v.log_summary.startup
+        for name, value in (
+            ("start-up: largest fore/aft deviation", 1000.0 * su.max_abs_deviation_x_m),
+            ("start-up: largest lateral deviation", 1000.0 * su.max_abs_deviation_y_m),
+            ("start-up: on-board pitch change", su.pitch_change_deg),
+            ("start-up: elevator command over its steady mean", 100.0 * su.elevator_excess),
+        ):
+            assert rows[name].ok is None and rows[name].n_sim == 4 and rows[name].log == pytest.approx(value)
+        # the replays start where the logs did and swing out by tenths of a metre, as they did
+        assert 100.0 < rows["start-up: largest lateral deviation"].sim_mean < 1000.0
     scored = sum(c.ok is not None for v in results for c in v.comparisons)
     assert f"/{scored + 1} figures within tolerance in all" in summary_table(results, lateral_d_gain_effect(results))
     effect = lateral_d_gain_effect(results)
@@ -490,3 +502,21 @@ def test_plant_overrides_for_the_validation():
         main(["validate", "--set", "aero.no_such=1"])
     with pytest.raises(SystemExit):  # the flight's firmware sets it, not the plant
         main(["validate", "--set", "ahrs.rate_low_pass=5"])
+    for bad in (["--ahrs-startup-error", "5"], ["--ahrs-startup-error=1,x"], ["--ahrs-startup-error=0,40"]):
+        with pytest.raises(SystemExit):
+            main(["validate", HOLD_08, "--seeds", "1", "--no-figures", *bad])
+    with pytest.raises(SystemExit):
+        main(["validate", "--ahrs-startup-error=-15,-4", "--settled-ahrs"])
+
+
+def test_the_start_up_error_of_a_validation_can_be_chosen():
+    """``validate(..., ahrs_startup_error_deg=...)`` (``--ahrs-startup-error``) starts every
+    replay with that error, named in the tables and the JSON; with a settled AHRS it is unused."""
+    path = [str(shipped_flights()[HOLD_08])]
+    (v,) = validate(path, seeds=1, first_seed=500, workers=1, progress=False, ahrs_startup_error_deg=(-15.0, -4.0))
+    assert v.scenario.ahrs_startup_error_deg == (-15.0, -4.0) and v.as_dict()["ahrs_startup_error_deg"] == [-15.0, -4.0]
+    assert "AHRS off by -15 / -4 deg" in format_validation(v).splitlines()[0]
+    (s,) = validate(path, seeds=1, workers=1, progress=False, ahrs_startup=False, ahrs_startup_error_deg=(-15.0, -4.0))
+    assert s.scenario.ahrs_startup_error_deg == (0.0, 0.0)
+    with pytest.raises(ValueError, match="ahrs_startup_error_deg"):
+        validate(path, seeds=1, ahrs_startup_error_deg=(0.0, 40.0))

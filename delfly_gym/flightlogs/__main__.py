@@ -82,6 +82,14 @@ def format_summary(s: FlightSummary) -> str:
             f"{_f(fl.heading_phase_deg, 0)} deg (coherence {_f(fl.heading_coherence, 2)}), roll "
             f"{_f(fl.roll_phase_deg, 0)} deg (coherence {_f(fl.roll_coherence, 2)}) relative to pitch"
         )
+    if (su := s.startup) is not None:
+        excess = "-" if su.elevator_excess is None else f"{100.0 * su.elevator_excess:+.1f} %"
+        lines.append(
+            f"start-up ({_f(su.window_s, 0)} s from {_f(su.start_s, 2)} s): largest |d| x "
+            f"{_f(1000.0 * su.max_abs_deviation_x_m)} mm, y {_f(1000.0 * su.max_abs_deviation_y_m)} mm;"
+            f" on-board pitch {su.pitch_change_deg:+.1f} deg;"
+            f" elevator over its steady mean in the first 5 s {excess} of full"
+        )
     b = s.battery
     lines.append(
         f"battery: {_f(b.v_start_ctrl)} -> {_f(b.v_end_ctrl)} V over {_f(b.ctrl_duration_s)} s of control, "

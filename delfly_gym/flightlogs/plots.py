@@ -3,7 +3,9 @@
 * :func:`overlay_figure`: the same schedule flown by the real and the simulated vehicle, side by
   side in time: deviation from the set-point per axis, heading, throttle and battery;
 * :func:`step_overlay_figure`: every set-point step of a flight, the normalised response of the
-  real vehicle and of each simulated flight against the time since the command.
+  real vehicle and of each simulated flight against the time since the command;
+* :func:`startup_figure`: the first seconds of the run (the start-up figures of
+  :func:`~delfly_gym.flightlogs.statistics.startup_stats`) against the time since its start.
 """
 
 from __future__ import annotations
@@ -31,6 +33,12 @@ def _save(fig: plt.Figure, path: str | Path) -> Path:
     fig.savefig(p, dpi=110)
     plt.close(fig)
     return p
+
+
+def _label_axes(axes: Sequence[plt.Axes], labels: Sequence[str]) -> None:
+    for ax, label in zip(axes, labels, strict=True):
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
 
 
 def _heading(flight: Flight) -> tuple[Series | None, str]:
@@ -100,9 +108,7 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
         "throttle [%]",
         "battery [V]",
     )
-    for ax, label in zip(axes, labels, strict=True):
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
+    _label_axes(axes, labels)
     for k in range(3):
         axes[k].set_ylim(-250, 250)
     if math.isfinite(t0):
@@ -110,6 +116,83 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
     axes[0].legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time in the log [s] (shaded: the log's steady segments)")
     fig.suptitle(title or f"{log.name}: the real flight and its replays")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def startup_figure(
+    log: Flight, sims: Sequence[Flight], path: str | Path, span_s: float = 20.0, title: str | None = None
+) -> Path:
+    """The first ``span_s`` seconds of the run (from its start, :class:`StartupStats`) of the
+    logged flight (black) and the simulated ones (orange, the first solid): fore/aft and lateral
+    deviation (mm), the on-board fuselage pitch (1 s means, deg), the elevator command (1 s
+    means, % of full deflection; dotted: the log's steady mean) and the pitch integrator (% of
+    its clamp), against the time since the run's start (the window of the start-up figures
+    shaded). Flights without start-up figures are left out."""
+    fig, axes = plt.subplots(5, 1, figsize=(9, 11), sharex=True)
+    log_summary = summarize(log)
+    flights = [(log, log_summary, LOG_COLOR, 1.0, 1.2, "real")] + [
+        (f, summarize(f), SIM_COLOR, 1.0 if i == 0 else 0.3, 0.9, "simulated" if i == 0 else None)
+        for i, f in enumerate(sims)
+    ]
+    window = log_summary.startup.window_s if log_summary.startup is not None else 15.0
+    for ax in axes:
+        ax.axvspan(0.0, window, color="0.93", lw=0)
+    for flight, summary, color, alpha, lw, label in reversed(flights):
+        if summary.startup is None:
+            continue
+        t0 = summary.startup.start_s
+        tl = timeline(flight)
+        keep = (tl.t_s >= t0 - 2.0) & (tl.t_s <= t0 + span_s)
+        for k in range(2):
+            axes[k].plot(
+                tl.t_s[keep] - t0,
+                1e3 * tl.deviation_m[keep, k],
+                color=color,
+                alpha=alpha,
+                lw=lw,
+                label=label if k == 0 else None,
+            )
+        att = flight.euler_fus_rad
+        a = (att.t_s >= t0 - 2.0) & (att.t_s <= t0 + span_s)
+        axes[2].plot(
+            att.t_s[a] - t0,
+            _running_mean(att.t_s[a], np.degrees(att.values[a, 1]), 1.0),
+            color=color,
+            alpha=alpha,
+            lw=lw,
+        )
+        elev = flight.elevator_command
+        if elev is not None and len(elev):
+            e = (elev.t_s >= t0 - 2.0) & (elev.t_s <= t0 + span_s)
+            axes[3].plot(
+                elev.t_s[e] - t0,
+                100.0 * _running_mean(elev.t_s[e], elev.values[e], 1.0),
+                color=color,
+                alpha=alpha,
+                lw=lw,
+            )
+            if flight is log and summary.surface_commands is not None:
+                axes[3].axhline(100.0 * summary.surface_commands.elevator.mean, color=color, ls=":", lw=1.0)
+        integ = flight.attitude_integrators
+        if integ is not None and len(integ):
+            i = (integ.t_s >= t0 - 2.0) & (integ.t_s <= t0 + span_s)
+            share = 100.0 * np.asarray(integ.values)[i, 1] / INTEGRATOR_CLAMP
+            axes[4].plot(integ.t_s[i] - t0, share, color=color, alpha=alpha, lw=lw)
+    _label_axes(
+        axes,
+        (
+            "x - x_sp [mm]",
+            "y - y_sp [mm]",
+            "on-board pitch, 1 s [deg]",
+            "elevator command, 1 s [%]",
+            "pitch integrator [% clamp]",
+        ),
+    )
+    axes[0].legend(loc="upper right", fontsize=8)
+    axes[-1].set_xlim(-2.0, span_s)
+    axes[-1].set_xlabel(f"time since the run's start [s] (shaded: the start-up figures' {window:g} s)")
+    fig.suptitle(title or f"{log.name}: the start-up, real and replayed")
     fig.tight_layout()
     return _save(fig, path)
 

@@ -75,6 +75,17 @@ Flap-frequency line of the on-board attitude (``flap_line``: not in ``summary.js
     form. Channels of one message share their sampling instant: the snapshots' timing jitter
     (~10 ms, large at 14 Hz) blurs each line's power but leaves the phase between channels.
 
+Start-up (``startup``: not in ``summary.json``)
+    The first seconds of the autonomous run, from its start: the first sample of the longest
+    NAV run with control samples (the run a replay flies; the launch's throttle-up comes just
+    before it). Over
+    the position samples of its first ``startup_window_s`` (15 s): the largest fore/aft and
+    lateral ``|d|`` (the vertical one is mostly where the run started); the on-board fuselage
+    pitch's mean over its last 5 s less its mean over the first 2 s (the AHRS's start-up error
+    moving, with the speed control's command following it); and the elevator command's mean
+    over the first ``startup_elevator_s`` (5 s) less its steady mean (what the airframe asks of
+    the elevator while the start-up transient lasts, beyond its trim). ``None`` where the run is
+    shorter than the window or the flight lacks a control sample.
 Battery
     Over the ENERGY samples within the control interval (first to last control sample):
     ``sag_v_per_min`` is the least-squares slope; ``v_start_ctrl`` / ``v_end_ctrl`` are the medians
@@ -123,6 +134,7 @@ __all__ = [
     "IntegratorStats",
     "MeanStd",
     "PositionStats",
+    "StartupStats",
     "StepStats",
     "SummaryConfig",
     "ThrottleFlapStats",
@@ -133,6 +145,7 @@ __all__ = [
     "piv_ready_windows",
     "position_stats",
     "runs",
+    "startup_stats",
     "steady_segments",
     "summarize",
     "timeline",
@@ -156,6 +169,8 @@ class SummaryConfig:
     battery_window_s: float = 10.0
     target_block: int | None = None
     time_tol_s: float = 1e-6
+    startup_window_s: float = 15.0
+    startup_elevator_s: float = 5.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -283,6 +298,22 @@ class FlapLineStats:
     n_windows: int
 
 
+@dataclass(frozen=True)
+class StartupStats:
+    """The first seconds of the autonomous run (module docstring): when it started (s, the
+    flight's clock), the largest fore/aft and lateral deviation over the window [m], the
+    on-board pitch's change over it [deg] and the elevator command's mean over its first
+    seconds less the steady mean (fraction of full deflection; None without elevator commands or
+    steady samples)."""
+
+    start_s: float
+    window_s: float
+    max_abs_deviation_x_m: float
+    max_abs_deviation_y_m: float
+    pitch_change_deg: float
+    elevator_excess: float | None
+
+
 #: The share of the clamp from which an integrator sample counts as at the clamp.
 AT_CLAMP_FRACTION = 0.995
 
@@ -321,6 +352,7 @@ class FlightSummary:
     surface_commands: SurfaceCommandStats | None = None
     attitude_integrators: dict[str, IntegratorStats] | None = None
     flap_line: FlapLineStats | None = None
+    startup: StartupStats | None = None
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict (NaN -> None, tuples -> lists)."""
@@ -681,6 +713,46 @@ def flap_line_stats(
     )
 
 
+def startup_stats(
+    flight: Flight,
+    tl: Timeline,
+    surface: SurfaceCommandStats | None,
+    config: SummaryConfig = SummaryConfig(),
+) -> StartupStats | None:
+    """The start-up figures of the module docstring (None where the flight has no control
+    sample, or its run is shorter than ``config.startup_window_s``)."""
+    nav_runs = [(a, b) for a, b in runs(tl.nav) if tl.control[a : b + 1].any()]
+    if not nav_runs:
+        return None
+    run = max(nav_runs, key=lambda r: tl.t_s[r[1]] - tl.t_s[r[0]])
+    t0 = float(tl.t_s[run[0]])
+    window = config.startup_window_s
+    if tl.t_s[run[1]] < t0 + window - config.time_tol_s:
+        return None
+    in_window = (tl.t_s >= t0) & (tl.t_s <= t0 + window + config.time_tol_s)
+    dev = np.abs(tl.deviation_m[in_window])
+    att = flight.euler_fus_rad
+    pitch = np.degrees(np.asarray(att.values, dtype=np.float64)[:, 1])
+    early = (att.t_s >= t0) & (att.t_s < t0 + 2.0)
+    late = (att.t_s >= t0 + window - 5.0) & (att.t_s <= t0 + window)
+    if not early.any() or not late.any():
+        return None
+    excess = None
+    elev = flight.elevator_command
+    if elev is not None and surface is not None and math.isfinite(surface.elevator.mean):
+        first = (elev.t_s >= t0) & (elev.t_s < t0 + config.startup_elevator_s)
+        if first.any():
+            excess = float(np.mean(elev.values[first]) - surface.elevator.mean)
+    return StartupStats(
+        start_s=t0,
+        window_s=window,
+        max_abs_deviation_x_m=float(dev[:, 0].max()),
+        max_abs_deviation_y_m=float(dev[:, 1].max()),
+        pitch_change_deg=float(pitch[late].mean() - pitch[early].mean()),
+        elevator_excess=excess,
+    )
+
+
 def throttle_flap_stats(flight: Flight, tl: Timeline, flags: np.ndarray) -> ThrottleFlapStats:
     """Throttle and flap frequency over the steady samples, with linear drifts."""
     tt, th = _steady_values(tl, flags, flight.throttle_pct)
@@ -845,6 +917,7 @@ def summarize(flight: Flight, config: SummaryConfig = SummaryConfig()) -> Flight
 
     steps = find_steps(flight, tl, config)
     throttle_flap = throttle_flap_stats(flight, tl, flags)
+    surface = surface_command_stats(flight, tl, flags)
     return FlightSummary(
         flight=flight.name,
         kind="steps" if steps else "hold",
@@ -870,7 +943,8 @@ def summarize(flight: Flight, config: SummaryConfig = SummaryConfig()) -> Flight
         ),
         block_uplinks=tuple({"t_s": b.t_s, "block": b.block, "name": b.name} for b in flight.block_changes),
         pitch_command=pitch_command_stats(flight, tl, flags),
-        surface_commands=surface_command_stats(flight, tl, flags),
+        surface_commands=surface,
         attitude_integrators=integrator_stats(flight, tl, flags),
         flap_line=flap_line_stats(flight, tl, segs, throttle_flap.flap_freq_hz.mean),
+        startup=startup_stats(flight, tl, surface, config),
     )
