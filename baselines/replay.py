@@ -41,7 +41,7 @@ import numpy as np
 from delfly_gym import ENV_ID
 from delfly_gym.flightlogs import DenseTrace, Flight, FlightSummary, sample_like_log, summarize
 from delfly_gym.flightlogs.flight import AP_MODE_NAV, SPEEDCTRL_ADAPT, SPEEDCTRL_CONTROL, pprz_from_fuselage
-from delfly_gym.flightlogs.statistics import runs, timeline
+from delfly_gym.flightlogs.statistics import longest_nav_run, timeline
 from delfly_gym.parallel import run_jobs
 from delfly_gym.plant.attitude import FIRMWARE_CALL_RATE_HZ
 from delfly_gym.plant.checks import is_real_number
@@ -229,10 +229,10 @@ class Scenario:
         if not uplinks:
             raise ValueError(f"flight {flight.name} has no tunnel-speed setting; it cannot be replayed")
         tl = timeline(flight)
-        nav_runs = runs(tl.nav)
-        if not nav_runs:
+        longest = longest_nav_run(tl)
+        if longest is None:
             raise ValueError(f"flight {flight.name} has no autonomous (NAV) run")
-        i0, i1 = max(nav_runs, key=lambda r: tl.t_s[r[1]] - tl.t_s[r[0]])
+        i0, i1 = longest
         start, end = float(tl.t_s[i0]), float(tl.t_s[i1])
         if end - start < 10.0:
             raise ValueError(f"flight {flight.name}: its longest NAV run lasts {end - start:.1f} s, under 10 s")
@@ -809,8 +809,9 @@ def validate(
     (:class:`~delfly_gym.plant.attitude.AttitudeGains`; None: the scenario's, 256 Hz).
     ``ahrs_startup``: start each replay with the campaign's AHRS error at control start
     (:data:`CONTROL_START_AHRS_ERROR_DEG`); False: a settled AHRS (:meth:`Scenario.settled`).
-    ``ahrs_startup_error_deg``: another start-up error (roll, pitch; deg) for every flight (None:
-    the campaign's; ignored with a settled AHRS).
+    ``ahrs_startup_error_deg``: another mean start-up error (roll, pitch; deg) for every flight
+    (None: the campaign's; each flight's draw of the spread and its flapping before control start
+    still apply; ignored with a settled AHRS).
 
     Raises:
         ValueError: ``seeds`` or ``workers`` below 1, or a log that cannot be replayed.
@@ -834,6 +835,8 @@ def validate(
         scenarios = [sc.settled() for sc in scenarios]
         ahrs_startup_error_deg = None
     elif ahrs_startup_error_deg is not None:  # checked by the scenario, before any flying
+        if isinstance(ahrs_startup_error_deg, list):
+            ahrs_startup_error_deg = tuple(ahrs_startup_error_deg)
         scenarios = [dataclasses.replace(sc, ahrs_startup_error_deg=ahrs_startup_error_deg) for sc in scenarios]
         ahrs_startup_error_deg = scenarios[0].ahrs_startup_error_deg if scenarios else None
     jobs = [
@@ -1089,8 +1092,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument(
         "--ahrs-startup-error",
         metavar="ROLL,PITCH",
-        help="start every replay with this AHRS roll and pitch error (deg, Paparazzi frame) instead of the "
-        f"campaign's (write a negative one with '=': --ahrs-startup-error="
+        help="start every replay with this mean AHRS roll and pitch error (deg, Paparazzi frame) instead of the "
+        "campaign's (each flight's draw of its spread and its flapping before control start still apply; "
+        "--settled-ahrs for none; write a negative one with '=': --ahrs-startup-error="
         f"{CONTROL_START_AHRS_ERROR_DEG[0]:g},{CONTROL_START_AHRS_ERROR_DEG[1]:g})",
     )
     add_set_argument(p)
@@ -1117,7 +1121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if name in {f"ahrs.{f}" for f in SCENARIO_AHRS_FIELDS}:
             parser.error(
                 f"--set {x!r}: a replay takes {name} from the flight (its airframe defines and the campaign's "
-                "start-up error; --settled-ahrs starts settled)"
+                "start-up error; --settled-ahrs starts settled, --ahrs-startup-error=ROLL,PITCH sets another)"
             )
     if not (math.isfinite(args.attitude_call_rate) and args.attitude_call_rate > 0.0):
         parser.error(f"--attitude-call-rate must be a finite number > 0 (Hz), got {args.attitude_call_rate}")

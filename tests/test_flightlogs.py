@@ -427,41 +427,59 @@ def test_surface_commands_their_spread_and_the_spread_of_their_1_s_means():
 
 
 def test_startup_figures_of_a_known_launch():
-    """NAV from 20 s (the ADAPT phase until 30 s): a launch 0.3 m downstream of the set-point
-    that decays with a 2 s time constant while a 0.5 m lateral swing (sin, 0.25 Hz) fades the
-    same way; the on-board pitch falls 6 deg linearly over the first 15 s; the elevator command
-    is 0.14 for the first 5 s of the run and 0.04 after. The figures: the largest |d| x is the
-    start's 0.3 m, the largest |d| y the swing's first crest at 1 s (0.5 exp(-1/2)), the pitch
-    change the mean over the last 5 s less the mean over the first 2 s (6 x (12.5 - 1) / 15 deg
-    down), the elevator 0.10 over its steady mean. Before NAV the vehicle sat elsewhere (it
-    counts for nothing)."""
+    """NAV from 20 s (reported every 1.5 s: seen from 21 s, the run's start t0; the ADAPT phase
+    until 30 s): a launch 0.3 m downstream of the set-point that decays with a 2 s time constant
+    while a 0.5 m lateral swing (sin, 0.25 Hz) fades the same way; the on-board pitch falls by
+    0.4 deg/s for the first 15 s of NAV, then holds; the elevator command is 0.14 for the first
+    5 s of NAV and 0.04 after. At t0 (1 s into NAV) the largest |d| x is 0.3 exp(-1/2) and the
+    largest |d| y the swing's crest there, 0.5 exp(-1/2) (both fall after it); the pitch change
+    from [t0, t0 + 2) (0.4 to 1.2 deg down, mean 0.8) to [t0 + 15, t0 + 25] (6 deg down) is -5.2
+    deg; the elevator over [t0, t0 + 5) holds 4 s at 0.14 and 1 s at 0.04: 0.08 over its steady
+    0.04. Before NAV the vehicle sat elsewhere (it counts for nothing)."""
+    from delfly_gym.flightlogs.statistics import SummaryConfig, startup_stats, timeline
+
     t = np.linspace(0.0, 117.0, round(117.0 / DT) + 1)
     run = np.clip(t - 20.0, 0.0, None)
     decay = np.exp(-run / 2.0)
     pos = np.tile([0.5, 0.0, -1.75], (len(t), 1))
     pos[:, 0] += np.where(t < 20.0, 0.9, -0.3 * decay)
     pos[:, 1] += np.where(t < 20.0, 0.9, 0.5 * np.sin(2 * np.pi * 0.25 * run) * decay)
-    euler = np.tile(np.radians([2.0, 60.0, 0.0]), (len(t), 1))
-    euler[:, 1] -= np.radians(6.0 / 15.0 * np.clip(run, 0.0, 15.0))
+    euler = np.tile(np.radians([0.0, 60.0, 0.0]), (len(t), 1))
+    euler[:, 1] -= np.radians(0.4 * np.clip(run, 0.0, 15.0))
     elevator = np.where((t >= 20.0) & (run < 5.0), 0.14, 0.04)
-    ap = np.where(t < 20.0, 14, 13)  # NAV from 20 s: reported every 1.5 s, seen from 21 s
+    ap = np.where(t < 20.0, 14, 13)
     sc = np.where(t < 30.0, 3, 2)
-    trace = _trace(position_m=pos, euler_fus_rad=euler, elevator_command=elevator, ap_mode=ap, speedctrl_mode=sc)
-    su = _summary(dataclasses.replace(trace, rudder_command=np.zeros(len(t)))).startup
+    trace = _trace(
+        position_m=pos,
+        euler_fus_rad=euler,
+        elevator_command=elevator,
+        rudder_command=np.zeros(len(t)),
+        ap_mode=ap,
+        speedctrl_mode=sc,
+    )
+    su = _summary(trace).startup
     assert su is not None and su.start_s == pytest.approx(21.0) and su.window_s == 15.0
-    # from the first NAV sample at 21 s (run 1 s): x at its largest there, y's crest at run 1 s
+    assert su.pitch_late_s == (15.0, 25.0) and su.elevator_window_s == 5.0
     assert su.max_abs_deviation_x_m == pytest.approx(0.3 * math.exp(-0.5), rel=1e-3)
     assert su.max_abs_deviation_y_m == pytest.approx(0.5 * math.exp(-0.5), rel=1e-3)
-    # pitch: run 1..3 s (mean run 2 s) and run 11..16 s (clipped at 15: mean 14.2 s of the 10 Hz samples)
-    early, late = np.arange(1.0, 3.0, 0.1), np.clip(np.arange(11.0, 16.0 + 1e-9, 0.1), 0.0, 15.0)
-    assert su.pitch_change_deg == pytest.approx(-6.0 / 15.0 * (late.mean() - early.mean()), abs=0.05)
-    # the elevator over [21, 26) s: run 1..5 s at 0.14, 5..6 s at 0.04; steady mean 0.04
-    first = np.arange(1.0, 6.0 - 1e-9, 0.1)
-    assert su.elevator_excess == pytest.approx(np.mean(np.where(first < 5.0, 0.14, 0.04)) - 0.04, abs=2e-3)
-    # without elevator or rudder commands the excess is None; a run shorter than the window: None
+    assert su.pitch_change_deg == pytest.approx(-5.2, abs=0.05)  # the Paparazzi frame's pitch
+    assert su.elevator_excess == pytest.approx(0.08, abs=2e-3)
+    # non-finite elevator samples are left out (a 1 s hole in the 0.14 part: 3 s at 0.14 and 1 s
+    # at 0.04 remain, 0.075 over the steady mean); without the elevator or the rudder command: None
+    holed = elevator.copy()
+    holed[(t > 21.45) & (t < 22.45)] = math.nan
+    assert _summary(dataclasses.replace(trace, elevator_command=holed)).startup.elevator_excess == pytest.approx(
+        0.075, abs=2e-3
+    )
     assert _summary(dataclasses.replace(trace, elevator_command=None)).startup.elevator_excess is None
-    assert _summary(_trace(duration_s=30.0, ap_mode=np.where(np.arange(6001) * DT < 20.0, 14, 13))).startup is None
+    assert _summary(dataclasses.replace(trace, rudder_command=None)).startup.elevator_excess is None
+    # a run shorter than the late pitch window (25 s), or none at all: no start-up figures
+    short = np.arange(round(44.0 / DT) + 1) * DT
+    assert _summary(_trace(duration_s=44.0, ap_mode=np.where(short < 20.0, 14, 13))).startup is None
     assert _summary(_trace(duration_s=30.0, ap_mode=np.full(6001, 14))).startup is None  # never in NAV
+    flight = sample_like_log(trace, pitch_offset_rad=math.radians(70.0))
+    with pytest.raises(ValueError, match="startup_pitch_s"):
+        startup_stats(flight, timeline(flight), None, SummaryConfig(startup_pitch_s=(1.0, 25.0)))
 
 
 def test_throttle_ramp_drift_and_battery_sag():

@@ -511,12 +511,16 @@ def test_plant_overrides_for_the_validation():
 
 def test_the_start_up_error_of_a_validation_can_be_chosen():
     """``validate(..., ahrs_startup_error_deg=...)`` (``--ahrs-startup-error``) starts every
-    replay with that error, named in the tables and the JSON; with a settled AHRS it is unused."""
+    replay with that mean error: the replay flies it (its on-board pitch at the first sample
+    sits the difference above the campaign's error's, same seed and draw), the tables and the
+    JSON name it; a list is taken as the pair, a wrong one named before any flying."""
     path = [str(shipped_flights()[HOLD_08])]
-    (v,) = validate(path, seeds=1, first_seed=500, workers=1, progress=False, ahrs_startup_error_deg=(-15.0, -4.0))
+    (v,) = validate(path, seeds=1, first_seed=500, workers=1, progress=False, ahrs_startup_error_deg=[-15.0, -4.0])
+    (d,) = validate(path, seeds=1, first_seed=500, workers=1, progress=False)
     assert v.scenario.ahrs_startup_error_deg == (-15.0, -4.0) and v.as_dict()["ahrs_startup_error_deg"] == [-15.0, -4.0]
     assert "AHRS off by -15 / -4 deg" in format_validation(v).splitlines()[0]
-    (s,) = validate(path, seeds=1, workers=1, progress=False, ahrs_startup=False, ahrs_startup_error_deg=(-15.0, -4.0))
-    assert s.scenario.ahrs_startup_error_deg == (0.0, 0.0)
+    first = [r.replays[0].flight.attitude_pprz_rad.values[0] for r in (v, d)]
+    assert math.degrees(first[0][1] - first[1][1]) == pytest.approx(8.0, abs=1.0)
+    assert math.degrees(first[0][0] - first[1][0]) == pytest.approx(0.0, abs=1.0)
     with pytest.raises(ValueError, match="ahrs_startup_error_deg"):
         validate(path, seeds=1, ahrs_startup_error_deg=(0.0, 40.0))

@@ -87,8 +87,9 @@ def format_summary(s: FlightSummary) -> str:
         lines.append(
             f"start-up ({_f(su.window_s, 0)} s from {_f(su.start_s, 2)} s): largest |d| x "
             f"{_f(1000.0 * su.max_abs_deviation_x_m)} mm, y {_f(1000.0 * su.max_abs_deviation_y_m)} mm;"
-            f" on-board pitch {su.pitch_change_deg:+.1f} deg;"
-            f" elevator over its steady mean in the first 5 s {excess} of full"
+            f" on-board pitch {su.pitch_change_deg:+.1f} deg"
+            f" at {_f(su.pitch_late_s[0], 0)}-{_f(su.pitch_late_s[1], 0)} s;"
+            f" elevator over its steady mean in the first {_f(su.elevator_window_s, 0)} s {excess} of full"
         )
     b = s.battery
     lines.append(

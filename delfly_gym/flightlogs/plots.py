@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from .flight import INTEGRATOR_CLAMP, Flight, Series
-from .statistics import find_steps, summarize, timeline
+from .statistics import SummaryConfig, find_steps, longest_nav_run, summarize, timeline
 
 LOG_COLOR = "black"
 SIM_COLOR = "tab:orange"
@@ -121,28 +121,32 @@ def overlay_figure(log: Flight, sims: Sequence[Flight], path: str | Path, title:
 
 
 def startup_figure(
-    log: Flight, sims: Sequence[Flight], path: str | Path, span_s: float = 20.0, title: str | None = None
+    log: Flight, sims: Sequence[Flight], path: str | Path, span_s: float = 30.0, title: str | None = None
 ) -> Path:
-    """The first ``span_s`` seconds of the run (from its start, :class:`StartupStats`) of the
-    logged flight (black) and the simulated ones (orange, the first solid): fore/aft and lateral
-    deviation (mm), the on-board fuselage pitch (1 s means, deg), the elevator command (1 s
-    means, % of full deflection; dotted: the log's steady mean) and the pitch integrator (% of
-    its clamp), against the time since the run's start (the window of the start-up figures
-    shaded). Flights without start-up figures are left out."""
+    """The first ``span_s`` seconds of the run (from the start of its longest NAV run, as
+    :func:`~delfly_gym.flightlogs.statistics.startup_stats` reads it; replays lost early drawn
+    as far as they flew) of the logged flight (black) and the simulated ones (orange, the first
+    solid): fore/aft and lateral deviation (mm), the on-board pitch of the Paparazzi frame (1 s
+    means, deg), the elevator command (1 s means, % of full deflection; dotted: the log's
+    steady mean) and the pitch integrator (% of its clamp), against the time since the run's
+    start (the start-up figures' windows shaded: the deviations' light, the late pitch
+    window's darker)."""
     fig, axes = plt.subplots(5, 1, figsize=(9, 11), sharex=True)
     log_summary = summarize(log)
-    flights = [(log, log_summary, LOG_COLOR, 1.0, 1.2, "real")] + [
-        (f, summarize(f), SIM_COLOR, 1.0 if i == 0 else 0.3, 0.9, "simulated" if i == 0 else None)
-        for i, f in enumerate(sims)
-    ]
-    window = log_summary.startup.window_s if log_summary.startup is not None else 15.0
+    config = SummaryConfig()
+    late0, late1 = config.startup_pitch_s
     for ax in axes:
-        ax.axvspan(0.0, window, color="0.93", lw=0)
-    for flight, summary, color, alpha, lw, label in reversed(flights):
-        if summary.startup is None:
-            continue
-        t0 = summary.startup.start_s
+        ax.axvspan(0.0, config.startup_window_s, color="0.93", lw=0)
+    axes[2].axvspan(late0, late1, color="0.85", lw=0)
+    flights = [(log, LOG_COLOR, 1.0, 1.2, "real")] + [
+        (f, SIM_COLOR, 1.0 if i == 0 else 0.3, 0.9, "simulated" if i == 0 else None) for i, f in enumerate(sims)
+    ]
+    for flight, color, alpha, lw, label in reversed(flights):
         tl = timeline(flight)
+        run = longest_nav_run(tl)
+        if run is None:
+            continue
+        t0 = float(tl.t_s[run[0]])
         keep = (tl.t_s >= t0 - 2.0) & (tl.t_s <= t0 + span_s)
         for k in range(2):
             axes[k].plot(
@@ -153,7 +157,7 @@ def startup_figure(
                 lw=lw,
                 label=label if k == 0 else None,
             )
-        att = flight.euler_fus_rad
+        att = flight.attitude_pprz_rad
         a = (att.t_s >= t0 - 2.0) & (att.t_s <= t0 + span_s)
         axes[2].plot(
             att.t_s[a] - t0,
@@ -172,8 +176,8 @@ def startup_figure(
                 alpha=alpha,
                 lw=lw,
             )
-            if flight is log and summary.surface_commands is not None:
-                axes[3].axhline(100.0 * summary.surface_commands.elevator.mean, color=color, ls=":", lw=1.0)
+            if flight is log and log_summary.surface_commands is not None:
+                axes[3].axhline(100.0 * log_summary.surface_commands.elevator.mean, color=color, ls=":", lw=1.0)
         integ = flight.attitude_integrators
         if integ is not None and len(integ):
             i = (integ.t_s >= t0 - 2.0) & (integ.t_s <= t0 + span_s)
@@ -184,14 +188,14 @@ def startup_figure(
         (
             "x - x_sp [mm]",
             "y - y_sp [mm]",
-            "on-board pitch, 1 s [deg]",
+            "pitch, frame p, 1 s [deg]",
             "elevator command, 1 s [%]",
             "pitch integrator [% clamp]",
         ),
     )
     axes[0].legend(loc="upper right", fontsize=8)
     axes[-1].set_xlim(-2.0, span_s)
-    axes[-1].set_xlabel(f"time since the run's start [s] (shaded: the start-up figures' {window:g} s)")
+    axes[-1].set_xlabel("time since the run's start [s] (shaded: the start-up figures' windows)")
     fig.suptitle(title or f"{log.name}: the start-up, real and replayed")
     fig.tight_layout()
     return _save(fig, path)

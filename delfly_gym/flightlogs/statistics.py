@@ -76,16 +76,18 @@ Flap-frequency line of the on-board attitude (``flap_line``: not in ``summary.js
     (~10 ms, large at 14 Hz) blurs each line's power but leaves the phase between channels.
 
 Start-up (``startup``: not in ``summary.json``)
-    The first seconds of the autonomous run, from its start: the first sample of the longest
-    NAV run with control samples (the run a replay flies; the launch's throttle-up comes just
-    before it). Over
-    the position samples of its first ``startup_window_s`` (15 s): the largest fore/aft and
-    lateral ``|d|`` (the vertical one is mostly where the run started); the on-board fuselage
-    pitch's mean over its last 5 s less its mean over the first 2 s (the AHRS's start-up error
-    moving, with the speed control's command following it); and the elevator command's mean
-    over the first ``startup_elevator_s`` (5 s) less its steady mean (what the airframe asks of
-    the elevator while the start-up transient lasts, beyond its trim). ``None`` where the run is
-    shorter than the window or the flight lacks a control sample.
+    The first seconds of the autonomous run, from its start ``t0``: the first sample of the
+    longest NAV run (:func:`longest_nav_run`, the run a replay flies; the launch's throttle-up
+    comes just before it), which must hold a control sample. The largest fore/aft and lateral
+    ``|d|`` over the position samples in ``[t0, t0 + startup_window_s]`` (15 s; the vertical one
+    is mostly where the run started); the on-board pitch of the Paparazzi frame (where the AHRS
+    keeps its start-up error; derived from the fuselage angles where a flight lacks it): its mean over
+    ``[t0 + 15, t0 + 25]`` s (``startup_pitch_s``) less its mean over ``[t0, t0 + 2)``; and the
+    elevator command's mean over ``[t0, t0 + startup_elevator_s)`` (5 s) less its steady mean
+    (what the airframe asks of the elevator while the start-up transient lasts, beyond its
+    trim; None without elevator and rudder commands or steady samples). Each over its own
+    samples, non-finite ones left out. ``None`` where the run is shorter than the windows (a
+    replay lost within them) or the attitude has no sample in either pitch window.
 Battery
     Over the ENERGY samples within the control interval (first to last control sample):
     ``sag_v_per_min`` is the least-squares slope; ``v_start_ctrl`` / ``v_end_ctrl`` are the medians
@@ -142,6 +144,7 @@ __all__ = [
     "find_steps",
     "flap_line_stats",
     "integrator_stats",
+    "longest_nav_run",
     "piv_ready_windows",
     "position_stats",
     "runs",
@@ -171,6 +174,7 @@ class SummaryConfig:
     time_tol_s: float = 1e-6
     startup_window_s: float = 15.0
     startup_elevator_s: float = 5.0
+    startup_pitch_s: tuple[float, float] = (15.0, 25.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -301,17 +305,20 @@ class FlapLineStats:
 @dataclass(frozen=True)
 class StartupStats:
     """The first seconds of the autonomous run (module docstring): when it started (s, the
-    flight's clock), the largest fore/aft and lateral deviation over the window [m], the
-    on-board pitch's change over it [deg] and the elevator command's mean over its first
-    seconds less the steady mean (fraction of full deflection; None without elevator commands or
-    steady samples)."""
+    flight's clock) and the window of the deviations (s); the largest fore/aft and lateral
+    deviation over that window [m]; the on-board pitch's change from its first 2 s to
+    ``pitch_late_s`` after the start [deg]; the elevator command's mean over the first
+    ``elevator_window_s`` less its steady mean (fraction of full deflection; None where the
+    flight lacks the elevator or the rudder command, or has no steady sample)."""
 
     start_s: float
     window_s: float
     max_abs_deviation_x_m: float
     max_abs_deviation_y_m: float
     pitch_change_deg: float
+    pitch_late_s: tuple[float, float]
     elevator_excess: float | None
+    elevator_window_s: float
 
 
 #: The share of the clamp from which an integrator sample counts as at the clamp.
@@ -713,43 +720,60 @@ def flap_line_stats(
     )
 
 
+def longest_nav_run(tl: Timeline) -> tuple[int, int] | None:
+    """(first, last) index of the longest NAV run (by duration): the autonomous run a replay
+    flies and the start-up figures read; None without one."""
+    nav_runs = runs(tl.nav)
+    return max(nav_runs, key=lambda r: tl.t_s[r[1]] - tl.t_s[r[0]]) if nav_runs else None
+
+
 def startup_stats(
     flight: Flight,
     tl: Timeline,
     surface: SurfaceCommandStats | None,
     config: SummaryConfig = SummaryConfig(),
 ) -> StartupStats | None:
-    """The start-up figures of the module docstring (None where the flight has no control
-    sample, or its run is shorter than ``config.startup_window_s``)."""
-    nav_runs = [(a, b) for a, b in runs(tl.nav) if tl.control[a : b + 1].any()]
-    if not nav_runs:
+    """The start-up figures of the module docstring: None where the longest NAV run holds no
+    control sample or is shorter than ``config.startup_window_s`` and the end of
+    ``config.startup_pitch_s``, or the on-board attitude has no sample in the first 2 s or in
+    the late window (a replay lost that early has none)."""
+    window, elevator_s = config.startup_window_s, config.startup_elevator_s
+    late0, late1 = config.startup_pitch_s
+    if not (2.0 <= late0 < late1 and 0.0 < elevator_s <= window):
+        raise ValueError(
+            f"SummaryConfig: startup_pitch_s must start at 2 s or later and end after it, and "
+            f"startup_elevator_s be within (0, startup_window_s]; got {config.startup_pitch_s!r}, {elevator_s!r}"
+        )
+    run = longest_nav_run(tl)
+    if run is None or not tl.control[run[0] : run[1] + 1].any():
         return None
-    run = max(nav_runs, key=lambda r: tl.t_s[r[1]] - tl.t_s[r[0]])
-    t0 = float(tl.t_s[run[0]])
-    window = config.startup_window_s
-    if tl.t_s[run[1]] < t0 + window - config.time_tol_s:
+    t0, tol = float(tl.t_s[run[0]]), config.time_tol_s
+    if tl.t_s[run[1]] < t0 + max(window, late1) - tol:
         return None
-    in_window = (tl.t_s >= t0) & (tl.t_s <= t0 + window + config.time_tol_s)
+    in_window = (tl.t_s >= t0) & (tl.t_s <= t0 + window + tol)
     dev = np.abs(tl.deviation_m[in_window])
-    att = flight.euler_fus_rad
+    att = flight.attitude_pprz_rad
     pitch = np.degrees(np.asarray(att.values, dtype=np.float64)[:, 1])
-    early = (att.t_s >= t0) & (att.t_s < t0 + 2.0)
-    late = (att.t_s >= t0 + window - 5.0) & (att.t_s <= t0 + window)
+    early = (att.t_s >= t0) & (att.t_s < t0 + 2.0) & np.isfinite(pitch)
+    late = (att.t_s >= t0 + late0 - tol) & (att.t_s <= t0 + late1 + tol) & np.isfinite(pitch)
     if not early.any() or not late.any():
         return None
     excess = None
     elev = flight.elevator_command
     if elev is not None and surface is not None and math.isfinite(surface.elevator.mean):
-        first = (elev.t_s >= t0) & (elev.t_s < t0 + config.startup_elevator_s)
+        values = np.asarray(elev.values, dtype=np.float64)
+        first = (elev.t_s >= t0) & (elev.t_s < t0 + elevator_s) & np.isfinite(values)
         if first.any():
-            excess = float(np.mean(elev.values[first]) - surface.elevator.mean)
+            excess = float(np.mean(values[first]) - surface.elevator.mean)
     return StartupStats(
         start_s=t0,
         window_s=window,
-        max_abs_deviation_x_m=float(dev[:, 0].max()),
-        max_abs_deviation_y_m=float(dev[:, 1].max()),
+        max_abs_deviation_x_m=float(np.nanmax(dev[:, 0])),
+        max_abs_deviation_y_m=float(np.nanmax(dev[:, 1])),
         pitch_change_deg=float(pitch[late].mean() - pitch[early].mean()),
+        pitch_late_s=(float(late0), float(late1)),
         elevator_excess=excess,
+        elevator_window_s=elevator_s,
     )
 
 
