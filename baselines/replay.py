@@ -54,17 +54,26 @@ from .firmware import FirmwareGains, heading_reset_of_defines, rate_low_pass_of_
 
 BATTERY_READING_STEP_V = 0.1
 """The firmware's battery reading: whole decivolts, truncated."""
-CONTROL_START_AHRS_ERROR_DEG: tuple[float, float] = (-15.0, -12.0)
+CONTROL_START_AHRS_ERROR_DEG: tuple[float, float] = (-15.0, 0.0)
 """The AHRS's roll and pitch error (Paparazzi body frame, deg) when the campaign's flights
 start flapping flight (a first launch: within 0-1.5 s of control start), which the firmware's
 complementary filter then removes
 (:class:`~delfly_gym.plant.sensors.AhrsParams`, ``startup_*``). Roll: the filter's response
 fitted to the on-board roll of the four first launches (``python -m baselines.ahrs_startup``:
 13.3-17.7 deg, mean 16.1; -15 kept, within one spread: 85 against 84 of 106 replay figures at
-seeds 0-9, 84 either way at seeds 10-19);
-pitch: the largest error the replays' 0.8 m/s starts survive (at -14 deg one replay in ten of
-each step flight leaves the tunnel in the adaptation phase), below the fits to the logged pitch
-command (8-20 deg; README "Against real flights")."""
+seeds 0-9, 84 either way at seeds 10-19). Pitch: 0 (0.7; -12 before): the fits of the hold
+flights' on-board pitch with the gyro-bias shift below put it at 0.1 and 1.6 deg (``python -m
+baselines.ahrs_startup --axis pitch``): the pitch estimate is right at release and goes wrong
+after it."""
+CONTROL_START_AHRS_BIAS_DEG_S: tuple[float, float] = (0.0, -1.0)
+"""The gyro-bias shift (roll, pitch of the Paparazzi frame; deg/s) that the campaign's
+throttle-up brings and that the AHRS's bias estimate has not learnt
+(:class:`~delfly_gym.plant.sensors.AhrsParams`, ``startup_*_bias_rad_s``; 0.7): pitch, the mean
+of the hold flights' fits (-0.77 and -1.26 deg/s; ``python -m baselines.ahrs_startup --axis
+pitch``; the step flights' first steps come too soon for a fit, and their start-up pitch change
+is half the hold flights'); roll none (its climb fits an error at release)."""
+CONTROL_START_AHRS_BIAS_TIME_S = 22.0
+"""Its decay time (s): the mean of the hold flights' fits (24 and 21 s)."""
 CONTROL_START_AHRS_SPREAD_DEG = 2.0
 """Its spread from flight to flight per axis (std, deg: the roll fits' 1.9)."""
 FLAPPING_FLAP_HZ = 10.0
@@ -138,6 +147,9 @@ class Scenario:
             (deg; default the campaign's, :data:`CONTROL_START_AHRS_ERROR_DEG`; ``(0, 0)`` with a
             zero spread: a settled start, as the env's default).
         ahrs_startup_spread_deg: its spread per flight and axis (std, deg).
+        ahrs_startup_bias_deg_s, ahrs_startup_bias_time_s: the gyro-bias shift the run's
+            throttle-up brings (roll, pitch; deg/s) and its decay time (s; default the
+            campaign's, :data:`CONTROL_START_AHRS_BIAS_DEG_S`; zero with a settled AHRS).
         wind_speed_changes: uplinks of the tunnel-speed setting during the run that change it
             (``(t_s after control start, m/s)``): not replayed (a replay flies one tunnel speed,
             the setting in force at control start, :attr:`wind_speed_mps`); the validation names
@@ -173,6 +185,8 @@ class Scenario:
     wind_speed_changes: tuple[tuple[float, float], ...] = ()
     start_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     start_offset_clipped: bool = False
+    ahrs_startup_bias_deg_s: tuple[float, float] = CONTROL_START_AHRS_BIAS_DEG_S
+    ahrs_startup_bias_time_s: float = CONTROL_START_AHRS_BIAS_TIME_S
 
     def __post_init__(self) -> None:
         if not isinstance(self.tunnel, TunnelCondition):
@@ -202,6 +216,17 @@ class Scenario:
             raise ValueError(
                 f"Scenario.start_offset_m must be three numbers within +-{MAX_START_OFFSET_M} m, got {off!r}"
             )
+        shift, shift_time = self.ahrs_startup_bias_deg_s, self.ahrs_startup_bias_time_s
+        if not (
+            isinstance(shift, tuple)
+            and len(shift) == 2
+            and all(is_real_number(b) and math.isfinite(b) and abs(b) <= 11.0 for b in shift)
+        ):
+            raise ValueError(f"Scenario.ahrs_startup_bias_deg_s must be (roll, pitch) within +-11 deg/s, got {shift!r}")
+        if not (is_real_number(shift_time) and math.isfinite(shift_time) and 0.0 < shift_time <= 3600.0):
+            raise ValueError(f"Scenario.ahrs_startup_bias_time_s must be in (0, 3600] s, got {shift_time!r}")
+        object.__setattr__(self, "ahrs_startup_bias_deg_s", (float(shift[0]), float(shift[1])))
+        object.__setattr__(self, "ahrs_startup_bias_time_s", float(shift_time))
         object.__setattr__(self, "start_offset_m", tuple(float(o) for o in off))
         # numpy scalars accepted, stored as floats (the validation's JSON)
         object.__setattr__(self, "ahrs_startup_error_deg", (float(err[0]), float(err[1])))
@@ -211,7 +236,11 @@ class Scenario:
     def settled(self) -> Scenario:
         """The scenario with a settled AHRS at control start (no start-up error)."""
         return dataclasses.replace(
-            self, ahrs_startup_error_deg=(0.0, 0.0), ahrs_startup_spread_deg=0.0, ahrs_flapping_before_s=0.0
+            self,
+            ahrs_startup_error_deg=(0.0, 0.0),
+            ahrs_startup_spread_deg=0.0,
+            ahrs_flapping_before_s=0.0,
+            ahrs_startup_bias_deg_s=(0.0, 0.0),
         )
 
     @property
@@ -343,6 +372,9 @@ class Scenario:
             startup_pitch_error_rad=math.radians(pitch_deg),
             startup_error_std_rad=math.radians(self.ahrs_startup_spread_deg),
             startup_filtered_s=self.ahrs_flapping_before_s,
+            startup_roll_bias_rad_s=math.radians(self.ahrs_startup_bias_deg_s[0]),
+            startup_pitch_bias_rad_s=math.radians(self.ahrs_startup_bias_deg_s[1]),
+            startup_bias_time_s=self.ahrs_startup_bias_time_s,
         )
         return {
             **self.tunnel.env_kwargs(),
@@ -755,6 +787,8 @@ class FlightValidation:
             "ahrs_rate_low_pass": self.scenario.ahrs_rate_low_pass,
             "ahrs_startup_error_deg": list(self.scenario.ahrs_startup_error_deg),
             "ahrs_startup_spread_deg": self.scenario.ahrs_startup_spread_deg,
+            "ahrs_startup_bias_deg_s": list(self.scenario.ahrs_startup_bias_deg_s),
+            "ahrs_startup_bias_time_s": self.scenario.ahrs_startup_bias_time_s,
             "ahrs_flapping_before_s": self.scenario.ahrs_flapping_before_s,
             "start_offset_m": list(self.scenario.start_offset_m),
             "start_offset_clipped": self.scenario.start_offset_clipped,
@@ -905,9 +939,14 @@ def _fmt(v: float | None, digits: int = 2) -> str:
 
 def _startup_note(s: Scenario) -> str:
     roll, pitch = s.ahrs_startup_error_deg
-    if roll == pitch == 0.0 and s.ahrs_startup_spread_deg == 0.0:
+    shift = s.ahrs_startup_bias_deg_s
+    if roll == pitch == 0.0 and s.ahrs_startup_spread_deg == 0.0 and not any(shift):
         return ", AHRS settled at control start"
     note = f", AHRS off by {roll:g} / {pitch:g} deg (roll / pitch) at the flapping's start"
+    if any(shift):
+        note += (
+            f" with a gyro-bias shift of {shift[0]:g} / {shift[1]:g} deg/s decaying in {s.ahrs_startup_bias_time_s:g} s"
+        )
     note += f", {s.ahrs_flapping_before_s:.1f} s of flapping before control" if s.ahrs_flapping_before_s else ""
     if any(s.start_offset_m):
         x, y, z = s.start_offset_m
@@ -1158,6 +1197,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.settled_ahrs
         else list(startup_error if startup_error is not None else CONTROL_START_AHRS_ERROR_DEG),
         "ahrs_startup_spread_deg": 0.0 if args.settled_ahrs else CONTROL_START_AHRS_SPREAD_DEG,
+        "ahrs_startup_bias_deg_s": [0.0, 0.0] if args.settled_ahrs else list(CONTROL_START_AHRS_BIAS_DEG_S),
+        "ahrs_startup_bias_time_s": CONTROL_START_AHRS_BIAS_TIME_S,
         "set": list(args.set),
         "flights": [v.as_dict() for v in results],
         "campaign": [effect.as_dict()] if effect else [],

@@ -536,6 +536,64 @@ def test_complementary_filter_transition_is_the_matrix_exponential(zeta):
     np.testing.assert_allclose(big, expm(np.array([[-2.0 * z * wn, 1.0], [-wn * wn, 0.0]]) * 500.0), atol=1e-12)
 
 
+@pytest.mark.parametrize("dt", [1.0 / 30.0, 26.5, 600.0])
+def test_the_start_up_transition_with_a_gyro_bias_shift_is_the_matrix_exponential(dt):
+    """x = (e, beta, c): e' = -2 zeta w_n e + beta, beta' = -w_n^2 e - c / tau, c' = -c / tau.
+    Its transition is exp(A dt) (scipy's), its (e, beta) block the filter's without the shift."""
+    from scipy.linalg import expm
+
+    from delfly_gym.plant.sensors import complementary_filter_transition, startup_transition
+
+    omega, zeta, weight, tau = 0.063, 0.9, 0.2, 22.0
+    wn = omega * weight
+    a = np.array([[-2.0 * zeta * wn, 1.0, 0.0], [-wn * wn, 0.0, -1.0 / tau], [0.0, 0.0, -1.0 / tau]])
+    f11, f12, g1, f21, f22, g2, d = startup_transition(omega, zeta, weight, tau, dt)
+    got = np.array([[f11, f12, g1], [f21, f22, g2], [0.0, 0.0, d]])
+    np.testing.assert_allclose(got, expm(a * dt), rtol=1e-9, atol=1e-13)
+    np.testing.assert_allclose(
+        [f11, f12, f21, f22], complementary_filter_transition(omega, zeta, weight, dt), rtol=1e-10, atol=1e-15
+    )
+
+
+def test_a_gyro_bias_shift_at_the_flappings_start_pulls_the_estimate_off_and_the_filter_back():
+    """AhrsParams.startup_pitch_bias_rad_s = b0 (decaying in startup_bias_time_s), no start-up
+    error: the estimate starts right, its pitch error then follows (f12 + g1)(t) b0 of the
+    filter with the shift (the bias estimate lags the whole shift), down by 10.7 deg at 30 s
+    for -1 deg/s in 22 s, back within 1 deg at 120 s; roll untouched. A shift of an earlier launch is not
+    carried into a reset's startup_filtered_s (the start-up error is)."""
+    from delfly_gym.flightlogs.flight import pprz_from_fuselage
+    from delfly_gym.plant.dynamics import S_AHRS_BIAS_ERR, S_AHRS_BIAS_SHIFT, S_AHRS_STARTUP, S_EST
+    from delfly_gym.plant.sensors import AhrsParams, startup_transition
+
+    b0 = math.radians(-1.0)
+    ahrs = AhrsParams(**QUIET_AHRS, startup_pitch_bias_rad_s=b0, startup_bias_time_s=22.0)
+    config = PlantConfig(wind_speed_mps=0.8, ahrs=ahrs, **{**DISTURBANCES_OFF, "sensor_noise": 1.0})
+    sim = TunnelSimulator(config)
+    sim.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)
+    offset = config.gains().pitch_offset_rad
+
+    def error():
+        est = pprz_from_fuselage(sim.state[0, S_EST : S_EST + 3], offset)
+        true = pprz_from_fuselage(sim.summary()[0, 6:9], offset)
+        return est[:2] - true[:2]
+
+    np.testing.assert_allclose(error(), [0.0, 0.0], atol=1e-12)
+    assert sim.state[0, S_AHRS_BIAS_SHIFT + 1] == sim.state[0, S_AHRS_BIAS_ERR + 1] == b0
+    worst = 0.0
+    for k in range(1, 3601):
+        sim.step()
+        worst = min(worst, error()[1])
+        if k in (900, 3600):
+            t = k * config.control_dt_s
+            _, f12, g1, _, _, _, _ = startup_transition(0.063, 0.9, 0.2, 22.0, t)
+            np.testing.assert_allclose(error(), [0.0, (f12 + g1) * b0], atol=2e-5)
+    assert math.degrees(worst) == pytest.approx(-10.7, abs=0.3) and abs(math.degrees(error()[1])) < 2.0
+    filtered = TunnelSimulator(dataclasses.replace(config, ahrs=dataclasses.replace(ahrs, startup_filtered_s=26.5)))
+    filtered.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)
+    assert filtered.state[0, S_AHRS_BIAS_SHIFT + 1] == b0 and filtered.state[0, S_AHRS_STARTUP + 1] == 0.0
+    assert AhrsParams().startup_pitch_bias_rad_s == AhrsParams().startup_roll_bias_rad_s == 0.0
+
+
 @pytest.mark.parametrize(
     "field, value",
     [
@@ -547,6 +605,10 @@ def test_complementary_filter_transition_is_the_matrix_exponential(zeta):
         ("startup_roll_error_rad", 0.6),
         ("startup_pitch_error_rad", math.nan),
         ("startup_error_std_rad", 0.3),
+        ("startup_pitch_bias_rad_s", 0.3),
+        ("startup_roll_bias_rad_s", math.inf),
+        ("startup_bias_time_s", 0.0),
+        ("startup_bias_time_s", 4000.0),
     ],
 )
 def test_ahrs_filter_and_start_up_arguments_are_checked(field, value):

@@ -10,6 +10,8 @@ import pytest
 from baselines import CascadeController
 from baselines.firmware import FirmwareGains, heading_reset_of_defines, rate_low_pass_of_defines
 from baselines.replay import (
+    CONTROL_START_AHRS_BIAS_DEG_S,
+    CONTROL_START_AHRS_BIAS_TIME_S,
     CONTROL_START_AHRS_ERROR_DEG,
     FlightValidation,
     GainChange,
@@ -102,15 +104,20 @@ def test_scenario_of_the_hold_flight(hold_flight):
             dataclasses.replace(sc, start_offset_m=bad)
     # 11 July's firmware: AHRS_USE_GPS_HEADING_ONLY 1, the heading reset at every packet
     assert sc.ahrs_heading_reset is True
-    # the replay starts at control start: the AHRS off by the campaign's start-up error
-    assert sc.ahrs_startup_error_deg == CONTROL_START_AHRS_ERROR_DEG == (-15.0, -12.0)
+    # the replay starts at control start: the AHRS off by the campaign's start-up error in
+    # roll, in pitch the gyro-bias shift the throttle-up brings (0.7)
+    assert sc.ahrs_startup_error_deg == CONTROL_START_AHRS_ERROR_DEG == (-15.0, 0.0)
+    assert sc.ahrs_startup_bias_deg_s == CONTROL_START_AHRS_BIAS_DEG_S == (0.0, -1.0)
+    assert sc.ahrs_startup_bias_time_s == CONTROL_START_AHRS_BIAS_TIME_S == 22.0
     assert sc.env_kwargs()["ahrs"] == AhrsParams(
         heading_reset_on_tracking=True,
         rate_low_pass=1.0,  # 11 July's airframe: no rate low-pass
         startup_roll_error_rad=math.radians(-15.0),
-        startup_pitch_error_rad=math.radians(-12.0),
+        startup_pitch_error_rad=0.0,
         startup_error_std_rad=math.radians(2.0),
         startup_filtered_s=sc.ahrs_flapping_before_s,  # launched 0.26 s before NAV
+        startup_pitch_bias_rad_s=math.radians(-1.0),
+        startup_bias_time_s=22.0,
     )
     assert sc.ahrs_flapping_before_s == pytest.approx(0.26, abs=0.05)
     assert sc.settled().env_kwargs()["ahrs"] == AhrsParams(heading_reset_on_tracking=True, rate_low_pass=1.0)
@@ -119,6 +126,12 @@ def test_scenario_of_the_hold_flight(hold_flight):
             dataclasses.replace(sc, ahrs_startup_error_deg=bad)
     with pytest.raises(ValueError, match="ahrs_startup_spread_deg"):
         dataclasses.replace(sc, ahrs_startup_spread_deg=-1.0)
+    for bad in ((0.0, 12.0), (0.0,), (math.nan, 0.0), [0.0, -1.0]):
+        with pytest.raises(ValueError, match="ahrs_startup_bias_deg_s"):
+            dataclasses.replace(sc, ahrs_startup_bias_deg_s=bad)
+    for bad in (0.0, -1.0, math.inf):
+        with pytest.raises(ValueError, match="ahrs_startup_bias_time_s"):
+            dataclasses.replace(sc, ahrs_startup_bias_time_s=bad)
 
 
 def test_scenario_of_a_step_flight(step_flight):
@@ -412,9 +425,11 @@ def test_reduced_validation_of_two_flights():
     start, still = {c.quantity: c for c in results[1].comparisons}, {c.quantity: c for c in settled.comparisons}
     assert settled.scenario.ahrs_startup_error_deg == (0.0, 0.0)
     assert "AHRS settled at control start" in format_validation(settled).splitlines()[0]
-    assert "AHRS off by -15 / -12 deg" in format_validation(results[1]).splitlines()[0]
+    head = format_validation(results[1]).splitlines()[0]
+    assert "AHRS off by -15 / 0 deg" in head and "gyro-bias shift of 0 / -1 deg/s decaying in 22 s" in head
     doc = results[1].as_dict()
-    assert doc["ahrs_startup_error_deg"] == [-15.0, -12.0] and doc["ahrs_startup_spread_deg"] == 2.0
+    assert doc["ahrs_startup_error_deg"] == [-15.0, 0.0] and doc["ahrs_startup_spread_deg"] == 2.0
+    assert doc["ahrs_startup_bias_deg_s"] == [0.0, -1.0] and doc["ahrs_startup_bias_time_s"] == 22.0
     assert doc["ahrs_flapping_before_s"] == pytest.approx(1.5, abs=0.05)
     assert still["pitch command drift"].sim_mean < start["pitch command drift"].sim_mean - 1.0
     assert still["wing-axis tilt std"].sim_mean < 0.85 * start["wing-axis tilt std"].sim_mean
@@ -470,6 +485,26 @@ def test_the_start_up_fit_recovers_the_logs_roll_climb(hold_flight, tmp_path):
         fit_main(["--weight", "2"])
 
 
+def test_the_pitch_fit_finds_the_gyro_bias_shift_of_the_hold_flight(hold_flight, capsys):
+    """``--axis pitch``: the response to a shift alone is 0 at the start and (f12 + g1)(t) b0
+    later; fitted to the 11 July 0.8 m/s hold flight's on-board pitch it finds the estimate
+    right at the start (within 2 deg), a shift of -0.6 to -0.9 deg/s decaying in 15-35 s, and a
+    residual half that of an error at release alone (1.55 against 2.9 deg)."""
+    from baselines.ahrs_startup import fit_pitch_startup, pitch_response
+    from baselines.ahrs_startup import main as fit_main
+    from delfly_gym.plant.sensors import startup_transition
+
+    ahrs = AhrsParams()
+    assert pitch_response(np.array([0.0]), ahrs, 0.0, -1.0, 22.0)[0] == pytest.approx(0.0, abs=1e-12)
+    _, f12, g1, _, _, _, _ = startup_transition(0.063, 0.9, 0.2, 22.0, 30.0)
+    assert pitch_response(np.array([30.0]), ahrs, 0.0, -1.0, 22.0)[0] == pytest.approx(-(f12 + g1), rel=1e-12)
+    fit = fit_pitch_startup(hold_flight)
+    assert abs(fit.startup_error_deg) < 2.0 and -0.9 < fit.bias_shift_deg_s < -0.6 and 15.0 < fit.bias_time_s < 35.0
+    assert fit.rms_deg < 2.0 and fit.n_means > 100 and fit.weight == 0.2
+    assert fit_main([HOLD_08, "--axis", "pitch"]) == 0
+    assert "gyro-bias shift [deg/s]" in capsys.readouterr().out
+
+
 def test_plant_overrides_for_the_validation():
     """``--set COMPONENT.FIELD=VALUE``: the named fields of the named components replaced (aero
     from the shipped fit), several per component; every mistake named."""
@@ -520,7 +555,7 @@ def test_the_start_up_error_of_a_validation_can_be_chosen():
     assert v.scenario.ahrs_startup_error_deg == (-15.0, -4.0) and v.as_dict()["ahrs_startup_error_deg"] == [-15.0, -4.0]
     assert "AHRS off by -15 / -4 deg" in format_validation(v).splitlines()[0]
     first = [r.replays[0].flight.attitude_pprz_rad.values[0] for r in (v, d)]
-    assert math.degrees(first[0][1] - first[1][1]) == pytest.approx(8.0, abs=1.0)
+    assert math.degrees(first[0][1] - first[1][1]) == pytest.approx(-4.0, abs=1.0)
     assert math.degrees(first[0][0] - first[1][0]) == pytest.approx(0.0, abs=1.0)
     with pytest.raises(ValueError, match="ahrs_startup_error_deg"):
         validate(path, seeds=1, ahrs_startup_error_deg=(0.0, 40.0))

@@ -50,6 +50,7 @@ from .sensors import (
     ou_advance,
     ou_coefficients,
     record_capture_row,
+    startup_transition,
 )
 from .streams import fill_row, next_normal, next_uniform
 from .turbulence import N_TURB_STATE, T_SIGMA_V, T_SIGMA_W, turbulence_step_row
@@ -80,6 +81,9 @@ STATE_FIELDS: tuple[str, ...] = (
     "ahrs_pitch_startup_error_rad",
     "ahrs_roll_bias_error_rad_s",
     "ahrs_pitch_bias_error_rad_s",
+    # the gyro-bias shift the flapping brings (AhrsParams.startup_*_bias_rad_s), decaying
+    "ahrs_roll_bias_shift_rad_s",
+    "ahrs_pitch_bias_shift_rad_s",
     "gyro_bias_p_rad_s",
     "gyro_bias_q_rad_s",
     "gyro_bias_r_rad_s",
@@ -124,6 +128,7 @@ S_ATT = S["attitude_loop_0"]
 S_AHRS_ERR = S["ahrs_roll_error_rad"]
 S_AHRS_STARTUP = S["ahrs_roll_startup_error_rad"]
 S_AHRS_BIAS_ERR = S["ahrs_roll_bias_error_rad_s"]
+S_AHRS_BIAS_SHIFT = S["ahrs_roll_bias_shift_rad_s"]
 S_GYRO_BIAS = S["gyro_bias_p_rad_s"]
 S_EST = S["est_roll_rad"]
 S_GYRO = S["gyro_p_rad_s"]
@@ -184,6 +189,9 @@ PLANT_FIELDS: tuple[str, ...] = (
     "ahrs_startup_pitch_rad",
     "ahrs_startup_std_rad",
     "ahrs_startup_filtered_s",
+    "ahrs_startup_roll_bias_rad_s",
+    "ahrs_startup_pitch_bias_rad_s",
+    "ahrs_startup_bias_time_s",
     "ahrs_filter_omega_rad_s",
     "ahrs_filter_zeta",
     "ahrs_filter_weight",
@@ -210,6 +218,9 @@ PLANT_FIELDS: tuple[str, ...] = (
     "ahrs_filter_f12",
     "ahrs_filter_f21",
     "ahrs_filter_f22",
+    "ahrs_filter_g1",  # the gyro-bias shift's column and decay (startup_transition)
+    "ahrs_filter_g2",
+    "ahrs_filter_shift_decay",
     # the tunnel's intermittent unsteadiness (PlantConfig.intermittency_*): mean dwell times of
     # the calm and the gusty spells (s; 0: off), the calm spells' intensity, the intensity's
     # ramp time (s); derived: the gusty spells' intensity, the ramp's decay per period and the
@@ -277,6 +288,7 @@ P_MOUNT_ROCK = P["mount_rocking_roll_rad_per_n"]  # roll, pitch, yaw: three cons
 P_AHRS_HDG_RESET = P["ahrs_heading_reset"]
 P_AHRS_FILTER_OMEGA, P_AHRS_FILTER_ZETA = P["ahrs_filter_omega_rad_s"], P["ahrs_filter_zeta"]
 P_AHRS_FILTER_WEIGHT, P_AHRS_FILTER_F11 = P["ahrs_filter_weight"], P["ahrs_filter_f11"]
+P_AHRS_BIAS_TIME = P["ahrs_startup_bias_time_s"]
 P_INT_CALM_S, P_INT_GUSTY_S = P["intermittency_calm_s"], P["intermittency_gusty_s"]
 P_INT_CALM_SCALE, P_INT_RAMP_S = P["intermittency_calm_scale"], P["intermittency_ramp_s"]
 P_INT_GUSTY_SCALE, P_INT_RAMP_DECAY = P["intermittency_gusty_scale"], P["intermittency_ramp_decay"]
@@ -379,6 +391,9 @@ def derive_plant(pp: np.ndarray, dt: float, control_dt: float) -> None:
     f = P_AHRS_FILTER_F11
     pp[f], pp[f + 1], pp[f + 2], pp[f + 3] = complementary_filter_transition(
         pp[P_AHRS_FILTER_OMEGA], pp[P_AHRS_FILTER_ZETA], pp[P_AHRS_FILTER_WEIGHT], control_dt
+    )
+    _, _, pp[f + 4], _, _, pp[f + 5], pp[f + 6] = startup_transition(
+        pp[P_AHRS_FILTER_OMEGA], pp[P_AHRS_FILTER_ZETA], pp[P_AHRS_FILTER_WEIGHT], pp[P_AHRS_BIAS_TIME], control_dt
     )
     (
         pp[P_INT_GUSTY_SCALE],
@@ -498,9 +513,10 @@ def slow_processes(
             s[S_AHRS_ERR + 2] = ou_advance(s[S_AHRS_ERR + 2], p[P_AHRS_HDG_DECAY], p[P_AHRS_HDG_GAIN], n[3])
         f = P_AHRS_FILTER_F11
         for i in range(2):  # the complementary filter removing the start-up error
-            y, beta = s[S_AHRS_STARTUP + i], s[S_AHRS_BIAS_ERR + i]
-            s[S_AHRS_STARTUP + i] = p[f] * y + p[f + 1] * beta
-            s[S_AHRS_BIAS_ERR + i] = p[f + 2] * y + p[f + 3] * beta
+            y, beta, shift = s[S_AHRS_STARTUP + i], s[S_AHRS_BIAS_ERR + i], s[S_AHRS_BIAS_SHIFT + i]
+            s[S_AHRS_STARTUP + i] = p[f] * y + p[f + 1] * beta + p[f + 4] * shift
+            s[S_AHRS_BIAS_ERR + i] = p[f + 2] * y + p[f + 3] * beta + p[f + 5] * shift
+            s[S_AHRS_BIAS_SHIFT + i] = p[f + 6] * shift
         for i in range(3):
             e = 0.5 * (s[S_AHRS_ERR + i] + s[S_AHRS_STARTUP + i]) if i < 2 else 0.5 * s[S_AHRS_ERR + i]
             scratch[b, X_ERR_HALF + 2 * i] = math.cos(e)

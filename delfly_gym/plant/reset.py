@@ -14,6 +14,7 @@ from .dynamics import (
     C_PITCH,
     C_THROTTLE,
     S_AHRS_BIAS_ERR,
+    S_AHRS_BIAS_SHIFT,
     S_AHRS_ERR,
     S_AHRS_STARTUP,
     S_ATT,
@@ -42,7 +43,7 @@ from .sensors import (
     K_RECEIVED,
     K_T,
     K_X,
-    complementary_filter_transition,
+    startup_transition,
 )
 from .streams import next_normal, next_uniform, seed_row
 from .turbulence import N_TURB_STATE, fill_stationary_state
@@ -60,6 +61,9 @@ _P_STARTUP_ROLL = P["ahrs_startup_roll_rad"]
 _P_STARTUP_PITCH = P["ahrs_startup_pitch_rad"]
 _P_STARTUP_STD = P["ahrs_startup_std_rad"]
 _P_STARTUP_FILTERED = P["ahrs_startup_filtered_s"]
+_P_STARTUP_ROLL_BIAS = P["ahrs_startup_roll_bias_rad_s"]
+_P_STARTUP_PITCH_BIAS = P["ahrs_startup_pitch_bias_rad_s"]
+_P_BIAS_TIME = P["ahrs_startup_bias_time_s"]
 _P_FILTER_OMEGA, _P_FILTER_ZETA = P["ahrs_filter_omega_rad_s"], P["ahrs_filter_zeta"]
 _P_FILTER_WEIGHT = P["ahrs_filter_weight"]
 _P_MEANDER_STD, _P_MEANDER_TIME = P["meander_std_mps"], P["meander_time_s"]
@@ -242,12 +246,18 @@ def write_reset(
     # the AHRS's low-passed rates settled on the gyros at rest (their biases, frame p)
     s[S_RATE_LP], s[S_RATE_LP + 1] = s[S_GYRO_BIAS + 1], s[S_GYRO_BIAS + 2]
     if pp[_P_STARTUP_FILTERED] > 0.0:  # the filter already at work for that long
-        f11, _, f21, _ = complementary_filter_transition(
-            pp[_P_FILTER_OMEGA], pp[_P_FILTER_ZETA], pp[_P_FILTER_WEIGHT], pp[_P_STARTUP_FILTERED]
+        f11, _, _, f21, _, _, _ = startup_transition(
+            pp[_P_FILTER_OMEGA], pp[_P_FILTER_ZETA], pp[_P_FILTER_WEIGHT], pp[_P_BIAS_TIME], pp[_P_STARTUP_FILTERED]
         )
         for i in range(2):
             e = s[S_AHRS_STARTUP + i]
             s[S_AHRS_STARTUP + i], s[S_AHRS_BIAS_ERR + i] = f11 * e, f21 * e
+    # the gyro-bias shift the run's throttle-up brings, which the bias estimate has not learnt
+    # yet (a shift of an earlier launch is taken as gone in the idle before this one)
+    s[S_AHRS_BIAS_SHIFT] = pp[_P_STARTUP_ROLL_BIAS]
+    s[S_AHRS_BIAS_SHIFT + 1] = pp[_P_STARTUP_PITCH_BIAS]
+    s[S_AHRS_BIAS_ERR] += pp[_P_STARTUP_ROLL_BIAS]
+    s[S_AHRS_BIAS_ERR + 1] += pp[_P_STARTUP_PITCH_BIAS]
     # the first observation: the AHRS's estimate of the Paparazzi body frame (roll 0, the pitch
     # less the offset, the heading) with its errors, as the kernel writes it every period
     offset = v[R_PITCH_OFFSET]

@@ -155,6 +155,9 @@ class AhrsParams:
     startup_pitch_error_rad: float = 0.0
     startup_error_std_rad: float = 0.0
     startup_filtered_s: float = 0.0
+    startup_roll_bias_rad_s: float = 0.0
+    startup_pitch_bias_rad_s: float = 0.0
+    startup_bias_time_s: float = 22.0
     filter_omega_rad_s: float = 0.063
     filter_zeta: float = 0.9
     filter_weight: float = 0.2
@@ -174,6 +177,9 @@ class AhrsParams:
             elif k in ("startup_roll_error_rad", "startup_pitch_error_rad"):
                 if not (math.isfinite(v) and abs(v) <= 0.5):
                     raise ValueError(f"AhrsParams.{k} must be finite and within +-0.5 rad, got {v!r}")
+            elif k in ("startup_roll_bias_rad_s", "startup_pitch_bias_rad_s"):
+                if not (math.isfinite(v) and abs(v) <= 0.2):
+                    raise ValueError(f"AhrsParams.{k} must be finite and within +-0.2 rad/s, got {v!r}")
             elif not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"AhrsParams.{k} must be finite and >= 0, got {v!r}")
         for k in (
@@ -183,6 +189,7 @@ class AhrsParams:
             "gyro_bias_time_s",
             "filter_omega_rad_s",
             "filter_zeta",
+            "startup_bias_time_s",
         ):
             if getattr(self, k) <= 0.0:
                 raise ValueError(f"AhrsParams.{k} must be > 0")
@@ -193,6 +200,8 @@ class AhrsParams:
             raise ValueError(f"AhrsParams.filter_omega_rad_s must be in (0, 2] rad/s, got {self.filter_omega_rad_s!r}")
         if self.filter_zeta > 5.0:
             raise ValueError(f"AhrsParams.filter_zeta must be in (0, 5], got {self.filter_zeta!r}")
+        if self.startup_bias_time_s > 3600.0:
+            raise ValueError(f"AhrsParams.startup_bias_time_s must be in (0, 3600] s, got {self.startup_bias_time_s!r}")
         if self.startup_filtered_s > 3600.0:
             raise ValueError(f"AhrsParams.startup_filtered_s must be in [0, 3600] s, got {self.startup_filtered_s!r}")
         if self.rate_low_pass > 1000.0:
@@ -530,6 +539,41 @@ def complementary_filter_transition(
         dc, ds = 0.5 * (slow + fast), 0.5 * (slow - fast) / nu
     # A + sigma I = [[-sigma, 1], [-w_n^2, sigma]]
     return dc - ds * sigma, ds, -ds * wn * wn, dc + ds * sigma
+
+
+@njit(cache=True, error_model="numpy")
+def startup_transition(
+    omega_rad_s: float, zeta: float, weight: float, bias_time_s: float, dt: float
+) -> tuple[float, float, float, float, float, float, float]:
+    """The exact transition over ``dt`` of the start-up error, its bias-estimate error and the
+    gyro-bias shift the flapping brings (:class:`AhrsParams`), ``x = (e, beta, c)``: ``e' = -2
+    zeta w_n e + beta``, ``beta' = -w_n^2 e - c / tau``, ``c' = -c / tau`` (``w_n = omega_rad_s
+    x weight``, ``tau = bias_time_s``): ``exp(A dt)`` by scaling and squaring of its Taylor
+    series. Returns ``(f11, f12, g1, f21, f22, g2, d)``: ``e, beta`` as
+    :func:`complementary_filter_transition`'s (the same numbers to rounding), plus the shift's
+    column ``(g1, g2)`` and its decay ``d = exp(-dt / tau)``."""
+    wn = omega_rad_s * weight
+    a = np.zeros((3, 3))
+    a[0, 0], a[0, 1] = -2.0 * zeta * wn, 1.0
+    a[1, 0], a[1, 2] = -wn * wn, -1.0 / bias_time_s
+    a[2, 2] = -1.0 / bias_time_s
+    a *= dt
+    norm = 0.0
+    for i in range(3):
+        norm = max(norm, abs(a[i, 0]) + abs(a[i, 1]) + abs(a[i, 2]))
+    k = 0
+    while norm > 0.125:
+        a *= 0.5
+        norm *= 0.5
+        k += 1
+    f = np.eye(3)
+    term = np.eye(3)
+    for n in range(1, 16):
+        term = term @ a / n
+        f = f + term
+    for _ in range(k):
+        f = f @ f
+    return f[0, 0], f[0, 1], f[0, 2], f[1, 0], f[1, 1], f[1, 2], math.exp(-dt / bias_time_s)
 
 
 @njit(cache=True, error_model="numpy", inline="always")

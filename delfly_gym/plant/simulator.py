@@ -234,6 +234,9 @@ def plant_vector(config: PlantConfig) -> np.ndarray:
         "ahrs_startup_pitch_rad": c.ahrs.startup_pitch_error_rad,
         "ahrs_startup_std_rad": c.ahrs.startup_error_std_rad * n,
         "ahrs_startup_filtered_s": c.ahrs.startup_filtered_s,
+        "ahrs_startup_roll_bias_rad_s": c.ahrs.startup_roll_bias_rad_s,  # an initial condition: not scaled
+        "ahrs_startup_pitch_bias_rad_s": c.ahrs.startup_pitch_bias_rad_s,
+        "ahrs_startup_bias_time_s": c.ahrs.startup_bias_time_s,
         "ahrs_filter_omega_rad_s": c.ahrs.filter_omega_rad_s,
         "ahrs_filter_zeta": c.ahrs.filter_zeta,
         "ahrs_filter_weight": c.ahrs.filter_weight,
