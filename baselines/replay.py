@@ -76,6 +76,13 @@ CONTROL_START_AHRS_BIAS_TIME_S = 22.0
 """Its decay time (s): the mean of the hold flights' fits (24 and 21 s)."""
 CONTROL_START_AHRS_SPREAD_DEG = 2.0
 """Its spread from flight to flight per axis (std, deg: the roll fits' 1.9)."""
+UNLOGGED_ADAPTATION_S = 7.9
+"""When a replay whose log does not record the speed control's mode (the 13 July 09:36 and
+09:46 flights send no ``DELFLY_SPEEDCTRL``) switches from adaptation to correction (s after
+control start): the mean of the three logs that record it (6.6, 8.1 and 9.0 s). The campaign
+firmware's switch is the operator's (``SPEED_CONTROL_MODE_SWITCH``, a radio channel:
+``delfly_control.c``), not a criterion of the flight's (0.7; before, the cascade's stillness
+rule, 6-25 s, which a start-up error can hold off to 25 s)."""
 FLAPPING_FLAP_HZ = 10.0
 """A logged flap frequency from which the vehicle counts as in flapping flight (it idles at
 6-7 Hz before a launch, trims at 13-15 Hz)."""
@@ -386,10 +393,10 @@ class Scenario:
         }
 
     def switch_rule(self) -> SwitchRule:
-        """The adaptation-to-correction switch: at the logged time where the log has it."""
-        if self.adaptation_s is None:
-            return SwitchRule()
-        return SwitchRule(min_adaptation_s=self.adaptation_s, max_adaptation_s=self.adaptation_s)
+        """The adaptation-to-correction switch: at the logged time where the log has it, else at
+        :data:`UNLOGGED_ADAPTATION_S` (the firmware's switch is the operator's, on the radio)."""
+        t = UNLOGGED_ADAPTATION_S if self.adaptation_s is None else self.adaptation_s
+        return SwitchRule(min_adaptation_s=t, max_adaptation_s=t)
 
 
 @dataclass(frozen=True)

@@ -505,6 +505,22 @@ def test_the_pitch_fit_finds_the_gyro_bias_shift_of_the_hold_flight(hold_flight,
     assert "gyro-bias shift [deg/s]" in capsys.readouterr().out
 
 
+def test_a_log_without_the_speed_controls_mode_switches_at_the_campaigns_time():
+    """The 13 July 09:46 log sends no DELFLY_SPEEDCTRL: its replay hands over from adaptation to
+    correction at UNLOGGED_ADAPTATION_S (the mean of the logs that record it), not by a rule of
+    the flight's (the firmware's switch is the operator's); a logged time is kept."""
+    from baselines.replay import UNLOGGED_ADAPTATION_S
+
+    unlogged = Scenario.from_flight(read_flight(shipped_flights()["16_07_13__09_46_07"]))
+    assert unlogged.adaptation_s is None
+    rule = unlogged.switch_rule()
+    assert rule.min_adaptation_s == rule.max_adaptation_s == UNLOGGED_ADAPTATION_S == 7.9
+    logged = Scenario.from_flight(read_flight(shipped_flights()[HOLD_08]))
+    assert logged.switch_rule().min_adaptation_s == logged.switch_rule().max_adaptation_s == logged.adaptation_s
+    times = [Scenario.from_flight(read_flight(p)).adaptation_s for p in shipped_flights().values()]
+    assert UNLOGGED_ADAPTATION_S == pytest.approx(np.mean([t for t in times if t is not None]), abs=0.05)
+
+
 def test_plant_overrides_for_the_validation():
     """``--set COMPONENT.FIELD=VALUE``: the named fields of the named components replaced (aero
     from the shipped fit), several per component; every mistake named."""

@@ -210,7 +210,8 @@ class DelFlyPositionHoldEnv(gym.Env[np.ndarray, np.ndarray]):
       the 13 July 2016 firmware (``AhrsParams.rate_low_pass``); both off by default, the default
       trajectories unchanged. 0.6 adds the pitch rocking's phase against the roll rocking
       (``AeroParams.rock_pitch_phase_rad``, default 0: the default trajectories unchanged);
-      0.7 changes no trajectory (the flight logs' statistics gain the start-up's figures).
+      0.7 adds the AHRS's gyro-bias shift at the flapping's start (``AhrsParams.startup_*_bias_rad_s``,
+      ``startup_bias_time_s``; default none: the default trajectories unchanged).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(_RENDER_MODES), "render_fps": 30}

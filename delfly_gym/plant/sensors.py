@@ -136,6 +136,22 @@ class AhrsParams:
     pitch command beyond the speed control's 75 deg clamp, where the logged one stays below 66).
     What put the estimate off before control start is not in the ground logs (10 Hz attitude,
     no tracked attitude).
+
+    **The gyro-bias shift of the throttle-up** (0.7). ``startup_roll_bias_rad_s`` /
+    ``startup_pitch_bias_rad_s``: a shift ``c`` of the gyros' bias (frame p) that the flapping
+    brings at control start and that decays in ``startup_bias_time_s``; the bias estimate has
+    not learnt it, so the error its estimate takes on starts at the shift. With it the linearised
+    filter above becomes ``e' = -2 zeta omega w e + beta``, ``beta' = -(omega w)^2 e - c / tau``,
+    ``c' = -c / tau``, advanced exactly once per control period (:func:`startup_transition`;
+    with ``startup_filtered_s`` the error and its bias-estimate error are advanced as before and
+    the shift starts fresh: it is the run's own throttle-up's). The estimate starts right and
+    goes wrong after release: -1 deg/s decaying in 22 s takes the pitch 10.7 deg off at 30 s and
+    back within 1 deg at 120 s. Evidence: in the 11 July hold flights (no steps, the speed
+    control holding the vehicle where its pitch trims it) the on-board pitch reads at release
+    what it read in the hand, falls by 11-17 deg within 12-20 s, holds 30-45 s and climbs back
+    over 60-90 s; this model fits its 1 s means with rms 1.3-1.6 deg (an error at release alone:
+    2.9-4.0), the error at release 0.1 and 1.6 deg, the shift -0.77 and -1.26 deg/s, its time 24
+    and 21 s (``python -m baselines.ahrs_startup --axis pitch``). Defaults: no shift.
     """
 
     roll_error_std_rad: float = math.radians(2.5)
