@@ -5,10 +5,12 @@ asked to do: the tunnel speed, the firmware gains at control start (guidance and
 the paper's cascade, the attitude gains to the simulated vehicle's own loop,
 :class:`~baselines.firmware.FirmwareGains`), every in-flight gain change at its logged time
 (the hold flights' yaw D gain 0 -> 200), the set-point schedule, the autonomous (NAV) run, the
-adaptation phase (the speed control's switch to CONTROL, where logged), the battery voltage
-at control start, the AHRS's heading mode (``AHRS_USE_GPS_HEADING_ONLY``: the 11 July
-firmware reset the heading to the tracking's at every packet) and its roll and pitch error at
-control start (:data:`CONTROL_START_AHRS_ERROR_DEG`), and the tunnel of the day (the
+adaptation phase (the speed control's switch to CONTROL, where logged; else at
+:data:`UNLOGGED_ADAPTATION_S`), the battery voltage at control start, the AHRS's heading mode
+(``AHRS_USE_GPS_HEADING_ONLY``: the 11 July firmware reset the heading to the tracking's at
+every packet), its roll and pitch error at control start (:data:`CONTROL_START_AHRS_ERROR_DEG`)
+and the gyro-bias shift of the throttle-up (:data:`CONTROL_START_AHRS_BIAS_DEG_S`), and the
+tunnel of the day (the
 campaign's tuning days, :data:`~delfly_gym.plant.tunnel.TUNING_DAYS_2016_07`: steadier days
 gave the paper's table, see :mod:`delfly_gym.plant.tunnel`). :func:`fly_scenario` flies it
 with :class:`~baselines.CascadeController` in ``DelFly-PositionHold-v0`` and samples the
