@@ -558,9 +558,10 @@ def test_the_start_up_transition_with_a_gyro_bias_shift_is_the_matrix_exponentia
 def test_a_gyro_bias_shift_at_the_flappings_start_pulls_the_estimate_off_and_the_filter_back():
     """AhrsParams.startup_pitch_bias_rad_s = b0 (decaying in startup_bias_time_s), no start-up
     error: the estimate starts right, its pitch error then follows (f12 + g1)(t) b0 of the
-    filter with the shift (the bias estimate lags the whole shift), down by 10.7 deg at 30 s
-    for -1 deg/s in 22 s, back within 1 deg at 120 s; roll untouched. A shift of an earlier launch is not
-    carried into a reset's startup_filtered_s (the start-up error is)."""
+    filter with the shift (the bias estimate lags the whole shift), at its worst 10.7 deg off
+    (near 28 s) for -1 deg/s in 22 s, back within 1 deg at 120 s; roll untouched. A shift of an
+    earlier launch is not carried into a reset's startup_filtered_s, the start-up error and its
+    bias-estimate error are (the shift then adds to the latter)."""
     from delfly_gym.flightlogs.flight import pprz_from_fuselage
     from delfly_gym.plant.dynamics import S_AHRS_BIAS_ERR, S_AHRS_BIAS_SHIFT, S_AHRS_STARTUP, S_EST
     from delfly_gym.plant.sensors import AhrsParams, startup_transition
@@ -587,10 +588,17 @@ def test_a_gyro_bias_shift_at_the_flappings_start_pulls_the_estimate_off_and_the
             t = k * config.control_dt_s
             _, f12, g1, _, _, _, _ = startup_transition(0.063, 0.9, 0.2, 22.0, t)
             np.testing.assert_allclose(error(), [0.0, (f12 + g1) * b0], atol=2e-5)
-    assert math.degrees(worst) == pytest.approx(-10.7, abs=0.3) and abs(math.degrees(error()[1])) < 2.0
-    filtered = TunnelSimulator(dataclasses.replace(config, ahrs=dataclasses.replace(ahrs, startup_filtered_s=26.5)))
+    assert math.degrees(worst) == pytest.approx(-10.7, abs=0.1) and abs(math.degrees(error()[1])) < 1.0
+    from delfly_gym.plant.sensors import complementary_filter_transition
+
+    e0 = -0.1
+    later = dataclasses.replace(ahrs, startup_pitch_error_rad=e0, startup_filtered_s=26.5)
+    filtered = TunnelSimulator(dataclasses.replace(config, ahrs=later))
     filtered.reset_vehicle(0, np.random.default_rng(0), exact_trim=True)
-    assert filtered.state[0, S_AHRS_BIAS_SHIFT + 1] == b0 and filtered.state[0, S_AHRS_STARTUP + 1] == 0.0
+    f11, _, f21, _ = complementary_filter_transition(0.063, 0.9, 0.2, 26.5)
+    assert filtered.state[0, S_AHRS_BIAS_SHIFT + 1] == b0
+    assert filtered.state[0, S_AHRS_STARTUP + 1] == pytest.approx(f11 * e0, rel=1e-12)
+    assert filtered.state[0, S_AHRS_BIAS_ERR + 1] == pytest.approx(f21 * e0 + b0, rel=1e-12)
     assert AhrsParams().startup_pitch_bias_rad_s == AhrsParams().startup_roll_bias_rad_s == 0.0
 
 
@@ -608,6 +616,7 @@ def test_a_gyro_bias_shift_at_the_flappings_start_pulls_the_estimate_off_and_the
         ("startup_pitch_bias_rad_s", 0.3),
         ("startup_roll_bias_rad_s", math.inf),
         ("startup_bias_time_s", 0.0),
+        ("startup_bias_time_s", 5e-324),
         ("startup_bias_time_s", 4000.0),
     ],
 )

@@ -488,8 +488,8 @@ def test_the_start_up_fit_recovers_the_logs_roll_climb(hold_flight, tmp_path):
 def test_the_pitch_fit_finds_the_gyro_bias_shift_of_the_hold_flight(hold_flight, capsys):
     """``--axis pitch``: the response to a shift alone is 0 at the start and (f12 + g1)(t) b0
     later; fitted to the 11 July 0.8 m/s hold flight's on-board pitch it finds the estimate
-    right at the start (within 2 deg), a shift of -0.6 to -0.9 deg/s decaying in 15-35 s, and a
-    residual half that of an error at release alone (1.55 against 2.9 deg)."""
+    right at the start (within 2 deg), a shift of -0.6 to -0.9 deg/s decaying in 15-35 s, with a
+    residual under 2 deg (1.55; an error at release alone leaves 2.9, README)."""
     from baselines.ahrs_startup import fit_pitch_startup, pitch_response
     from baselines.ahrs_startup import main as fit_main
     from delfly_gym.plant.sensors import startup_transition

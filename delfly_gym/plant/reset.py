@@ -43,7 +43,7 @@ from .sensors import (
     K_RECEIVED,
     K_T,
     K_X,
-    startup_transition,
+    complementary_filter_transition,
 )
 from .streams import next_normal, next_uniform, seed_row
 from .turbulence import N_TURB_STATE, fill_stationary_state
@@ -63,7 +63,6 @@ _P_STARTUP_STD = P["ahrs_startup_std_rad"]
 _P_STARTUP_FILTERED = P["ahrs_startup_filtered_s"]
 _P_STARTUP_ROLL_BIAS = P["ahrs_startup_roll_bias_rad_s"]
 _P_STARTUP_PITCH_BIAS = P["ahrs_startup_pitch_bias_rad_s"]
-_P_BIAS_TIME = P["ahrs_startup_bias_time_s"]
 _P_FILTER_OMEGA, _P_FILTER_ZETA = P["ahrs_filter_omega_rad_s"], P["ahrs_filter_zeta"]
 _P_FILTER_WEIGHT = P["ahrs_filter_weight"]
 _P_MEANDER_STD, _P_MEANDER_TIME = P["meander_std_mps"], P["meander_time_s"]
@@ -246,8 +245,8 @@ def write_reset(
     # the AHRS's low-passed rates settled on the gyros at rest (their biases, frame p)
     s[S_RATE_LP], s[S_RATE_LP + 1] = s[S_GYRO_BIAS + 1], s[S_GYRO_BIAS + 2]
     if pp[_P_STARTUP_FILTERED] > 0.0:  # the filter already at work for that long
-        f11, _, _, f21, _, _, _ = startup_transition(
-            pp[_P_FILTER_OMEGA], pp[_P_FILTER_ZETA], pp[_P_FILTER_WEIGHT], pp[_P_BIAS_TIME], pp[_P_STARTUP_FILTERED]
+        f11, _, f21, _ = complementary_filter_transition(
+            pp[_P_FILTER_OMEGA], pp[_P_FILTER_ZETA], pp[_P_FILTER_WEIGHT], pp[_P_STARTUP_FILTERED]
         )
         for i in range(2):
             e = s[S_AHRS_STARTUP + i]

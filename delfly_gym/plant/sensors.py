@@ -118,7 +118,8 @@ class AhrsParams:
     ``startup_filtered_s``: how long the filter has already been at work at reset, in flapping
     flight before control start, e.g. an earlier launch in the same log; the filter's
     bias-estimate error is not added to
-    the gyro rates the loop and the observation see: below 0.1 deg/s here). It adds to the slow
+    the gyro rates the loop and the observation see: below 0.1 deg/s here, up to the shift's 1
+    deg/s with the gyro-bias shift below). It adds to the slow
     errors above; ``PlantConfig.sensor_noise`` scales its spread like them, not the error itself
     (an initial condition, not a noise). The defaults start settled (no start-up error, no
     random draw: the paper's holds, recorded long after take-off); the July 2016 replays start
@@ -145,8 +146,12 @@ class AhrsParams:
     ``c' = -c / tau``, advanced exactly once per control period (:func:`startup_transition`;
     with ``startup_filtered_s`` the error and its bias-estimate error are advanced as before and
     the shift starts fresh: it is the run's own throttle-up's). The estimate starts right and
-    goes wrong after release: -1 deg/s decaying in 22 s takes the pitch 10.7 deg off at 30 s and
-    back within 1 deg at 120 s. Evidence: in the 11 July hold flights (no steps, the speed
+    goes wrong after release: -1 deg/s decaying in 22 s takes the pitch 10.6 deg off at 30 s (10.7
+    at its peak near 28 s) and back within 1 deg at 120 s. The shift starts at control start,
+    0.3-1.5 s after the fits' start of flapping in the first launches (at most 1.5 deg of the
+    error's course). Like the bias-estimate error of the error at release, the shift's (up to
+    1 deg/s) is not added to the gyro rates the loop's D terms and the observation see: through
+    the pitch D gain it is worth 0.1 % of full deflection. Evidence: in the 11 July hold flights (no steps, the speed
     control holding the vehicle where its pitch trims it) the on-board pitch reads at release
     what it read in the hand, falls by 11-17 deg within 12-20 s, holds 30-45 s and climbs back
     over 60-90 s; this model fits its 1 s means with rms 1.3-1.6 deg (an error at release alone:
@@ -205,7 +210,6 @@ class AhrsParams:
             "gyro_bias_time_s",
             "filter_omega_rad_s",
             "filter_zeta",
-            "startup_bias_time_s",
         ):
             if getattr(self, k) <= 0.0:
                 raise ValueError(f"AhrsParams.{k} must be > 0")
@@ -216,8 +220,10 @@ class AhrsParams:
             raise ValueError(f"AhrsParams.filter_omega_rad_s must be in (0, 2] rad/s, got {self.filter_omega_rad_s!r}")
         if self.filter_zeta > 5.0:
             raise ValueError(f"AhrsParams.filter_zeta must be in (0, 5], got {self.filter_zeta!r}")
-        if self.startup_bias_time_s > 3600.0:
-            raise ValueError(f"AhrsParams.startup_bias_time_s must be in (0, 3600] s, got {self.startup_bias_time_s!r}")
+        if not 0.01 <= self.startup_bias_time_s <= 3600.0:
+            raise ValueError(
+                f"AhrsParams.startup_bias_time_s must be in [0.01, 3600] s, got {self.startup_bias_time_s!r}"
+            )
         if self.startup_filtered_s > 3600.0:
             raise ValueError(f"AhrsParams.startup_filtered_s must be in [0, 3600] s, got {self.startup_filtered_s!r}")
         if self.rate_low_pass > 1000.0:
@@ -578,7 +584,7 @@ def startup_transition(
     for i in range(3):
         norm = max(norm, abs(a[i, 0]) + abs(a[i, 1]) + abs(a[i, 2]))
     k = 0
-    while norm > 0.125:
+    while norm > 0.125 and k < 80:  # (AhrsParams bounds the entries: a few dozen halvings at most)
         a *= 0.5
         norm *= 0.5
         k += 1
