@@ -34,9 +34,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -275,15 +276,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     paths = [resolve_log(x) for x in args.logs] or shipped_log_paths()
     if args.axis == "pitch":
         return _main_pitch(parser, paths, args.json)
-    fits, flights = [], []
-    for path in paths:
-        if not path.is_file():
-            parser.error(f"no such log: {path}")
-        try:
-            flights.append(read_flight(path))
-            fits.append(fit_startup(flights[-1], None if args.free_weight else args.weight))
-        except ValueError as exc:
-            parser.error(str(exc))
+    weight = None if args.free_weight else args.weight
+    flights, fits = _fit_logs(parser, paths, lambda flight: fit_startup(flight, weight))
     if args.figure is not None:
         startup_figure(flights, fits, args.figure)
     if args.json:
@@ -302,15 +296,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0
 
 
-def _main_pitch(parser: argparse.ArgumentParser, paths: Sequence[Path], as_json: bool) -> int:
-    fits = []
+def _fit_logs(
+    parser: argparse.ArgumentParser, paths: Sequence[Path], fit: Callable[[Flight], Any]
+) -> tuple[list, list]:
+    """Read every log and fit it; a missing log or one that cannot be fitted is the parser's error."""
+    flights, fits = [], []
     for path in paths:
         if not path.is_file():
             parser.error(f"no such log: {path}")
         try:
-            fits.append(fit_pitch_startup(read_flight(path)))
+            flights.append(read_flight(path))
+            fits.append(fit(flights[-1]))
         except ValueError as exc:
             parser.error(str(exc))
+    return flights, fits
+
+
+def _main_pitch(parser: argparse.ArgumentParser, paths: Sequence[Path], as_json: bool) -> int:
+    _, fits = _fit_logs(parser, paths, fit_pitch_startup)
     if as_json:
         print(json.dumps([asdict(f) for f in fits], indent=2))
         return 0
